@@ -1,0 +1,170 @@
+cmake_minimum_required(VERSION 3.25)
+project(demian VERSION 0.1.0 LANGUAGES C CXX)
+
+# DeMiAn: one core library (a static library per data-flow stage, linked together as
+# demian::core) and the thin `demian` binary. See README.md for the layout.
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+
+option(DEMIAN_SANITIZE "Build everything with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(DEMIAN_TSAN "Build everything with ThreadSanitizer" OFF)
+option(DEMIAN_BUILD_TESTS "Build unit and black-box tests" ON)
+option(DEMIAN_BUILD_BENCH "Build benchmarks in bench/" ON)
+
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(DEMIAN_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(DEMIAN_TSAN)
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
+endif()
+
+# --- dependencies (scripts/bootstrap installs them) ------------------------------------------
+find_package(PkgConfig REQUIRED)
+find_package(Threads REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(fmt REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(msgpack CONFIG REQUIRED)  # Debian's libmsgpack-cxx-dev: target msgpackc-cxx
+find_package(mujoco REQUIRED)
+find_package(Boost 1.74 REQUIRED)
+pkg_check_modules(FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libswscale libavutil)
+pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
+pkg_check_modules(PNG REQUIRED IMPORTED_TARGET libpng)
+pkg_check_modules(CURL REQUIRED IMPORTED_TARGET libcurl)
+pkg_check_modules(HDF5 REQUIRED IMPORTED_TARGET hdf5)
+pkg_check_modules(LZF REQUIRED IMPORTED_TARGET liblzf)
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
+pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
+
+set(DEMIAN_DUCKDB_DIR ${CMAKE_SOURCE_DIR}/third_party/duckdb)
+if(NOT EXISTS ${DEMIAN_DUCKDB_DIR}/lib/libduckdb.so)
+  message(FATAL_ERROR "DuckDB not found in ${DEMIAN_DUCKDB_DIR}: run scripts/bootstrap (make does it for you)")
+endif()
+add_library(duckdb SHARED IMPORTED)
+set_target_properties(duckdb PROPERTIES
+  IMPORTED_LOCATION ${DEMIAN_DUCKDB_DIR}/lib/libduckdb.so
+  IMPORTED_SONAME libduckdb.so
+  INTERFACE_INCLUDE_DIRECTORIES ${DEMIAN_DUCKDB_DIR}/include)
+# The installed/built binaries find libduckdb.so beside the build without LD_LIBRARY_PATH.
+set(CMAKE_BUILD_RPATH ${DEMIAN_DUCKDB_DIR}/lib)
+
+if(DEMIAN_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+endif()
+
+# --- modules ---------------------------------------------------------------------------------
+# demian_module(NAME DEPS <modules...> LIBS <targets...>)
+# Builds src/NAME/*.cc (except *_test.cc) into the static library demian_NAME, and
+# src/NAME/*_test.cc into the test binary demian_NAME_test, registered with CTest.
+set(DEMIAN_MODULES "" CACHE INTERNAL "")
+function(demian_module name)
+  cmake_parse_arguments(M "" "" "DEPS;LIBS" ${ARGN})
+  file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${name}/*.cc)
+  file(GLOB tests CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${name}/*_test.cc)
+  if(tests)
+    list(REMOVE_ITEM srcs ${tests})
+  endif()
+  set(deps)
+  foreach(d ${M_DEPS})
+    list(APPEND deps demian_${d})
+  endforeach()
+  if(srcs)
+    add_library(demian_${name} STATIC ${srcs})
+    set(scope PUBLIC)
+  else()  # a stage not written yet
+    add_library(demian_${name} INTERFACE)
+    set(scope INTERFACE)
+  endif()
+  target_include_directories(demian_${name} ${scope} ${CMAKE_SOURCE_DIR}/src)
+  target_link_libraries(demian_${name} ${scope} ${deps} ${M_LIBS})
+  target_compile_definitions(demian_${name} ${scope} DEMIAN_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  set(DEMIAN_MODULES ${DEMIAN_MODULES} demian_${name} CACHE INTERNAL "")
+  if(DEMIAN_BUILD_TESTS AND tests)
+    add_executable(demian_${name}_test ${tests})
+    target_link_libraries(demian_${name}_test PRIVATE demian_${name} demian_testing GTest::gtest GTest::gmock GTest::gtest_main)
+    gtest_discover_tests(demian_${name}_test
+      DISCOVERY_MODE PRE_TEST
+      WORKING_DIRECTORY ${CMAKE_BINARY_DIR}
+      DISCOVERY_TIMEOUT 60)
+  endif()
+endfunction()
+
+if(DEMIAN_BUILD_TESTS)
+  # Shared test helpers (temp dirs, running the binary, fixture lookup): tests/testing/*.cc
+  file(GLOB testing_srcs CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/testing/*.cc)
+  add_library(demian_testing STATIC ${testing_srcs})
+  target_include_directories(demian_testing PUBLIC ${CMAKE_SOURCE_DIR}/src ${CMAKE_SOURCE_DIR}/tests)
+  target_link_libraries(demian_testing PUBLIC GTest::gtest nlohmann_json::nlohmann_json Threads::Threads)
+  # Defaults for the environment variables testing.h reads (DEMIAN_BIN, ...).
+  target_compile_definitions(demian_testing PRIVATE
+    DEMIAN_TEST_BUILD_DIR="${CMAKE_BINARY_DIR}" DEMIAN_TEST_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+endif()
+
+# Data-flow order; each module's own dependencies are listed here, nowhere else.
+demian_module(common   LIBS nlohmann_json::nlohmann_json fmt::fmt spdlog::spdlog Threads::Threads)
+demian_module(sql      DEPS common LIBS duckdb)
+demian_module(dataset  DEPS common sql LIBS PkgConfig::HDF5 PkgConfig::LZF PkgConfig::ZSTD PkgConfig::TURBOJPEG)
+demian_module(video    DEPS common LIBS PkgConfig::FFMPEG PkgConfig::TURBOJPEG PkgConfig::PNG)
+demian_module(segment  DEPS common dataset)
+demian_module(sample   DEPS common sql dataset video LIBS mujoco::mujoco PkgConfig::OSMESA)
+demian_module(store    DEPS common sql segment)
+demian_module(backend  DEPS common dataset segment video LIBS PkgConfig::CURL)
+demian_module(annotate DEPS common dataset video segment store backend)
+demian_module(export   DEPS common sql dataset store)
+demian_module(instruct DEPS common sql dataset video store backend)
+demian_module(serve    DEPS common instruct LIBS Boost::boost msgpackc-cxx)
+demian_module(eval     DEPS common sql)
+
+add_library(demian_core INTERFACE)
+target_link_libraries(demian_core INTERFACE ${DEMIAN_MODULES})
+add_library(demian::core ALIAS demian_core)
+
+# --- the binary ------------------------------------------------------------------------------
+file(GLOB cli_srcs CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/cli/*.cc)
+add_executable(demian ${cli_srcs})
+target_link_libraries(demian PRIVATE demian_core CLI11::CLI11)
+target_include_directories(demian PRIVATE ${CMAKE_SOURCE_DIR}/src)
+
+# Black-box tests depend on the binary being current.
+foreach(m ${DEMIAN_MODULES})
+  if(TARGET ${m}_test)
+    add_dependencies(${m}_test demian)
+  endif()
+endforeach()
+
+# Fake peers and tools used by tests and benchmarks: tools/*.cc, one executable each.
+file(GLOB tool_srcs CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tools/*.cc)
+foreach(t ${tool_srcs})
+  get_filename_component(tn ${t} NAME_WE)
+  add_executable(${tn} ${t})
+  target_link_libraries(${tn} PRIVATE demian_core CLI11::CLI11)
+  foreach(m ${DEMIAN_MODULES})
+    if(TARGET ${m}_test)
+      add_dependencies(${m}_test ${tn})
+    endif()
+  endforeach()
+endforeach()
+
+if(DEMIAN_BUILD_BENCH)
+  file(GLOB bench_srcs CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/bench/*.cc)
+  if(bench_srcs)
+    find_package(benchmark REQUIRED)
+    foreach(b ${bench_srcs})
+      get_filename_component(bn ${b} NAME_WE)
+      add_executable(${bn} ${b})
+      target_link_libraries(${bn} PRIVATE demian_core benchmark::benchmark CLI11::CLI11)
+    endforeach()
+  endif()
+endif()

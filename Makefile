@@ -1,0 +1,50 @@
+# DeMiAn — top-level entry points. `make run` and `make test` work on a fresh Debian 12 machine:
+# they bootstrap (install packages + pinned DuckDB), configure and build as needed.
+.PHONY: all bootstrap build build-asan run test test-fast bench fuzz clean
+
+JOBS ?= $(shell nproc)
+BUILD ?= build
+ASAN_BUILD ?= build-asan
+SAMPLE ?= out/sample
+STORE ?= out/sample.duckdb
+
+all: build
+
+.bootstrap-stamp: scripts/bootstrap scripts/debian-packages.txt third_party/duckdb.lock
+	bash scripts/bootstrap
+	touch $@
+
+bootstrap: .bootstrap-stamp
+
+$(BUILD)/build.ninja: .bootstrap-stamp CMakeLists.txt
+	cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo
+
+build: $(BUILD)/build.ninja
+	cmake --build $(BUILD) -j $(JOBS)
+
+$(ASAN_BUILD)/build.ninja: .bootstrap-stamp CMakeLists.txt
+	cmake -S . -B $(ASAN_BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Debug -DDEMIAN_SANITIZE=ON -DDEMIAN_BUILD_BENCH=OFF
+
+build-asan: $(ASAN_BUILD)/build.ninja
+	cmake --build $(ASAN_BUILD) -j $(JOBS)
+
+# The main job on the embedded default: a generated sample dataset, the kinematic backend.
+run: build
+	bash scripts/run-sample $(BUILD)/demian $(SAMPLE) $(STORE)
+
+# Every test, built with AddressSanitizer + UndefinedBehaviorSanitizer.
+test: build-asan
+	bash scripts/run-tests $(ASAN_BUILD)
+
+# The same tests on the plain build (faster while developing).
+test-fast: build
+	bash scripts/run-tests $(BUILD)
+
+bench: build
+	bash bench/run-all $(BUILD)
+
+fuzz: .bootstrap-stamp
+	bash scripts/fuzz
+
+clean:
+	rm -rf $(BUILD) $(ASAN_BUILD) build-fuzz out

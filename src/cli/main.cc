@@ -1,0 +1,57 @@
+// The `demian` binary: dispatches to the subcommand registered under argv[1].
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
+#include <string>
+
+#include "cli/command.h"
+#include "common/log.h"
+
+namespace demian::cli {
+
+std::vector<Command>& Commands() {
+  static std::vector<Command> commands;
+  return commands;
+}
+
+int Fail(const std::string& command, const Status& status) {
+  std::fprintf(stderr, "demian %s: %s\n", command.c_str(), status.ToString().c_str());
+  return ExitCodeFor(status);
+}
+
+}  // namespace demian::cli
+
+namespace {
+void Usage(FILE* out) {
+  auto cmds = demian::cli::Commands();
+  std::sort(cmds.begin(), cmds.end(), [](auto& a, auto& b) { return a.name < b.name; });
+  std::fprintf(out,
+               "DeMiAn — dense multi-aspect language for robot demonstrations\n\n"
+               "usage: demian <command> [options]   (demian <command> --help for its options)\n\n"
+               "commands:\n");
+  for (const auto& c : cmds) std::fprintf(out, "  %-10s %s\n", c.name.c_str(), c.summary.c_str());
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  demian::InitLogging();
+  if (argc < 2) {
+    Usage(stderr);
+    return 2;
+  }
+  std::string name = argv[1];
+  if (name == "--help" || name == "-h" || name == "help") {
+    Usage(stdout);
+    return 0;
+  }
+  if (name == "--version") {
+    std::printf("demian 0.1.0\n");
+    return 0;
+  }
+  for (const auto& c : demian::cli::Commands()) {
+    if (c.name == name) return c.run(argc - 1, argv + 1);
+  }
+  std::fprintf(stderr, "demian: unknown command '%s'\n\n", name.c_str());
+  Usage(stderr);
+  return 2;
+}

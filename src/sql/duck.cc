@@ -1,0 +1,447 @@
+#include "sql/duck.h"
+
+#include <duckdb.h>
+
+#include <cstring>
+#include <utility>
+
+namespace demian::sql {
+
+class Database {
+ public:
+  explicit Database(duckdb_database db) : db_(db) {}
+  ~Database() { duckdb_close(&db_); }
+  duckdb_database get() const { return db_; }
+
+ private:
+  duckdb_database db_;
+};
+
+namespace {
+
+std::string TypeName(duckdb_logical_type t) {
+  char* s = duckdb_logical_type_get_alias(t);
+  if (s) {
+    std::string r(s);
+    duckdb_free(s);
+    return r;
+  }
+  switch (duckdb_get_type_id(t)) {
+    case DUCKDB_TYPE_BOOLEAN: return "BOOLEAN";
+    case DUCKDB_TYPE_TINYINT: return "TINYINT";
+    case DUCKDB_TYPE_SMALLINT: return "SMALLINT";
+    case DUCKDB_TYPE_INTEGER: return "INTEGER";
+    case DUCKDB_TYPE_BIGINT: return "BIGINT";
+    case DUCKDB_TYPE_FLOAT: return "FLOAT";
+    case DUCKDB_TYPE_DOUBLE: return "DOUBLE";
+    case DUCKDB_TYPE_VARCHAR: return "VARCHAR";
+    case DUCKDB_TYPE_LIST: return "LIST";
+    case DUCKDB_TYPE_ARRAY: return "ARRAY";
+    case DUCKDB_TYPE_STRUCT: return "STRUCT";
+    case DUCKDB_TYPE_TIMESTAMP: return "TIMESTAMP";
+    case DUCKDB_TYPE_BLOB: return "BLOB";
+    case DUCKDB_TYPE_DECIMAL: return "DECIMAL";
+    default: return "type#" + std::to_string(static_cast<int>(duckdb_get_type_id(t)));
+  }
+}
+
+bool IsIntegerType(duckdb_type id) {
+  switch (id) {
+    case DUCKDB_TYPE_TINYINT: case DUCKDB_TYPE_SMALLINT: case DUCKDB_TYPE_INTEGER:
+    case DUCKDB_TYPE_BIGINT: case DUCKDB_TYPE_UTINYINT: case DUCKDB_TYPE_USMALLINT:
+    case DUCKDB_TYPE_UINTEGER: case DUCKDB_TYPE_UBIGINT:
+      return true;
+    default:
+      return false;
+  }
+}
+
+bool IsFloatType(duckdb_type id) { return id == DUCKDB_TYPE_FLOAT || id == DUCKDB_TYPE_DOUBLE; }
+
+// Reads element `i` of a numeric vector as double.
+double NumberAt(const void* data, duckdb_type id, idx_t i) {
+  switch (id) {
+    case DUCKDB_TYPE_TINYINT: return static_cast<const int8_t*>(data)[i];
+    case DUCKDB_TYPE_SMALLINT: return static_cast<const int16_t*>(data)[i];
+    case DUCKDB_TYPE_INTEGER: return static_cast<const int32_t*>(data)[i];
+    case DUCKDB_TYPE_BIGINT: return static_cast<double>(static_cast<const int64_t*>(data)[i]);
+    case DUCKDB_TYPE_UTINYINT: return static_cast<const uint8_t*>(data)[i];
+    case DUCKDB_TYPE_USMALLINT: return static_cast<const uint16_t*>(data)[i];
+    case DUCKDB_TYPE_UINTEGER: return static_cast<const uint32_t*>(data)[i];
+    case DUCKDB_TYPE_UBIGINT: return static_cast<double>(static_cast<const uint64_t*>(data)[i]);
+    case DUCKDB_TYPE_FLOAT: return static_cast<const float*>(data)[i];
+    case DUCKDB_TYPE_DOUBLE: return static_cast<const double*>(data)[i];
+    case DUCKDB_TYPE_BOOLEAN: return static_cast<const bool*>(data)[i] ? 1.0 : 0.0;
+    default: return 0.0;
+  }
+}
+
+int64_t IntAt(const void* data, duckdb_type id, idx_t i) {
+  switch (id) {
+    case DUCKDB_TYPE_TINYINT: return static_cast<const int8_t*>(data)[i];
+    case DUCKDB_TYPE_SMALLINT: return static_cast<const int16_t*>(data)[i];
+    case DUCKDB_TYPE_INTEGER: return static_cast<const int32_t*>(data)[i];
+    case DUCKDB_TYPE_BIGINT: return static_cast<const int64_t*>(data)[i];
+    case DUCKDB_TYPE_UTINYINT: return static_cast<const uint8_t*>(data)[i];
+    case DUCKDB_TYPE_USMALLINT: return static_cast<const uint16_t*>(data)[i];
+    case DUCKDB_TYPE_UINTEGER: return static_cast<const uint32_t*>(data)[i];
+    case DUCKDB_TYPE_UBIGINT: return static_cast<int64_t>(static_cast<const uint64_t*>(data)[i]);
+    default: return 0;
+  }
+}
+
+std::string StringAt(const void* data, idx_t i) {
+  duckdb_string_t s = static_cast<const duckdb_string_t*>(data)[i];
+  uint32_t len = duckdb_string_t_length(s);
+  const char* p = duckdb_string_t_data(&s);
+  // duckdb_string_t_data on an inlined copy points into our local `s`; copy now.
+  return std::string(p, len);
+}
+
+bool RowValid(uint64_t* validity, idx_t row) {
+  return validity == nullptr || duckdb_validity_row_is_valid(validity, row);
+}
+
+struct ColumnReader {
+  ColumnKind kind;
+  duckdb_type elem_type = DUCKDB_TYPE_INVALID;  // for lists: the child type; else the type
+  bool is_array = false;
+  idx_t array_size = 0;
+};
+
+Result<ColumnReader> MakeReader(duckdb_logical_type t, const std::string& name) {
+  ColumnReader r{};
+  duckdb_type id = duckdb_get_type_id(t);
+  if (IsIntegerType(id)) { r.kind = ColumnKind::kInt64; r.elem_type = id; return r; }
+  if (IsFloatType(id)) { r.kind = ColumnKind::kDouble; r.elem_type = id; return r; }
+  if (id == DUCKDB_TYPE_BOOLEAN) { r.kind = ColumnKind::kBool; r.elem_type = id; return r; }
+  if (id == DUCKDB_TYPE_VARCHAR) { r.kind = ColumnKind::kString; r.elem_type = id; return r; }
+  if (id == DUCKDB_TYPE_LIST || id == DUCKDB_TYPE_ARRAY) {
+    duckdb_logical_type child = id == DUCKDB_TYPE_LIST ? duckdb_list_type_child_type(t)
+                                                       : duckdb_array_type_child_type(t);
+    duckdb_type cid = duckdb_get_type_id(child);
+    duckdb_destroy_logical_type(&child);
+    r.is_array = id == DUCKDB_TYPE_ARRAY;
+    if (r.is_array) r.array_size = duckdb_array_type_array_size(t);
+    r.elem_type = cid;
+    if (IsIntegerType(cid) || IsFloatType(cid) || cid == DUCKDB_TYPE_BOOLEAN) {
+      r.kind = ColumnKind::kDoubleList;
+      return r;
+    }
+    if (cid == DUCKDB_TYPE_VARCHAR) { r.kind = ColumnKind::kStringList; return r; }
+  }
+  return Status::InvalidArgument("column '" + name + "' has type " + TypeName(t) +
+                                 ", which DeMiAn reads only after a CAST in the query");
+}
+
+}  // namespace
+
+int Table::Find(std::string_view name) const {
+  for (size_t i = 0; i < cols_.size(); ++i)
+    if (cols_[i].name == name) return static_cast<int>(i);
+  return -1;
+}
+
+int64_t Table::Int(size_t col, size_t row) const {
+  const Column& c = cols_[col];
+  if (c.kind == ColumnKind::kDouble) return static_cast<int64_t>(c.doubles[row]);
+  return c.ints[row];
+}
+
+double Table::Double(size_t col, size_t row) const {
+  const Column& c = cols_[col];
+  if (c.kind == ColumnKind::kDouble) return c.doubles[row];
+  return static_cast<double>(c.ints[row]);
+}
+
+const std::string& Table::String(size_t col, size_t row) const { return cols_[col].strings[row]; }
+
+std::pair<const double*, size_t> Table::DoubleList(size_t col, size_t row) const {
+  const Column& c = cols_[col];
+  uint64_t b = c.offsets[row], e = c.offsets[row + 1];
+  return {c.doubles.data() + b, static_cast<size_t>(e - b)};
+}
+
+std::vector<std::string> Table::StringList(size_t col, size_t row) const {
+  const Column& c = cols_[col];
+  return std::vector<std::string>(c.strings.begin() + static_cast<long>(c.offsets[row]),
+                                  c.strings.begin() + static_cast<long>(c.offsets[row + 1]));
+}
+
+// ---------------------------------------------------------------------------------------------
+
+namespace {
+
+Result<Table> Materialise(duckdb_result* res) {
+  idx_t ncols = duckdb_column_count(res);
+  std::vector<ColumnReader> readers;
+  std::vector<Column> cols(ncols);
+  for (idx_t i = 0; i < ncols; ++i) {
+    duckdb_logical_type t = duckdb_column_logical_type(res, i);
+    cols[i].name = duckdb_column_name(res, i);
+    cols[i].type_name = TypeName(t);
+    auto reader = MakeReader(t, cols[i].name);
+    duckdb_destroy_logical_type(&t);
+    if (!reader.ok()) return reader.status();
+    cols[i].kind = reader->kind;
+    if (reader->kind == ColumnKind::kDoubleList || reader->kind == ColumnKind::kStringList)
+      cols[i].offsets.push_back(0);
+    readers.push_back(*reader);
+  }
+  size_t rows = 0;
+  while (true) {
+    duckdb_data_chunk chunk = duckdb_fetch_chunk(*res);
+    if (!chunk) break;
+    idx_t n = duckdb_data_chunk_get_size(chunk);
+    for (idx_t c = 0; c < ncols; ++c) {
+      duckdb_vector vec = duckdb_data_chunk_get_vector(chunk, c);
+      void* data = duckdb_vector_get_data(vec);
+      uint64_t* validity = duckdb_vector_get_validity(vec);
+      Column& col = cols[c];
+      const ColumnReader& rd = readers[c];
+      for (idx_t r = 0; r < n; ++r) {
+        bool ok = RowValid(validity, r);
+        col.valid.push_back(ok ? 1 : 0);
+        switch (rd.kind) {
+          case ColumnKind::kInt64:
+            col.ints.push_back(ok ? IntAt(data, rd.elem_type, r) : 0);
+            break;
+          case ColumnKind::kBool:
+            col.ints.push_back(ok && static_cast<const bool*>(data)[r] ? 1 : 0);
+            break;
+          case ColumnKind::kDouble:
+            col.doubles.push_back(ok ? NumberAt(data, rd.elem_type, r) : 0.0);
+            break;
+          case ColumnKind::kString:
+            col.strings.push_back(ok ? StringAt(data, r) : std::string());
+            break;
+          case ColumnKind::kDoubleList:
+          case ColumnKind::kStringList: {
+            idx_t begin = 0, len = 0;
+            duckdb_vector child;
+            if (rd.is_array) {
+              child = duckdb_array_vector_get_child(vec);
+              begin = r * rd.array_size;
+              len = ok ? rd.array_size : 0;
+            } else {
+              child = duckdb_list_vector_get_child(vec);
+              if (ok) {
+                auto* entries = static_cast<duckdb_list_entry*>(data);
+                begin = entries[r].offset;
+                len = entries[r].length;
+              }
+            }
+            void* cdata = duckdb_vector_get_data(child);
+            uint64_t* cvalid = duckdb_vector_get_validity(child);
+            for (idx_t k = 0; k < len; ++k) {
+              bool eok = RowValid(cvalid, begin + k);
+              if (rd.kind == ColumnKind::kDoubleList)
+                col.doubles.push_back(eok ? NumberAt(cdata, rd.elem_type, begin + k) : 0.0);
+              else
+                col.strings.push_back(eok ? StringAt(cdata, begin + k) : std::string());
+            }
+            size_t total = rd.kind == ColumnKind::kDoubleList ? col.doubles.size() : col.strings.size();
+            col.offsets.push_back(total);
+            break;
+          }
+        }
+      }
+    }
+    rows += n;
+    duckdb_destroy_data_chunk(&chunk);
+  }
+  return Table(rows, std::move(cols));
+}
+
+}  // namespace
+
+Result<Connection> Connection::Open(const std::string& path) {
+  duckdb_database db;
+  char* err = nullptr;
+  duckdb_config config;
+  if (duckdb_create_config(&config) == DuckDBError) return Status::Internal("duckdb_create_config failed");
+  // Keep DuckDB from phoning home or auto-installing extensions: the machine is offline.
+  duckdb_set_config(config, "autoinstall_known_extensions", "false");
+  duckdb_set_config(config, "autoload_known_extensions", "true");
+  const char* p = path.empty() ? nullptr : path.c_str();
+  duckdb_state st = duckdb_open_ext(p, &db, config, &err);
+  duckdb_destroy_config(&config);
+  if (st == DuckDBError) {
+    std::string msg = err ? err : "unknown error";
+    if (err) duckdb_free(err);
+    return Status::Io("cannot open DuckDB database '" + path + "': " + msg);
+  }
+  Connection c;
+  c.db_ = std::make_shared<Database>(db);
+  duckdb_connection con;
+  if (duckdb_connect(db, &con) == DuckDBError)
+    return Status::Io("cannot connect to DuckDB database '" + path + "'");
+  c.con_ = con;
+  return c;
+}
+
+Result<Connection> Connection::Another() const {
+  Connection c;
+  c.db_ = db_;
+  duckdb_connection con;
+  if (duckdb_connect(db_->get(), &con) == DuckDBError)
+    return Status::Io("cannot open a second DuckDB connection");
+  c.con_ = con;
+  return c;
+}
+
+Connection::~Connection() {
+  if (con_) {
+    auto con = static_cast<duckdb_connection>(con_);
+    duckdb_disconnect(&con);
+  }
+}
+
+Connection::Connection(Connection&& o) noexcept : db_(std::move(o.db_)), con_(o.con_) { o.con_ = nullptr; }
+
+Connection& Connection::operator=(Connection&& o) noexcept {
+  if (this != &o) {
+    if (con_) {
+      auto con = static_cast<duckdb_connection>(con_);
+      duckdb_disconnect(&con);
+    }
+    db_ = std::move(o.db_);
+    con_ = o.con_;
+    o.con_ = nullptr;
+  }
+  return *this;
+}
+
+Status Connection::Execute(const std::string& sql) {
+  duckdb_result res;
+  duckdb_state st = duckdb_query(static_cast<duckdb_connection>(con_), sql.c_str(), &res);
+  Status s;
+  if (st == DuckDBError) {
+    const char* e = duckdb_result_error(&res);
+    s = Status::Corrupt(e ? e : "query failed");
+  }
+  duckdb_destroy_result(&res);
+  return s;
+}
+
+Result<Table> Connection::Query(const std::string& sql) {
+  duckdb_result res;
+  duckdb_state st = duckdb_query(static_cast<duckdb_connection>(con_), sql.c_str(), &res);
+  if (st == DuckDBError) {
+    const char* e = duckdb_result_error(&res);
+    Status s = Status::Corrupt(e ? e : "query failed");
+    duckdb_destroy_result(&res);
+    return s;
+  }
+  auto t = Materialise(&res);
+  duckdb_destroy_result(&res);
+  return t;
+}
+
+Result<Prepared> Connection::Prepare(const std::string& sql) {
+  duckdb_prepared_statement stmt;
+  if (duckdb_prepare(static_cast<duckdb_connection>(con_), sql.c_str(), &stmt) == DuckDBError) {
+    std::string e = duckdb_prepare_error(stmt) ? duckdb_prepare_error(stmt) : "prepare failed";
+    duckdb_destroy_prepare(&stmt);
+    return Status::InvalidArgument(e);
+  }
+  Prepared p;
+  p.stmt_ = stmt;
+  p.sql_ = sql;
+  return p;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+Prepared::~Prepared() {
+  if (stmt_) {
+    auto s = static_cast<duckdb_prepared_statement>(stmt_);
+    duckdb_destroy_prepare(&s);
+  }
+}
+Prepared::Prepared(Prepared&& o) noexcept : stmt_(o.stmt_), sql_(std::move(o.sql_)) { o.stmt_ = nullptr; }
+Prepared& Prepared::operator=(Prepared&& o) noexcept {
+  if (this != &o) {
+    if (stmt_) {
+      auto s = static_cast<duckdb_prepared_statement>(stmt_);
+      duckdb_destroy_prepare(&s);
+    }
+    stmt_ = o.stmt_;
+    sql_ = std::move(o.sql_);
+    o.stmt_ = nullptr;
+  }
+  return *this;
+}
+
+namespace {
+Status BindResult(duckdb_state st, int index) {
+  if (st == DuckDBError) return Status::InvalidArgument("cannot bind parameter " + std::to_string(index));
+  return Status::Ok();
+}
+}  // namespace
+
+Status Prepared::BindString(int i, std::string_view v) {
+  return BindResult(duckdb_bind_varchar_length(static_cast<duckdb_prepared_statement>(stmt_), i,
+                                               v.data(), v.size()), i);
+}
+Status Prepared::BindInt(int i, int64_t v) {
+  return BindResult(duckdb_bind_int64(static_cast<duckdb_prepared_statement>(stmt_), i, v), i);
+}
+Status Prepared::BindDouble(int i, double v) {
+  return BindResult(duckdb_bind_double(static_cast<duckdb_prepared_statement>(stmt_), i, v), i);
+}
+Status Prepared::BindBool(int i, bool v) {
+  return BindResult(duckdb_bind_boolean(static_cast<duckdb_prepared_statement>(stmt_), i, v), i);
+}
+Status Prepared::BindNull(int i) {
+  return BindResult(duckdb_bind_null(static_cast<duckdb_prepared_statement>(stmt_), i), i);
+}
+Status Prepared::BindBlob(int i, const void* data, size_t size) {
+  return BindResult(duckdb_bind_blob(static_cast<duckdb_prepared_statement>(stmt_), i, data, size), i);
+}
+
+Status Prepared::Execute() {
+  duckdb_result res;
+  duckdb_state st = duckdb_execute_prepared(static_cast<duckdb_prepared_statement>(stmt_), &res);
+  Status s;
+  if (st == DuckDBError) {
+    const char* e = duckdb_result_error(&res);
+    s = Status::Corrupt(e ? e : "statement failed");
+  }
+  duckdb_destroy_result(&res);
+  return s;
+}
+
+Result<Table> Prepared::ExecuteQuery() {
+  duckdb_result res;
+  duckdb_state st = duckdb_execute_prepared(static_cast<duckdb_prepared_statement>(stmt_), &res);
+  if (st == DuckDBError) {
+    const char* e = duckdb_result_error(&res);
+    Status s = Status::Corrupt(e ? e : "statement failed");
+    duckdb_destroy_result(&res);
+    return s;
+  }
+  auto t = Materialise(&res);
+  duckdb_destroy_result(&res);
+  return t;
+}
+
+std::string Quote(std::string_view text) {
+  std::string r = "'";
+  for (char c : text) {
+    if (c == '\'') r += '\'';
+    r += c;
+  }
+  return r + "'";
+}
+
+std::string QuoteIdent(std::string_view name) {
+  std::string r = "\"";
+  for (char c : name) {
+    if (c == '"') r += '"';
+    r += c;
+  }
+  return r + "\"";
+}
+
+}  // namespace demian::sql

@@ -1,0 +1,57 @@
+// testing.h — helpers shared by DeMiAn's tests: temporary directories, running the built
+// `demian` binary the way a user does, and locating the shared fixtures.
+//
+// Paths default to the build and source trees this test was built from; environment variables
+// override them: DEMIAN_BIN (the binary), DEMIAN_SOURCE_DIR, DEMIAN_FIXTURES (default
+// <source>/../shared/fixtures; may be absent in a clone without ../shared), DEMIAN_TEST_TMP.
+#pragma once
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace demian::testing {
+
+// A fresh directory under DEMIAN_TEST_TMP (or /tmp), removed when the object dies unless the
+// test failed (kept for inspection; its path is printed).
+class TempDir {
+ public:
+  explicit TempDir(const std::string& tag = "t");
+  ~TempDir();
+  const std::filesystem::path& path() const { return path_; }
+  std::string operator/(const std::string& rel) const { return (path_ / rel).string(); }
+
+ private:
+  std::filesystem::path path_;
+};
+
+struct RunResult {
+  int exit_code = -1;  // -1 if killed by a signal
+  int signal = 0;
+  std::string out;     // stdout
+  std::string err;     // stderr
+};
+
+// Runs the demian binary with `args` (no shell), capturing stdout and stderr.
+RunResult RunDemian(const std::vector<std::string>& args, const std::string& stdin_text = "");
+// Runs any program (argv[0] looked up on PATH when it has no slash).
+RunResult Run(const std::vector<std::string>& argv, const std::string& stdin_text = "");
+
+std::string DemianBin();
+std::string SourceDir();
+// Path of a built helper executable (tools/*.cc), e.g. ToolBin("fake_vlm_server").
+std::string ToolBin(const std::string& name);
+// Absolute path of ../shared/fixtures/<rel>, or "" when the fixtures are not present.
+std::string FixturePath(const std::string& rel);
+
+std::string ReadFile(const std::string& path);
+void WriteFile(const std::string& path, const std::string& content);
+
+}  // namespace demian::testing
+
+// Skips the current test with a one-line reason when a shared fixture is missing.
+#define DEMIAN_FIXTURE_OR_SKIP(var, rel)                                           \
+  std::string var = ::demian::testing::FixturePath(rel);                           \
+  if (var.empty()) GTEST_SKIP() << "fixture ../shared/fixtures/" << (rel) << " not present"
