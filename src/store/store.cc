@@ -1,0 +1,225 @@
+#include "store/store.h"
+
+#include <filesystem>
+
+namespace demian::store {
+
+namespace {
+
+constexpr const char* kSchemaVersion = "1";
+
+constexpr const char* kSchema = R"sql(
+CREATE TABLE IF NOT EXISTS meta(key VARCHAR PRIMARY KEY, value VARCHAR);
+CREATE TABLE IF NOT EXISTS segments(
+  segment_id VARCHAR PRIMARY KEY,
+  dataset_id VARCHAR, dataset_root VARCHAR,
+  episode_index BIGINT, from_frame BIGINT, to_frame BIGINT,
+  task VARCHAR, label VARCHAR, prev_label VARCHAR, next_label VARCHAR,
+  primitive_index INTEGER, primitive_count INTEGER, strategy VARCHAR);
+CREATE TABLE IF NOT EXISTS annotations(
+  segment_id VARCHAR, aspect VARCHAR, status VARCHAR, text VARCHAR,
+  backend VARCHAR, model VARCHAR, prompt_hash VARCHAR,
+  tokens_in BIGINT, tokens_out BIGINT, tokens_cached BIGINT,
+  latency_ms DOUBLE, attempts INTEGER, error VARCHAR, grounding VARCHAR,
+  created_at TIMESTAMP DEFAULT current_timestamp,
+  PRIMARY KEY(segment_id, aspect, backend, model, prompt_hash));
+)sql";
+
+constexpr const char* kSegmentColumns =
+    "segment_id, dataset_id, dataset_root, episode_index, from_frame, to_frame, task, label, "
+    "prev_label, next_label, primitive_index, primitive_count, strategy";
+constexpr const char* kAnnotationColumns =
+    "segment_id, aspect, status, text, backend, model, prompt_hash, tokens_in, tokens_out, "
+    "tokens_cached, latency_ms, attempts, error, grounding, created_at";
+
+// Runs `body` inside one transaction; rolls back on failure.
+template <typename F>
+Status InTransaction(sql::Connection& con, F body) {
+  DEMIAN_RETURN_IF_ERROR(con.Execute("BEGIN TRANSACTION"));
+  Status s = body();
+  if (!s.ok()) {
+    (void)con.Execute("ROLLBACK");
+    return s;
+  }
+  return con.Execute("COMMIT");
+}
+
+}  // namespace
+
+Result<Store> Store::Open(const std::string& path) {
+  std::error_code ec;
+  auto parent = std::filesystem::path(path).parent_path();
+  if (!parent.empty() && !std::filesystem::exists(parent, ec))
+    return Status::NotFound("store directory does not exist: " + parent.string());
+  auto con = sql::Connection::Open(path);
+  if (!con.ok()) return con.status();
+  Status s = con->Execute(kSchema);
+  if (!s.ok()) return Status::Corrupt(path + ": not a DeMiAn annotation store (" + s.message() + ")");
+  auto version = con->Query("SELECT value FROM meta WHERE key = 'schema_version'");
+  if (!version.ok()) return version.status().WithContext(path);
+  if (version->rows() == 0) {
+    DEMIAN_RETURN_IF_ERROR(con->Execute(std::string("INSERT INTO meta VALUES ('schema_version', '") +
+                                        kSchemaVersion + "')"));
+  } else if (version->String(0, 0) != kSchemaVersion) {
+    return Status::Corrupt(path + ": store schema version " + version->String(0, 0) +
+                           ", this DeMiAn reads version " + kSchemaVersion);
+  }
+  return Store(std::move(con).value(), path);
+}
+
+Status Store::PutSegments(const std::vector<SegmentRow>& rows) {
+  if (rows.empty()) return Status::Ok();
+  return InTransaction(con_, [&]() -> Status {
+    DEMIAN_ASSIGN_OR_RETURN(auto stmt,
+                            con_.Prepare(std::string("INSERT OR REPLACE INTO segments (") + kSegmentColumns +
+                                         ") VALUES ($1,$2,$3,$4,$5,$6,$7,$8,$9,$10,$11,$12,$13)"));
+    for (const auto& r : rows) {
+      const auto& s = r.segment;
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(1, s.id));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(2, r.dataset_id));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(3, r.dataset_root));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(4, s.episode));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(5, s.from));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(6, s.to));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(7, s.task));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(8, s.label));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(9, s.prev_label));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(10, s.next_label));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(11, s.primitive_index));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(12, s.primitive_count));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(13, segment::StrategyName(s.strategy)));
+      DEMIAN_RETURN_IF_ERROR(stmt.Execute());
+    }
+    return Status::Ok();
+  });
+}
+
+Status Store::PutAnnotations(const std::vector<AnnotationRow>& rows) {
+  if (rows.empty()) return Status::Ok();
+  return InTransaction(con_, [&]() -> Status {
+    DEMIAN_ASSIGN_OR_RETURN(
+        auto stmt, con_.Prepare(std::string("INSERT OR REPLACE INTO annotations (") + kAnnotationColumns +
+                                ") VALUES ($1,$2,$3,$4,$5,$6,$7,$8,$9,$10,$11,$12,$13,$14,current_timestamp)"));
+    for (const auto& r : rows) {
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(1, r.segment_id));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(2, r.aspect));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(3, r.status));
+      if (r.status == "ok" || r.status == "abstained")
+        DEMIAN_RETURN_IF_ERROR(stmt.BindString(4, r.text));
+      else
+        DEMIAN_RETURN_IF_ERROR(stmt.BindNull(4));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(5, r.backend));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(6, r.model));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindString(7, r.prompt_hash));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(8, r.tokens_in));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(9, r.tokens_out));
+      if (r.tokens_cached) DEMIAN_RETURN_IF_ERROR(stmt.BindInt(10, *r.tokens_cached));
+      else DEMIAN_RETURN_IF_ERROR(stmt.BindNull(10));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindDouble(11, r.latency_ms));
+      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(12, r.attempts));
+      if (r.error.empty()) DEMIAN_RETURN_IF_ERROR(stmt.BindNull(13));
+      else DEMIAN_RETURN_IF_ERROR(stmt.BindString(13, r.error));
+      if (r.grounding.empty()) DEMIAN_RETURN_IF_ERROR(stmt.BindNull(14));
+      else DEMIAN_RETURN_IF_ERROR(stmt.BindString(14, r.grounding));
+      DEMIAN_RETURN_IF_ERROR(stmt.Execute());
+    }
+    return Status::Ok();
+  });
+}
+
+Result<std::set<std::pair<std::string, std::string>>> Store::DoneKeys(
+    const std::string& backend, const std::string& model,
+    const std::vector<std::pair<std::string, std::string>>& aspect_prompt_hashes, bool include_failed) const {
+  DEMIAN_ASSIGN_OR_RETURN(auto stmt, con_.Prepare("SELECT segment_id, aspect, prompt_hash, status FROM annotations "
+                                                  "WHERE backend = $1 AND model = $2"));
+  DEMIAN_RETURN_IF_ERROR(stmt.BindString(1, backend));
+  DEMIAN_RETURN_IF_ERROR(stmt.BindString(2, model));
+  DEMIAN_ASSIGN_OR_RETURN(auto t, stmt.ExecuteQuery());
+  std::set<std::pair<std::string, std::string>> wanted(aspect_prompt_hashes.begin(), aspect_prompt_hashes.end());
+  std::set<std::pair<std::string, std::string>> done;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    const std::string& aspect = t.String(1, r);
+    if (!wanted.count({aspect, t.String(2, r)})) continue;
+    const std::string& status = t.String(3, r);
+    if (status == "failed" && !include_failed) continue;
+    done.insert({t.String(0, r), aspect});
+  }
+  return done;
+}
+
+Result<std::vector<SegmentRow>> Store::Segments() const {
+  DEMIAN_ASSIGN_OR_RETURN(auto t, con_.Query(std::string("SELECT ") + kSegmentColumns +
+                                             " FROM segments ORDER BY dataset_id, episode_index, from_frame"));
+  std::vector<SegmentRow> out;
+  out.reserve(t.rows());
+  for (size_t r = 0; r < t.rows(); ++r) {
+    SegmentRow row;
+    auto& s = row.segment;
+    s.id = t.String(0, r);
+    row.dataset_id = t.String(1, r);
+    row.dataset_root = t.String(2, r);
+    s.episode = t.Int(3, r);
+    s.from = t.Int(4, r);
+    s.to = t.Int(5, r);
+    s.task = t.String(6, r);
+    s.label = t.String(7, r);
+    s.prev_label = t.String(8, r);
+    s.next_label = t.String(9, r);
+    s.primitive_index = static_cast<int>(t.Int(10, r));
+    s.primitive_count = static_cast<int>(t.Int(11, r));
+    auto st = segment::ParseStrategy(t.String(12, r));
+    s.strategy = st.ok() ? *st : segment::Strategy::kEpisode;
+    out.push_back(std::move(row));
+  }
+  return out;
+}
+
+Result<std::vector<AnnotationRow>> Store::Annotations() const {
+  DEMIAN_ASSIGN_OR_RETURN(
+      auto t, con_.Query("SELECT segment_id, aspect, status, text, backend, model, prompt_hash, tokens_in, "
+                         "tokens_out, tokens_cached, latency_ms, attempts, error, grounding FROM annotations "
+                         "ORDER BY segment_id, aspect, backend, model, prompt_hash"));
+  std::vector<AnnotationRow> out;
+  out.reserve(t.rows());
+  for (size_t r = 0; r < t.rows(); ++r) {
+    AnnotationRow a;
+    a.segment_id = t.String(0, r);
+    a.aspect = t.String(1, r);
+    a.status = t.String(2, r);
+    a.text = t.String(3, r);
+    a.backend = t.String(4, r);
+    a.model = t.String(5, r);
+    a.prompt_hash = t.String(6, r);
+    a.tokens_in = t.Int(7, r);
+    a.tokens_out = t.Int(8, r);
+    if (!t.IsNull(9, r)) a.tokens_cached = t.Int(9, r);
+    a.latency_ms = t.Double(10, r);
+    a.attempts = static_cast<int>(t.Int(11, r));
+    a.error = t.String(12, r);
+    a.grounding = t.String(13, r);
+    out.push_back(std::move(a));
+  }
+  return out;
+}
+
+Status Store::MergeFrom(const std::string& other) {
+  std::error_code ec;
+  if (!std::filesystem::exists(other, ec)) return Status::NotFound("store not found: " + other);
+  {
+    // Validate the other file as a store first (schema, version) without modifying it.
+    auto probe = Store::Open(other);
+    if (!probe.ok()) return probe.status();
+  }
+  DEMIAN_RETURN_IF_ERROR(con_.Execute("ATTACH " + sql::Quote(other) + " AS merge_src (READ_ONLY)"));
+  Status s = InTransaction(con_, [&]() -> Status {
+    DEMIAN_RETURN_IF_ERROR(con_.Execute(std::string("INSERT OR REPLACE INTO segments (") + kSegmentColumns +
+                                        ") SELECT " + kSegmentColumns + " FROM merge_src.segments"));
+    return con_.Execute(std::string("INSERT OR REPLACE INTO annotations (") + kAnnotationColumns + ") SELECT " +
+                        kAnnotationColumns + " FROM merge_src.annotations");
+  });
+  Status d = con_.Execute("DETACH merge_src");
+  if (!s.ok()) return s.WithContext("merging " + other);
+  return d;
+}
+
+}  // namespace demian::store
