@@ -1,0 +1,432 @@
+#include "annotate/job.h"
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdio>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "annotate/context.h"
+#include "annotate/cost.h"
+#include "annotate/grounding.h"
+#include "annotate/progress.h"
+#include "annotate/prompts.h"
+#include "common/hash.h"
+#include "common/log.h"
+#include "dataset/embodiment.h"
+#include "store/store.h"
+#include "video/frames.h"
+
+namespace demian::annotate {
+
+bool InShard(const std::string& segment_id, int index, int count) {
+  if (count <= 1) return true;
+  return Fnv1a64(segment_id) % static_cast<uint64_t>(count) == static_cast<uint64_t>(index);
+}
+
+Status ParseShard(const std::string& text, int* index, int* count) {
+  auto slash = text.find('/');
+  try {
+    if (slash == std::string::npos) throw std::invalid_argument("no slash");
+    size_t a = 0, b = 0;
+    *index = std::stoi(text.substr(0, slash), &a);
+    *count = std::stoi(text.substr(slash + 1), &b);
+    if (a != slash || b != text.size() - slash - 1) throw std::invalid_argument("trailing");
+  } catch (const std::exception&) {
+    return Status::InvalidArgument("--shard must be I/N (e.g. 0/4), got '" + text + "'");
+  }
+  if (*count < 1 || *index < 0 || *index >= *count)
+    return Status::InvalidArgument("--shard I/N needs 0 <= I < N, got '" + text + "'");
+  return Status::Ok();
+}
+
+namespace {
+
+// Completed annotations, committed by one thread in groups.
+class Writer {
+ public:
+  explicit Writer(store::Store* store) : store_(store), thread_([this] { Loop(); }) {}
+  ~Writer() { (void)Stop(); }
+
+  void Push(std::vector<store::AnnotationRow> rows) {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (auto& r : rows) queue_.push_back(std::move(r));
+    cv_.notify_one();
+  }
+
+  // Flushes everything pushed so far and ends the thread; returns the first write error.
+  Status Stop() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (stopped_) return error_;
+      stopping_ = true;
+      cv_.notify_one();
+    }
+    if (thread_.joinable()) thread_.join();
+    std::lock_guard<std::mutex> lock(mu_);
+    stopped_ = true;
+    return error_;
+  }
+
+  int64_t committed() const { return committed_.load(); }
+
+ private:
+  void Loop() {
+    while (true) {
+      std::vector<store::AnnotationRow> batch;
+      {
+        std::unique_lock<std::mutex> lock(mu_);
+        cv_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
+        if (queue_.empty() && stopping_) return;
+        batch.assign(std::make_move_iterator(queue_.begin()), std::make_move_iterator(queue_.end()));
+        queue_.clear();
+      }
+      Status s = store_->PutAnnotations(batch);
+      if (!s.ok()) {
+        std::lock_guard<std::mutex> lock(mu_);
+        if (error_.ok()) error_ = s.WithContext("writing annotations to " + store_->path());
+        spdlog::error("{}", s.ToString());
+      } else {
+        committed_ += static_cast<int64_t>(batch.size());
+      }
+    }
+  }
+
+  store::Store* store_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::deque<store::AnnotationRow> queue_;
+  bool stopping_ = false, stopped_ = false;
+  Status error_;
+  std::atomic<int64_t> committed_{0};
+  std::thread thread_;
+};
+
+// Limits how many episodes' data are alive at once.
+class Slots {
+ public:
+  explicit Slots(int n) : free_(n) {}
+  void Acquire() {
+    std::unique_lock<std::mutex> lock(mu_);
+    cv_.wait(lock, [&] { return free_ > 0; });
+    --free_;
+  }
+  void Release() {
+    std::lock_guard<std::mutex> lock(mu_);
+    ++free_;
+    cv_.notify_one();
+  }
+
+ private:
+  std::mutex mu_;
+  std::condition_variable cv_;
+  int free_;
+};
+
+// Everything the requests of one episode point into; freed when its last reply arrives.
+struct EpisodeWork {
+  dataset::FrameData frames;
+  std::optional<dataset::EpisodeMeta> meta;
+  std::vector<segment::Segment> segments;  // pending segments of this episode (stable addresses)
+  std::vector<std::shared_ptr<const std::vector<std::string>>> jpegs;  // per pending segment
+  std::vector<std::string> episode_labels;
+  std::atomic<int> outstanding{0};
+  Slots* slots = nullptr;
+  ~EpisodeWork() {
+    if (slots) slots->Release();
+  }
+};
+
+struct Tally {
+  std::mutex mu;
+  JobSummary s;
+  ProgressCounters progress;
+};
+
+}  // namespace
+
+Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (o.aspects.empty()) return Status::InvalidArgument("--aspects is empty");
+  for (const auto& a : o.aspects) {
+    bool known = false;
+    for (const auto& k : backend::AllAspects()) known = known || k == a;
+    if (!known)
+      return Status::InvalidArgument("unknown aspect '" + a +
+                                     "' (use physical_motion, scene_composition, arm_pose, reasoning)");
+  }
+  if (o.frames < 1 || o.frames > 64) return Status::InvalidArgument("--frames must be between 1 and 64");
+  if (o.max_sentences < 1) return Status::InvalidArgument("--max-sentences must be at least 1");
+
+  DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(o.dataset));
+  const auto& info = ds->info();
+  DEMIAN_ASSIGN_OR_RETURN(auto embodiment, dataset::ResolveEmbodiment(info, o.embodiment));
+  const std::string prompt_set =
+      o.prompts.empty() ? (info.format == dataset::Format::kEgoVerse ? "egocentric" : "robot") : o.prompts;
+  DEMIAN_ASSIGN_OR_RETURN(auto prompts, LoadPrompts(prompt_set, o.aspects, o.max_sentences));
+
+  std::string camera = o.camera;
+  if (be.needs_frames()) {
+    if (camera.empty()) {
+      for (const auto& c : info.cameras)
+        if (c.present) { camera = c.key; break; }
+      if (camera.empty())
+        return Status::NotFound(info.root + ": the dataset has no camera files, so a VLM has nothing to look at; "
+                                "use --backend kinematic");
+    } else {
+      bool found = false;
+      for (const auto& c : info.cameras) found = found || c.key == camera;
+      if (!found) return Status::NotFound(info.root + ": no camera '" + camera + "' (see demian inspect)");
+    }
+  }
+
+  DEMIAN_ASSIGN_OR_RETURN(auto all_segments, segment::SegmentDataset(*ds, o.strategy, embodiment));
+  DEMIAN_ASSIGN_OR_RETURN(auto store, store::Store::Open(o.store));
+
+  auto models = LoadModelTable();
+  const ModelInfo* model_info = models.ok() ? models->Find(be.model()) : nullptr;
+
+  Tally tally;
+  JobSummary& sum = tally.s;
+  sum.prompts = prompts.name;
+  sum.segments_total = static_cast<int64_t>(all_segments.size());
+
+  // Labels of every segment per episode (the whole episode, not just this shard), for context.
+  std::map<int64_t, std::vector<std::string>> labels_by_episode;
+  for (const auto& s : all_segments) labels_by_episode[s.episode].push_back(s.label);
+
+  std::vector<segment::Segment> mine;
+  for (const auto& s : all_segments)
+    if (InShard(s.id, o.shard_index, o.shard_count)) mine.push_back(s);
+  if (o.limit_segments >= 0 && static_cast<int64_t>(mine.size()) > o.limit_segments)
+    mine.resize(static_cast<size_t>(o.limit_segments));
+  sum.segments_shard = static_cast<int64_t>(mine.size());
+
+  {
+    std::vector<store::SegmentRow> rows;
+    rows.reserve(mine.size());
+    for (const auto& s : mine) rows.push_back({s, ds->id(), info.root});
+    DEMIAN_RETURN_IF_ERROR(store.PutSegments(rows));
+  }
+
+  std::vector<std::pair<std::string, std::string>> hashes;
+  for (const auto& a : o.aspects) hashes.push_back({a, prompts.aspect_hash[a]});
+  DEMIAN_ASSIGN_OR_RETURN(auto done, store.DoneKeys(be.name(), be.model(), hashes, !o.retry_failed));
+
+  // Pending aspects per segment, grouped by episode in dataset order.
+  std::vector<std::pair<int64_t, std::vector<std::pair<segment::Segment, std::vector<std::string>>>>> plan;
+  for (const auto& s : mine) {
+    std::vector<std::string> todo;
+    for (const auto& a : o.aspects) {
+      if (done.count({s.id, a})) sum.skipped++;
+      else todo.push_back(a);
+    }
+    if (todo.empty()) continue;
+    sum.planned += static_cast<int64_t>(todo.size());
+    if (plan.empty() || plan.back().first != s.episode) plan.push_back({s.episode, {}});
+    plan.back().second.push_back({s, todo});
+  }
+  tally.progress.total = sum.planned;
+  spdlog::info("{}: {} segments ({} in this shard), {} annotations to do, {} already in {}", info.root,
+               sum.segments_total, sum.segments_shard, sum.planned, sum.skipped, o.store);
+
+  Progress progress(o.progress && sum.planned > 0);
+  Writer writer(&store);
+  Slots slots(std::max(1, o.max_episodes_in_flight));
+
+  auto record = [&](const segment::Segment& seg, const std::vector<std::string>& aspects,
+                    const backend::AnnotationReply& reply, const EpisodeWork* work) {
+    std::vector<store::AnnotationRow> rows;
+    for (const auto& a : aspects) {
+      store::AnnotationRow r;
+      r.segment_id = seg.id;
+      r.aspect = a;
+      r.backend = be.name();
+      r.model = be.model();
+      r.prompt_hash = prompts.aspect_hash[a];
+      auto it = reply.results.find(a);
+      if (it == reply.results.end()) {
+        r.status = "failed";
+        r.error = "backend returned no result for this aspect";
+      } else {
+        r.status = backend::StatusName(it->second.status);
+        r.text = it->second.text;
+        r.error = it->second.error;
+      }
+      // Tokens belong to the call; in joint mode they are charged to the first aspect only, so
+      // sums over the table stay equal to what the server billed.
+      bool first = a == aspects.front();
+      r.tokens_in = first ? reply.tokens_in : 0;
+      r.tokens_out = first ? reply.tokens_out : 0;
+      r.tokens_cached = first ? reply.tokens_cached : std::optional<int64_t>(0);
+      if (!first && !reply.tokens_cached) r.tokens_cached.reset();
+      r.latency_ms = reply.latency_ms;
+      r.attempts = reply.attempts;
+      if (be.needs_frames() && r.status == "ok" && work && (a == "physical_motion" || a == "arm_pose")) {
+        auto p = Summarise(work->frames, seg.from, seg.to, embodiment);
+        r.grounding = GroundingName(CheckGrounding(a, r.text, p, embodiment));
+      }
+      rows.push_back(std::move(r));
+    }
+    {
+      std::lock_guard<std::mutex> lock(tally.mu);
+      sum.calls += 1;
+      sum.tokens_in += reply.tokens_in;
+      sum.tokens_out += reply.tokens_out;
+      if (reply.tokens_cached) sum.tokens_cached += *reply.tokens_cached;
+      for (const auto& r : rows) {
+        if (r.status == "ok") sum.ok++;
+        else if (r.status == "failed") sum.failed++;
+        else if (r.status == "unavailable") sum.unavailable++;
+        else if (r.status == "abstained") sum.abstained++;
+        if (!r.grounding.empty()) {
+          sum.grounding_checked++;
+          if (r.grounding == "consistent") sum.grounding_consistent++;
+          if (r.grounding == "contradicted") sum.grounding_contradicted++;
+        }
+      }
+      tally.progress.done += static_cast<int64_t>(rows.size());
+      tally.progress.failed = sum.failed;
+      tally.progress.tokens_in = sum.tokens_in;
+      tally.progress.tokens_out = sum.tokens_out;
+      if (model_info)
+        tally.progress.dollars = static_cast<double>(sum.tokens_in) * model_info->price_in_per_m / 1e6 +
+                                 static_cast<double>(sum.tokens_out) * model_info->price_out_per_m / 1e6;
+      progress.Update(tally.progress);
+    }
+    writer.Push(std::move(rows));
+  };
+
+  auto fail_all = [&](const std::vector<std::pair<segment::Segment, std::vector<std::string>>>& items,
+                      const Status& why) {
+    for (const auto& [seg, aspects] : items) {
+      backend::AnnotationReply reply;
+      reply.attempts = 0;
+      for (const auto& a : aspects) reply.results[a] = {backend::AnnotationStatus::kFailed, "", why.ToString()};
+      record(seg, aspects, reply, nullptr);
+    }
+  };
+
+  for (auto& [episode_index, items] : plan) {
+    int64_t ep_pos = ds->Find(episode_index);
+    if (ep_pos < 0) {
+      fail_all(items, Status::NotFound("episode " + std::to_string(episode_index) + " vanished"));
+      continue;
+    }
+    const dataset::Episode& ep = ds->episodes()[static_cast<size_t>(ep_pos)];
+    slots.Acquire();
+    auto work = std::make_shared<EpisodeWork>();
+    work->slots = &slots;  // released when the last reply drops its reference
+    auto frames = ds->ReadFrames(episode_index);
+    if (!frames.ok()) {
+      spdlog::warn("episode {}: {}", episode_index, frames.status().ToString());
+      fail_all(items, frames.status());
+      continue;
+    }
+    work->frames = std::move(frames).value();
+    auto meta = ds->Metadata(episode_index);
+    if (meta.ok()) work->meta = std::move(meta).value();
+    else spdlog::warn("episode {}: metadata: {}", episode_index, meta.status().ToString());
+    work->episode_labels = labels_by_episode[episode_index];
+    for (const auto& it : items) work->segments.push_back(it.first);
+
+    if (be.needs_frames()) {
+      Status frame_error;
+      auto src = ds->Video(episode_index, camera);
+      if (!src.ok()) {
+        frame_error = src.status();
+      } else {
+        std::vector<std::vector<int64_t>> wanted;
+        for (const auto& s : work->segments) wanted.push_back(video::UniformIndices(s.from, s.to, o.frames));
+        video::SampleOptions so;
+        so.width = o.frame_width;
+        so.height = o.frame_height;
+        auto images = video::SampleEpisode(*src, wanted, so);
+        if (!images.ok()) {
+          frame_error = images.status();
+        } else {
+          for (const auto& seg_images : *images) {
+            auto jpegs = std::make_shared<std::vector<std::string>>();
+            for (const auto& img : seg_images) {
+              auto j = video::EncodeJpeg(img, 90);
+              if (!j.ok()) { frame_error = j.status(); break; }
+              jpegs->push_back(std::move(j).value());
+            }
+            if (!frame_error.ok()) break;
+            work->jpegs.push_back(std::move(jpegs));
+          }
+        }
+      }
+      if (!frame_error.ok()) {
+        spdlog::warn("episode {}: frames: {}", episode_index, frame_error.ToString());
+        fail_all(items, frame_error);
+        continue;
+      }
+    }
+
+    const double fps = info.fps;
+    for (size_t i = 0; i < work->segments.size(); ++i) {
+      const segment::Segment& seg = work->segments[i];
+      const std::vector<std::string>& todo = items[i].second;
+      std::vector<std::vector<std::string>> calls;
+      if (o.joint) calls.push_back(todo);
+      else for (const auto& a : todo) calls.push_back({a});
+      const std::string shared = SharedContext(seg, ep, fps, work->meta ? &*work->meta : nullptr);
+      for (const auto& call_aspects : calls) {
+        backend::AnnotationRequest req;
+        req.segment = &seg;
+        req.aspects = call_aspects;
+        req.system_text = prompts.system;
+        if (be.needs_frames()) req.frames_jpeg = work->jpegs[i];
+        req.context_text = shared;
+        for (const auto& a : call_aspects) {
+          std::string tail = AspectContext(a, seg, work->episode_labels);
+          req.instructions[a] = tail.empty() ? prompts.aspect[a] : tail + "\n" + prompts.aspect[a];
+        }
+        req.max_sentences = o.max_sentences;
+        req.frames = &work->frames;
+        req.metadata = work->meta ? &*work->meta : nullptr;
+        req.embodiment = &embodiment;
+        req.episode_labels = work->episode_labels;
+        work->outstanding++;
+        be.Submit(std::move(req), [work, &record, &seg, call_aspects](backend::AnnotationReply reply) {
+          record(seg, call_aspects, reply, work.get());
+        });
+      }
+    }
+  }
+  be.Drain();
+  Status ws = writer.Stop();
+  progress.Finish(tally.progress);
+  sum.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (model_info) {
+    auto e = EstimateCalls(*model_info, 1, sum.tokens_in, sum.tokens_out);
+    sum.flops = e.flops;
+    sum.dollars = e.dollars;
+  }
+  if (!ws.ok()) return ws;
+  return sum;
+}
+
+std::string SummaryJson(const JobSummary& s) {
+  nlohmann::json j = {
+      {"segments_total", s.segments_total}, {"segments_shard", s.segments_shard}, {"planned", s.planned},
+      {"skipped", s.skipped}, {"ok", s.ok}, {"failed", s.failed}, {"unavailable", s.unavailable},
+      {"abstained", s.abstained}, {"calls", s.calls}, {"tokens_in", s.tokens_in}, {"tokens_out", s.tokens_out},
+      {"tokens_cached", s.tokens_cached}, {"flops", s.flops}, {"dollars", s.dollars},
+      {"wall_seconds", s.wall_seconds},
+      {"calls_per_second", s.wall_seconds > 0 ? static_cast<double>(s.calls) / s.wall_seconds : 0.0},
+      {"grounding", {{"checked", s.grounding_checked}, {"consistent", s.grounding_consistent},
+                     {"contradicted", s.grounding_contradicted}}},
+      {"prompts", s.prompts}};
+  return j.dump();
+}
+
+}  // namespace demian::annotate

@@ -1,0 +1,74 @@
+// job.h — the annotation job: dataset -> segments -> requests -> backend -> store.
+//
+// RunAnnotateJob opens the dataset, segments every episode, keeps this shard's segments
+// (a deterministic hash partition of segment ids), skips (segment, aspect) pairs the store
+// already holds for this backend/model/prompt, and submits the rest to the backend episode by
+// episode: per episode it reads the numeric columns once and, if the backend looks at pixels,
+// samples every segment's frames in one forward decoding pass. Completed annotations go to a
+// single writer thread that commits whatever has arrived in one transaction (group commit), so
+// a SIGKILL loses at most the annotations that were still in flight or not yet handed over.
+//
+// Memory: at most `max_episodes_in_flight` episodes' columns and frames are alive at once, so
+// peak RSS does not grow with the corpus.
+//
+// Thread-safety: one job per store at a time (DuckDB locks the store file against a second
+// process; the error says so).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "backend/backend.h"
+#include "common/status.h"
+#include "segment/segment.h"
+
+namespace demian::annotate {
+
+struct JobOptions {
+  std::string dataset;
+  std::string store;
+  std::vector<std::string> aspects = backend::AllAspects();
+  std::string prompts;  // "" = by format: egocentric for EgoVerse, robot otherwise
+  int frames = 10;
+  std::string camera;   // "" = the first present camera
+  int frame_width = 0;  // 0 = native size
+  int frame_height = 0;
+  segment::Strategy strategy = segment::Strategy::kLabels;
+  std::string embodiment;  // "" = resolve from the dataset
+  int max_sentences = 2;
+  bool joint = false;  // one call per segment with all aspects
+  int shard_index = 0;
+  int shard_count = 1;
+  bool retry_failed = false;
+  int max_episodes_in_flight = 8;
+  bool progress = true;
+  int64_t limit_segments = -1;  // annotate at most this many segments (after sharding); -1 = all
+};
+
+struct JobSummary {
+  int64_t segments_total = 0;  // in the dataset
+  int64_t segments_shard = 0;  // in this shard
+  int64_t planned = 0;         // annotations to do this run
+  int64_t skipped = 0;         // already in the store
+  int64_t ok = 0, failed = 0, unavailable = 0, abstained = 0;
+  int64_t calls = 0;
+  int64_t tokens_in = 0, tokens_out = 0, tokens_cached = 0;
+  int64_t grounding_checked = 0, grounding_consistent = 0, grounding_contradicted = 0;
+  double flops = 0, dollars = 0;
+  double wall_seconds = 0;
+  std::string prompts;  // the prompt set used
+};
+
+// Shard membership of a segment id: hash(segment_id) mod count == index.
+bool InShard(const std::string& segment_id, int index, int count);
+
+// Parses "I/N" (0 <= I < N).
+Status ParseShard(const std::string& text, int* index, int* count);
+
+Result<JobSummary> RunAnnotateJob(const JobOptions& options, backend::Backend& backend);
+
+// The summary as one JSON object (printed by the CLI on stdout).
+std::string SummaryJson(const JobSummary& s);
+
+}  // namespace demian::annotate

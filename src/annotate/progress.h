@@ -1,0 +1,37 @@
+// progress.h — progress on stderr for long jobs: a live bar on a terminal (done/total, rate,
+// ETA, tokens, cost so far), plain periodic lines otherwise (logs, CI, Slurm output files).
+// Thread-safety: Update() may be called from any thread; output is serialised.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <mutex>
+#include <string>
+
+namespace demian::annotate {
+
+struct ProgressCounters {
+  int64_t done = 0;   // annotations completed this run (any status)
+  int64_t total = 0;  // annotations planned this run
+  int64_t failed = 0;
+  int64_t tokens_in = 0, tokens_out = 0;
+  double dollars = 0;
+};
+
+class Progress {
+ public:
+  // `enabled` false silences it (tests, --quiet). Whether stderr is a terminal decides the style.
+  explicit Progress(bool enabled, std::string what = "annotate");
+  void Update(const ProgressCounters& c, bool force = false);
+  void Finish(const ProgressCounters& c);
+
+ private:
+  void Print(const ProgressCounters& c, bool final_line);
+  bool enabled_;
+  bool tty_;
+  std::string what_;
+  std::mutex mu_;
+  std::chrono::steady_clock::time_point start_, last_;
+};
+
+}  // namespace demian::annotate
