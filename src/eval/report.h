@@ -1,0 +1,120 @@
+// report.h — paper-style success-rate tables from RESULTS, in Markdown, LaTeX, CSV and JSON.
+//
+// A Report has one block per architecture (VLA, WAM, ... in results order; one unnamed block
+// when the results have none). Each block has the condition rows present, in the paper's order
+// (baseline, physical_motion, scene_composition, arm_pose, reasoning, instructor, random, then
+// any other), and the per-task oracle row; columns come from the suite (suite.h).
+//
+// Rules (SPEC.md §8), applied on the two-decimal display values so that ties as printed are
+// all marked (the paper underlines .18/.18/.18 in the WAM Avg. column although the exact
+// means differ):
+//   underline  per-column best among the five training-time rows;
+//   bold       per-column best among the five and the instructor (random is not a contender);
+//   oracle     task column: max over the five training-time rows (never the instructor);
+//              summary column: mean of its constituents' oracles.
+// Values are exact (ratio.h) and rounded half up only when printed.
+//
+// Comparisons per block: every row's delta vs baseline per column; instructor - random;
+// oracle - instructor; the headline column (the last summary column, e.g. Avg.) names the best
+// fixed aspect and the oracle gap over it.
+//
+// Warnings (also in the JSON): a task key with no row for a condition the block has; a suite
+// column whose task key is absent; a reported "oracle" row in the input that differs from the
+// computed one or is exceeded by a training-time row; values that look like percent read as
+// fractions or vice versa.
+//
+// Composite suites make a CompositeReport instead: per configuration, mean over tasks of
+// phase-k success and of full-task success, with the per-row best bold.
+//
+// Thread-safety: values and pure functions. Errors: InvalidArgument when the suite cannot be
+// resolved against the results or when no row has a value.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "common/status.h"
+#include "eval/ratio.h"
+#include "eval/results.h"
+#include "eval/suite.h"
+
+namespace demian::eval {
+
+struct ReportCell {
+  std::optional<Ratio> value;
+  bool underline = false;
+  bool bold = false;
+  std::optional<Ratio> delta;  // value - baseline, when both exist (not for the baseline row)
+};
+
+struct ReportRow {
+  std::string condition;  // canonical, or "oracle"
+  std::string label;      // display name
+  std::vector<ReportCell> cells;  // one per column
+};
+
+// A named per-column comparison (e.g. "instructor - random").
+struct ReportComparison {
+  std::string name;
+  std::vector<std::optional<Ratio>> values;
+};
+
+struct ReportBlock {
+  std::string architecture;
+  std::vector<ReportRow> rows;  // condition rows
+  ReportRow oracle;
+  std::vector<ReportComparison> comparisons;
+  // Headline (last summary column, if any):
+  int headline = -1;                    // column index or -1
+  std::vector<std::string> best_fixed;  // aspect(s) with the best headline value (display ties)
+  std::optional<Ratio> best_fixed_value;
+  std::optional<Ratio> oracle_gap;      // oracle - best fixed, headline column
+};
+
+struct Report {
+  Suite suite;
+  std::vector<SuiteColumn> columns;
+  std::vector<ReportBlock> blocks;
+  std::vector<std::string> warnings;
+};
+
+struct ReportOptions {
+  Units units = Units::kFraction;  // how the results were read, for the percent heuristic
+};
+
+Result<Report> BuildReport(const Results& results, const Suite& suite, const ReportOptions& options = {});
+
+std::string ReportToMarkdown(const Report& report);
+std::string ReportToLatex(const Report& report);
+std::string ReportToCsv(const Report& report);
+nlohmann::json ReportToJson(const Report& report);
+
+// ---- composite -------------------------------------------------------------------------------
+
+struct CompositeBlock {
+  std::string architecture;
+  std::vector<std::string> configurations;  // columns
+  std::vector<std::string> metrics;         // "phase-1", ..., "full-task"
+  // values[metric][configuration]: mean over tasks; nullopt when no task has it.
+  std::vector<std::vector<std::optional<Ratio>>> values;
+  std::vector<std::vector<bool>> bold;      // per-metric best (display ties)
+  std::vector<std::string> tasks;
+  std::vector<std::vector<std::optional<Ratio>>> full_by_task;  // [task][configuration]
+};
+
+struct CompositeReport {
+  Suite suite;
+  std::vector<CompositeBlock> blocks;
+  std::vector<std::string> warnings;
+};
+
+Result<CompositeReport> BuildCompositeReport(const Results& results, const Suite& suite);
+std::string CompositeToMarkdown(const CompositeReport& report);
+std::string CompositeToLatex(const CompositeReport& report);
+std::string CompositeToCsv(const CompositeReport& report);
+nlohmann::json CompositeToJson(const CompositeReport& report);
+
+}  // namespace demian::eval

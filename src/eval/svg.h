@@ -1,0 +1,32 @@
+// svg.h — hand-written SVG plots of reports and frontiers (no plotting dependency).
+//
+// Each function returns a complete standalone SVG 1.1 document (UTF-8, XML-escaped labels) that
+// browsers and rsvg render:
+//   HeatmapSvg    task x condition grid of one report block; colour is relative within each
+//                 column (so the per-task winner stands out even where all rates are low), the
+//                 value is printed in every cell, the per-column best among the five
+//                 training-time rows has a thick black frame and a triangle, the best including
+//                 the instructor a dashed orange frame; the oracle row is shown last, unframed.
+//   AveragesSvg   bar chart of every row's headline value (the suite's last summary column,
+//                 e.g. Avg.), one group of bars per architecture.
+//   FrontierSvg   success vs total FLOPs (log10 x axis) for the baseline and the charged
+//                 annotated curve, with the baseline's best as a dashed line and the match point.
+//
+// Thread-safety: pure functions.
+#pragma once
+
+#include <string>
+
+#include "eval/frontier.h"
+#include "eval/report.h"
+
+namespace demian::eval {
+
+std::string HeatmapSvg(const Report& report, size_t block_index);
+std::string AveragesSvg(const Report& report);
+std::string FrontierSvg(const FrontierResult& result);
+
+// Text with &, <, >, " and ' replaced by entities.
+std::string XmlEscape(const std::string& text);
+
+}  // namespace demian::eval
