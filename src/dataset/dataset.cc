@@ -1,0 +1,78 @@
+// dataset.cc — format detection: Dataset::Open dispatches to one reader per on-disk format.
+#include "dataset/dataset.h"
+
+#include <cctype>
+#include <filesystem>
+#include <system_error>
+
+#include "dataset/lerobot.h"
+
+namespace demian::dataset {
+
+namespace fs = std::filesystem;
+
+const char* FormatName(Format f) {
+  switch (f) {
+    case Format::kLeRobot: return "lerobot";
+    case Format::kHdf5: return "hdf5";
+    case Format::kMolmoBot: return "molmobot";
+    case Format::kEgoVerse: return "egoverse";
+  }
+  return "unknown";
+}
+
+int64_t Dataset::Find(int64_t episode_index) const {
+  const auto& eps = episodes();
+  // Episodes are sorted by index; most datasets number them 0..n-1, so try the direct slot.
+  if (episode_index >= 0 && episode_index < static_cast<int64_t>(eps.size()) &&
+      eps[static_cast<size_t>(episode_index)].index == episode_index)
+    return episode_index;
+  size_t lo = 0, hi = eps.size();
+  while (lo < hi) {
+    size_t mid = lo + (hi - lo) / 2;
+    if (eps[mid].index < episode_index) lo = mid + 1;
+    else hi = mid;
+  }
+  if (lo < eps.size() && eps[lo].index == episode_index) return static_cast<int64_t>(lo);
+  return -1;
+}
+
+namespace {
+
+bool HasExtension(const fs::path& p, std::initializer_list<const char*> exts) {
+  std::string ext = p.extension().string();
+  for (auto& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  for (const char* e : exts)
+    if (ext == e) return true;
+  return false;
+}
+
+}  // namespace
+
+Result<std::unique_ptr<Dataset>> Dataset::Open(const std::string& path) {
+  std::error_code ec;
+  fs::path p = fs::absolute(fs::path(path), ec);
+  if (ec) p = fs::path(path);
+  fs::file_status st = fs::status(p, ec);
+  if (ec || !fs::exists(st)) return Status::NotFound(p.string() + ": no such file or directory");
+
+  // --- HDF5 (robomimic / RoboCasa, MolmoBot): a regular file ending .h5 / .hdf5 -------------
+  // The HDF5 reader adds its branch here: `return OpenHdf5(p.string());`.
+  if (fs::is_regular_file(st) && HasExtension(p, {".h5", ".hdf5"}))
+    return Status::InvalidArgument(p.string() + ": HDF5 datasets are not supported yet");
+
+  // --- LeRobot v2.x / v3.0: a directory with meta/info.json ----------------------------------
+  if (fs::is_directory(st)) {
+    if (fs::exists(p / "meta" / "info.json", ec)) return OpenLeRobot(p.string());
+    // A directory that looks like a LeRobot dataset with its info.json gone is a broken
+    // dataset (runtime failure), not a usage error.
+    if (fs::is_directory(p / "meta", ec) || fs::is_directory(p / "data", ec))
+      return Status::NotFound((p / "meta" / "info.json").string() +
+                              ": missing (a LeRobot dataset needs meta/info.json)");
+  }
+  return Status::InvalidArgument(p.string() +
+                                 ": not a dataset of any known format (expected a LeRobot "
+                                 "directory with meta/info.json)");
+}
+
+}  // namespace demian::dataset

@@ -1,0 +1,72 @@
+// lerobot.h — the LeRobot reader behind Dataset::Open (codebase v3.0 and v2.0/v2.1).
+//
+// Layouts (facts checked against real files, see SPEC.md section 5):
+//   v3.0  meta/info.json, meta/episodes/chunk-*/file-*.parquet (one row per episode, with the
+//         episode's data file and, per camera, its mp4 file and from_timestamp), meta/tasks.parquet
+//         (task text in `task` or, from older writers, `__index_level_0__`). Many episodes share
+//         one data parquet and one mp4 per camera.
+//   v2.x  meta/info.json, meta/episodes.jsonl, meta/tasks.jsonl, one data parquet and one mp4 per
+//         camera per episode.
+// Every table is read through DuckDB (sql/duck.h); the JSON documents (info.json, RoboCasa
+// ep_meta.json sidecars) are loaded with DuckDB's read_text and parsed with nlohmann::json.
+//
+// What OpenLeRobot() does up front (so `demian inspect` catches broken datasets): parses
+// info.json, reads all episode and task rows, checks that every episode's data file exists, reads
+// the parquet footer (schema) of the first data file and checks each declared camera's file for
+// the first episode (Camera::present). Frame data is read only by ReadFrames/Labels, one episode
+// at a time (v3.0: the shared file filtered by episode_index, so memory is bounded by one
+// episode, not by the file).
+//
+// Rules worth knowing (each documented where it is implemented):
+//   * Episode::task is the first task the episode lists; GR00T's pseudo-task "valid" comes after
+//     the real one and stays in Episode::tasks. When a v3.0 episode row's `tasks` is NULL, the
+//     task is the one named by the task_index of the episode's first frame.
+//   * Info::total_episodes/total_frames are counted from the episode rows (sum of lengths), not
+//     copied from info.json; a disagreement is logged, and raw_info keeps the declared values.
+//   * v2 path templates whose chunk field is written with the episode index
+//     (`chunk-{episode_index:03d}`) are resolved to the standard chunk
+//     (`episode_index // chunks_size`) when the templated path does not exist; logged once.
+//   * Labels(): rows of the `language_persistent` column whose `style` is "subtask" (LeRobot's
+//     annotation pipeline writes role "assistant", style "subtask", `timestamp` = start time in
+//     episode seconds; the same persistent list is repeated on every frame row). Each distinct
+//     (timestamp, content) starts a span that runs to the next start or to the episode's end.
+//   * id(): 16 hex digits, FNV-1a 64 of "lerobot\n<basename of root>\n<codebase_version>\n
+//     <episodes>\n<frames>\n<robot_type>" — independent of where the dataset is mounted.
+//
+// Thread-safety: as Dataset (const methods open their own DuckDB connection per call).
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <variant>
+
+#include "common/status.h"
+#include "dataset/dataset.h"
+
+namespace demian::dataset {
+
+// Opens the LeRobot dataset rooted at `root` (the directory holding meta/info.json).
+// kNotFound: info.json, the episode metadata, a data file or the root is missing;
+// kCorrupt: a metadata file does not parse or contradicts itself;
+// kInvalidArgument: info.json names a codebase_version this reader does not know.
+Result<std::unique_ptr<Dataset>> OpenLeRobot(const std::string& root);
+
+// Values for a Python-style path template.
+using TemplateVars = std::map<std::string, std::variant<int64_t, std::string>, std::less<>>;
+
+// Formats a LeRobot path template: `{name}`, `{name:03d}` / `{name:06d}` (zero-padded width),
+// `{name:d}`, and `{{` / `}}` for literal braces. kInvalidArgument names the template when it
+// uses a field not in `vars`, a format spec other than [0][width]d, or has unbalanced braces.
+Result<std::string> FormatPathTemplate(std::string_view tmpl, const TemplateVars& vars);
+
+// The template with every `chunk-{...}` field replaced by the standard `chunk-{episode_chunk:03d}`
+// (used when a v2 template's own chunk field points nowhere).
+std::string StandardChunkTemplate(std::string_view tmpl);
+
+// FNV-1a 64 of `data` as 16 lower-case hex digits (the dataset id hash).
+std::string Fnv1aHex(std::string_view data);
+
+}  // namespace demian::dataset

@@ -1,0 +1,441 @@
+// Tests of the LeRobot reader through the Dataset API: the two real fixtures, a synthetic v3.0
+// dataset with cameras (many episodes per file), path templates and broken inputs.
+#include "dataset/lerobot.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <memory>
+
+#include "dataset/dataset.h"
+#include "dataset/lerobot_test_dataset.h"
+#include "testing/testing.h"
+
+namespace demian::dataset {
+namespace {
+
+namespace fs = std::filesystem;
+using ::demian::testing::TempDir;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+
+std::unique_ptr<Dataset> MustOpen(const std::string& path) {
+  auto ds = Dataset::Open(path);
+  EXPECT_TRUE(ds.ok()) << ds.status().ToString();
+  if (!ds.ok()) return nullptr;
+  return std::move(*ds);
+}
+
+const Camera* FindCamera(const Info& info, const std::string& key) {
+  for (const auto& c : info.cameras)
+    if (c.key == key) return &c;
+  return nullptr;
+}
+
+// --- path templates -------------------------------------------------------------------------
+
+TEST(PathTemplate, FormatsPythonStyleFields) {
+  TemplateVars vars{{"episode_index", int64_t{7}}, {"episode_chunk", int64_t{0}}, {"video_key", std::string("cam.a")}};
+  auto r = FormatPathTemplate("videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4", vars);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_EQ(*r, "videos/chunk-000/cam.a/episode_000007.mp4");
+  EXPECT_EQ(*FormatPathTemplate("{episode_index}-{episode_index:d}-{{x}}", vars), "7-7-{x}");
+  EXPECT_EQ(*FormatPathTemplate("{episode_index:3d}", vars), "  7");
+  EXPECT_EQ(*FormatPathTemplate("{episode_index:02d}", TemplateVars{{"episode_index", int64_t{1234}}}), "1234");
+}
+
+TEST(PathTemplate, RejectsUnknownFieldsAndBadSpecs) {
+  TemplateVars vars{{"episode_index", int64_t{1}}};
+  for (const char* bad : {"{chunk_index:03d}", "{episode_index:03x}", "{episode_index", "x}", "{episode_index:0a3d}"}) {
+    auto r = FormatPathTemplate(bad, vars);
+    EXPECT_FALSE(r.ok()) << bad;
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << bad;
+  }
+}
+
+TEST(PathTemplate, StandardChunkReplacesAnyChunkField) {
+  EXPECT_EQ(StandardChunkTemplate("data/chunk-{episode_index:03d}/episode_{episode_index:06d}.parquet"),
+            "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet");
+  EXPECT_EQ(StandardChunkTemplate("data/file.parquet"), "data/file.parquet");
+}
+
+TEST(DatasetId, IsFnv1aOfIdentityFields) {
+  // FNV-1a 64 reference values.
+  EXPECT_EQ(Fnv1aHex(""), "cbf29ce484222325");
+  EXPECT_EQ(Fnv1aHex("a"), "af63dc4c8601ec8c");
+}
+
+// --- the real fixtures ------------------------------------------------------------------------
+
+TEST(LeRobotV20, Gr00tFixtureMetadata) {
+  DEMIAN_FIXTURE_OR_SKIP(root, "lerobot/gr00t_pick_v20");
+  auto ds = MustOpen(root);
+  ASSERT_TRUE(ds);
+  const Info& info = ds->info();
+  EXPECT_EQ(info.format, Format::kLeRobot);
+  EXPECT_EQ(info.codebase_version, "v2.0");
+  EXPECT_EQ(info.robot_type, "GR1ArmsOnly");
+  EXPECT_EQ(info.fps, 20.0);
+  EXPECT_EQ(info.total_episodes, 5);
+  EXPECT_EQ(info.total_frames, 2096);
+  EXPECT_EQ(info.total_tasks, 6);
+  EXPECT_EQ(info.state_dim, 44);
+  EXPECT_EQ(info.action_dim, 44);
+  ASSERT_EQ(info.state_names.size(), 44u);
+  EXPECT_EQ(info.state_names[43], "motor_43");
+
+  const Camera* ego = FindCamera(info, "observation.images.ego_view");
+  ASSERT_NE(ego, nullptr);
+  EXPECT_EQ(ego->codec, "h264");
+  EXPECT_EQ(ego->width, 256);
+  EXPECT_EQ(ego->height, 256);
+  EXPECT_TRUE(ego->present);
+  const Camera* declared = FindCamera(info, "observation.images.egoview");
+  ASSERT_NE(declared, nullptr);
+  EXPECT_FALSE(declared->present);
+  EXPECT_EQ(declared->width, 1280);
+  EXPECT_EQ(declared->height, 800);
+
+  const auto& eps = ds->episodes();
+  ASSERT_EQ(eps.size(), 5u);
+  // The real task comes first; the pseudo-task "valid" is kept in `tasks`.
+  EXPECT_EQ(eps[1].task, "pick the sweet potato from the counter and place it in the plate");
+  EXPECT_THAT(eps[1].tasks, ElementsAre(eps[1].task, "valid"));
+  EXPECT_EQ(eps[0].global_from, 0);
+  EXPECT_EQ(eps[1].global_from, 416);
+  EXPECT_EQ(eps[4].global_from, 1768);
+  EXPECT_EQ(ds->Find(3), 3);
+  EXPECT_EQ(ds->Find(9), -1);
+}
+
+TEST(LeRobotV20, Gr00tFramesResolveTheStandardChunk) {
+  DEMIAN_FIXTURE_OR_SKIP(root, "lerobot/gr00t_pick_v20");
+  auto ds = MustOpen(root);
+  ASSERT_TRUE(ds);
+  // Episode 1's template path is chunk-001 (episode_index:03d); the file sits in chunk-000.
+  auto f = ds->ReadFrames(1);
+  ASSERT_TRUE(f.ok()) << f.status().ToString();
+  EXPECT_EQ(f->frames, 470);
+  EXPECT_EQ(f->state_dim, 44);
+  EXPECT_EQ(f->action_dim, 44);
+  EXPECT_EQ(f->state.size(), 470u * 44u);
+  EXPECT_EQ(f->action.size(), 470u * 44u);
+  ASSERT_EQ(f->task_index.size(), 470u);
+  EXPECT_EQ(f->task_index[0], 2);
+  // The data's timestamps start at 0.05 s and step by 1/20 s.
+  EXPECT_NEAR(f->timestamp[0], 0.05, 1e-6);
+  EXPECT_NEAR(f->timestamp[469] - f->timestamp[0], 469 / 20.0, 1e-3);
+
+  auto v = ds->Video(1, "observation.images.ego_view");
+  ASSERT_TRUE(v.ok()) << v.status().ToString();
+  EXPECT_EQ(v->path, root + "/videos/chunk-000/observation.images.ego_view/episode_000001.mp4");
+  EXPECT_EQ(v->from_timestamp, 0.0);
+  EXPECT_EQ(v->frames, 470);
+  EXPECT_EQ(v->fps, 20.0);
+
+  auto missing = ds->Video(1, "observation.images.egoview");
+  ASSERT_FALSE(missing.ok());
+  EXPECT_EQ(missing.status().code(), StatusCode::kNotFound);
+  EXPECT_THAT(missing.status().message(), HasSubstr("episode_000001.mp4"));
+  EXPECT_EQ(ds->Video(1, "nope").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(ds->ReadFrames(99).status().code(), StatusCode::kNotFound);
+
+  auto labels = ds->Labels(1);
+  ASSERT_TRUE(labels.ok());
+  EXPECT_TRUE(labels->empty());
+  auto meta = ds->Metadata(1);
+  ASSERT_TRUE(meta.ok());
+  EXPECT_FALSE(meta->has_value());
+}
+
+TEST(LeRobotV30, RebotFixture) {
+  DEMIAN_FIXTURE_OR_SKIP(root, "lerobot/rebot_devarm_v30");
+  auto ds = MustOpen(root);
+  ASSERT_TRUE(ds);
+  const Info& info = ds->info();
+  EXPECT_EQ(info.codebase_version, "v3.0");
+  EXPECT_EQ(info.fps, 30.0);
+  EXPECT_EQ(info.total_episodes, 1);
+  EXPECT_EQ(info.total_frames, 871);
+  EXPECT_EQ(info.total_tasks, 1);
+  EXPECT_TRUE(info.cameras.empty());
+  EXPECT_EQ(info.state_dim, 7);
+  ASSERT_EQ(info.state_names.size(), 7u);
+  EXPECT_EQ(info.state_names[6], "gripper.pos");
+  ASSERT_EQ(ds->episodes().size(), 1u);
+  // `tasks` is NULL in the episode row; the text comes via task_index and __index_level_0__.
+  EXPECT_EQ(ds->episodes()[0].task, "pick and place");
+  EXPECT_EQ(ds->id().size(), 16u);
+
+  auto f = ds->ReadFrames(0);
+  ASSERT_TRUE(f.ok()) << f.status().ToString();
+  EXPECT_EQ(f->frames, 871);
+  EXPECT_EQ(f->state_dim, 7);
+  EXPECT_EQ(f->action_dim, 7);
+  EXPECT_NEAR(f->timestamp[30], 1.0, 1e-4);
+  EXPECT_EQ(ds->Video(0, "observation.images.front").status().code(), StatusCode::kNotFound);
+}
+
+TEST(LeRobot, IdDoesNotDependOnTheMountPoint) {
+  DEMIAN_FIXTURE_OR_SKIP(root, "lerobot/rebot_devarm_v30");
+  TempDir tmp("lerobot-id");
+  fs::path copy = tmp.path() / "mnt" / "rebot_devarm_v30";
+  testdata::CopyWritable(root, copy);
+  auto a = MustOpen(root), b = MustOpen(copy.string());
+  ASSERT_TRUE(a && b);
+  EXPECT_EQ(a->id(), b->id());
+  DEMIAN_FIXTURE_OR_SKIP(other, "lerobot/gr00t_pick_v20");
+  auto c = MustOpen(other);
+  ASSERT_TRUE(c);
+  EXPECT_NE(a->id(), c->id());
+}
+
+// --- synthetic v3.0 with cameras ---------------------------------------------------------------
+
+class SyntheticV30 : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir("lerobot-v30");
+    root_ = (dir_->path() / "toy_v30").string();
+    ok_ = testdata::WriteSyntheticV30(root_);
+  }
+  static void TearDownTestSuite() {
+    delete dir_;
+    dir_ = nullptr;
+  }
+  void SetUp() override { ASSERT_TRUE(ok_) << ok_.message(); }
+
+  static TempDir* dir_;
+  static std::string root_;
+  static ::testing::AssertionResult ok_;
+};
+TempDir* SyntheticV30::dir_ = nullptr;
+std::string SyntheticV30::root_;
+::testing::AssertionResult SyntheticV30::ok_ = ::testing::AssertionFailure();
+
+TEST_F(SyntheticV30, Metadata) {
+  auto ds = MustOpen(root_);
+  ASSERT_TRUE(ds);
+  const Info& info = ds->info();
+  EXPECT_EQ(info.codebase_version, "v3.0");
+  EXPECT_EQ(info.total_episodes, 3);
+  EXPECT_EQ(info.total_frames, 45);
+  EXPECT_EQ(info.total_tasks, 4);
+  EXPECT_EQ(info.state_dim, 3);
+  EXPECT_THAT(info.state_names, ElementsAre("x", "y", "gripper"));  // names as {"motors": [...]}
+  EXPECT_EQ(info.action_dim, 2);
+  EXPECT_TRUE(info.action_names.empty());  // names: null
+  ASSERT_EQ(info.cameras.size(), 1u);
+  EXPECT_EQ(info.cameras[0].key, "observation.images.front");
+  EXPECT_EQ(info.cameras[0].codec, "h264");
+  EXPECT_EQ(info.cameras[0].width, 64);
+  EXPECT_TRUE(info.cameras[0].present);
+
+  const auto& eps = ds->episodes();
+  ASSERT_EQ(eps.size(), 3u);
+  EXPECT_EQ(eps[0].task, "pick the cube");
+  EXPECT_EQ(eps[1].task, "push the button");  // NULL tasks: from the frames' task_index
+  EXPECT_EQ(eps[2].task, "open the drawer");
+  EXPECT_THAT(eps[2].tasks, ElementsAre("open the drawer", "valid"));
+  EXPECT_EQ(eps[1].global_from, 20);
+  EXPECT_EQ(eps[2].length, 10);
+}
+
+TEST_F(SyntheticV30, ReadFramesFiltersTheSharedFile) {
+  auto ds = MustOpen(root_);
+  ASSERT_TRUE(ds);
+  auto f = ds->ReadFrames(1);
+  ASSERT_TRUE(f.ok()) << f.status().ToString();
+  ASSERT_EQ(f->frames, 15);
+  for (int64_t i = 0; i < f->frames; ++i) {
+    EXPECT_EQ(f->State(i, 0), 1.0);
+    EXPECT_EQ(f->State(i, 1), static_cast<double>(i));
+    EXPECT_NEAR(f->Action(i, 0), i * 0.1, 1e-6);
+    EXPECT_NEAR(f->timestamp[static_cast<size_t>(i)], i / 10.0, 1e-6);
+    EXPECT_EQ(f->task_index[static_cast<size_t>(i)], 1);
+  }
+  auto g = ds->ReadFrames(2);
+  ASSERT_TRUE(g.ok()) << g.status().ToString();
+  EXPECT_EQ(g->frames, 10);
+  EXPECT_EQ(g->State(9, 0), 2.0);
+}
+
+TEST_F(SyntheticV30, VideoOffsetsOfEpisodesSharingAFile) {
+  auto ds = MustOpen(root_);
+  ASSERT_TRUE(ds);
+  const std::string cam = "observation.images.front";
+  auto v0 = ds->Video(0, cam), v1 = ds->Video(1, cam), v2 = ds->Video(2, cam);
+  ASSERT_TRUE(v0.ok() && v1.ok() && v2.ok()) << v1.status().ToString();
+  EXPECT_EQ(v0->path, root_ + "/videos/observation.images.front/chunk-000/file-000.mp4");
+  EXPECT_EQ(v1->path, v0->path);
+  EXPECT_EQ(v0->from_timestamp, 0.0);
+  EXPECT_EQ(v1->from_timestamp, 2.0);
+  EXPECT_EQ(v1->frames, 15);
+  EXPECT_EQ(v1->fps, 10.0);
+  EXPECT_EQ(v2->path, root_ + "/videos/observation.images.front/chunk-000/file-001.mp4");
+  EXPECT_EQ(v2->from_timestamp, 0.0);
+}
+
+TEST_F(SyntheticV30, LabelsFromLanguagePersistentSubtasks) {
+  auto ds = MustOpen(root_);
+  ASSERT_TRUE(ds);
+  auto l = ds->Labels(0);
+  ASSERT_TRUE(l.ok()) << l.status().ToString();
+  ASSERT_EQ(l->size(), 3u);  // the "plan" atom is not a subtask
+  EXPECT_EQ((*l)[0].label, "reach");
+  EXPECT_EQ((*l)[0].from, 0);
+  EXPECT_EQ((*l)[0].to, 8);
+  EXPECT_EQ((*l)[1].label, "grasp");
+  EXPECT_EQ((*l)[1].to, 15);
+  EXPECT_EQ((*l)[2].label, "lift");
+  EXPECT_EQ((*l)[2].to, 20);
+  auto none = ds->Labels(1);  // empty list in a file that has the column
+  ASSERT_TRUE(none.ok());
+  EXPECT_TRUE(none->empty());
+  auto absent = ds->Labels(2);  // file without the column
+  ASSERT_TRUE(absent.ok());
+  EXPECT_TRUE(absent->empty());
+}
+
+TEST_F(SyntheticV30, RoboCasaEpisodeMeta) {
+  auto ds = MustOpen(root_);
+  ASSERT_TRUE(ds);
+  auto m = ds->Metadata(0);
+  ASSERT_TRUE(m.ok()) << m.status().ToString();
+  ASSERT_TRUE(m->has_value());
+  EXPECT_THAT((*m)->objects, ElementsAre("apple", "plate", "distr_counter"));
+  EXPECT_THAT((*m)->fixtures, ElementsAre("counter_main_group", "sink_main"));
+  EXPECT_EQ((*m)->scene, "layout 3, style 7");
+  EXPECT_EQ((*m)->raw["lang"], "pick the cube");
+  auto none = ds->Metadata(1);
+  ASSERT_TRUE(none.ok());
+  EXPECT_FALSE(none->has_value());
+}
+
+// --- broken inputs, through the API ----------------------------------------------------------
+
+class BrokenSynthetic : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!SyntheticV30Source().empty()) return;
+    GTEST_SKIP() << "synthetic dataset not built";
+  }
+  static std::string SyntheticV30Source() { return source_; }
+  static void SetUpTestSuite() {
+    dir_ = new TempDir("lerobot-broken-src");
+    std::string root = (dir_->path() / "toy_v30").string();
+    if (testdata::WriteSyntheticV30(root)) source_ = root;
+  }
+  static void TearDownTestSuite() {
+    delete dir_;
+    dir_ = nullptr;
+  }
+  // A fresh writable copy of the synthetic dataset.
+  fs::path Copy(TempDir& tmp) {
+    fs::path p = tmp.path() / "toy_v30";
+    testdata::CopyWritable(source_, p);
+    return p;
+  }
+  static TempDir* dir_;
+  static std::string source_;
+};
+TempDir* BrokenSynthetic::dir_ = nullptr;
+std::string BrokenSynthetic::source_;
+
+TEST_F(BrokenSynthetic, MissingVideoIsNotFoundNamingThePath) {
+  TempDir tmp("lerobot-broken");
+  fs::path root = Copy(tmp);
+  fs::remove(root / "videos/observation.images.front/chunk-000/file-001.mp4");
+  auto ds = MustOpen(root.string());
+  ASSERT_TRUE(ds);
+  EXPECT_TRUE(ds->info().cameras[0].present);  // episode 0's file is still there
+  auto v = ds->Video(2, "observation.images.front");
+  ASSERT_FALSE(v.ok());
+  EXPECT_EQ(v.status().code(), StatusCode::kNotFound);
+  EXPECT_THAT(v.status().message(), HasSubstr("chunk-000/file-001.mp4"));
+}
+
+TEST_F(BrokenSynthetic, WrongVectorLengthIsCorruptNamingTheFile) {
+  TempDir tmp("lerobot-broken");
+  fs::path root = Copy(tmp);
+  std::string info = ::demian::testing::ReadFile((root / "meta/info.json").string());
+  size_t at = info.find("\"shape\": [3]");
+  ASSERT_NE(at, std::string::npos);
+  info.replace(at, 12, "\"shape\": [4]");
+  ::demian::testing::WriteFile((root / "meta/info.json").string(), info);
+  auto ds = MustOpen(root.string());
+  ASSERT_TRUE(ds);
+  auto f = ds->ReadFrames(0);
+  ASSERT_FALSE(f.ok());
+  EXPECT_EQ(f.status().code(), StatusCode::kCorrupt);
+  EXPECT_THAT(f.status().message(), HasSubstr("file-000.parquet"));
+  EXPECT_THAT(f.status().message(), HasSubstr("expected 4"));
+}
+
+TEST_F(BrokenSynthetic, LengthDisagreeingWithRowsIsCorrupt) {
+  TempDir tmp("lerobot-broken");
+  fs::path root = Copy(tmp);
+  // Episode 2 keeps its metadata (10 frames) but its data file now has 5 rows.
+  auto con = sql::Connection::Open("");
+  ASSERT_TRUE(con.ok());
+  std::string f = (root / "data/chunk-000/file-001.parquet").string();
+  ASSERT_TRUE(con->Execute("COPY (SELECT * FROM read_parquet(" + sql::Quote(f) + ") WHERE frame_index < 5) TO " +
+                           sql::Quote(f + ".tmp") + " (FORMAT parquet)").ok());
+  fs::rename(f + ".tmp", f);
+  auto ds = MustOpen(root.string());
+  ASSERT_TRUE(ds);
+  auto r = ds->ReadFrames(2);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kCorrupt);
+  EXPECT_THAT(r.status().message(), HasSubstr("file-001.parquet"));
+}
+
+TEST_F(BrokenSynthetic, CorruptSidecarIsCorrupt) {
+  TempDir tmp("lerobot-broken");
+  fs::path root = Copy(tmp);
+  ::demian::testing::WriteFile((root / "extras/episode_000000/ep_meta.json").string(), "{\"object_cfgs\": [");
+  auto ds = MustOpen(root.string());
+  ASSERT_TRUE(ds);
+  auto m = ds->Metadata(0);
+  ASSERT_FALSE(m.ok());
+  EXPECT_EQ(m.status().code(), StatusCode::kCorrupt);
+  EXPECT_THAT(m.status().message(), HasSubstr("ep_meta.json"));
+}
+
+TEST(DatasetOpen, DetectsFormatsAndRejectsOthers) {
+  TempDir tmp("lerobot-open");
+  EXPECT_EQ(Dataset::Open((tmp.path() / "absent").string()).status().code(), StatusCode::kNotFound);
+  ::demian::testing::WriteFile(tmp / "demo.hdf5", "not really");
+  // An .hdf5 file goes to the HDF5 reader, which refuses these bytes naming the file.
+  auto h5 = Dataset::Open(tmp / "demo.hdf5");
+  EXPECT_FALSE(h5.ok());
+  EXPECT_THAT(h5.status().message(), HasSubstr("demo.hdf5"));
+  fs::create_directories(tmp.path() / "empty");
+  EXPECT_EQ(Dataset::Open(tmp / "empty").status().code(), StatusCode::kInvalidArgument);
+  fs::create_directories(tmp.path() / "noinfo/meta");
+  auto noinfo = Dataset::Open(tmp / "noinfo");
+  EXPECT_EQ(noinfo.status().code(), StatusCode::kNotFound);
+  EXPECT_THAT(noinfo.status().message(), HasSubstr("meta/info.json"));
+}
+
+TEST(DatasetOpen, HostileInfoJsonIsCorruptNotACrash) {
+  TempDir tmp("lerobot-hostile");
+  fs::create_directories(tmp.path() / "ds/meta");
+  const std::string info = tmp / "ds/meta/info.json";
+  for (const char* text : {"[]", "{\"codebase_version\": \"v3.0\"}", "{\"codebase_version\": 3, \"fps\": 10}",
+                           "{\"codebase_version\": \"v2.0\", \"fps\": 10, \"features\": {\"action\": {\"shape\": [\"x\"]}}}",
+                           "{\"codebase_version\": \"v2.0\", \"fps\": 10, \"features\": {\"action\": 5}}",
+                           "{\"codebase_version\": \"v3.0\", \"fps\": -1, \"features\": {}}", "\xff\xfe{"}) {
+    ::demian::testing::WriteFile(info, text);
+    auto ds = Dataset::Open(tmp / "ds");
+    EXPECT_FALSE(ds.ok()) << text;
+    EXPECT_NE(ds.status().code(), StatusCode::kInternal) << text;
+    EXPECT_THAT(ds.status().message(), HasSubstr(tmp.path().string())) << text;
+  }
+  ::demian::testing::WriteFile(info, "{\"codebase_version\": \"v1.6\", \"fps\": 10, \"features\": {}}");
+  EXPECT_EQ(Dataset::Open(tmp / "ds").status().code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace demian::dataset
