@@ -28,10 +28,18 @@ struct VectorRef {
 struct GripperSpec {
   std::string source = "state";
   int index = -1;
+  // Instead of an index: the first name in the source's names (Info::state_names or
+  // action_names) containing this text, case-insensitively; ResolveEmbodiment sets `index`.
+  std::string name_contains;
   double open_value = 1.0;    // raw value when fully open
   double closed_value = 0.0;  // raw value when fully closed
   double close_below = 0.35;  // hysteresis on the normalised opening: "closed" below this,
   double open_above = 0.65;   // "open" above this, unchanged in between
+  // Normalise by the episode's own range instead of open_value/closed_value: the opening is
+  // (v - min) / (max - min) over the episode, flipped when open_value < closed_value (so the
+  // sign of open_value - closed_value still says which way is open). For robots whose gripper
+  // units are unknown (the generic preset). JSON: "normalise": "episode_range".
+  bool normalise_episode_range = false;
 };
 
 struct JointSpec {
@@ -57,18 +65,30 @@ struct Embodiment {
   double min_displacement = 0.01;     // ... and more than this many units (m, or joint units)
   double min_segment_seconds = 0.5;   // the gripper strategy never makes clips shorter than this
 
-  // Normalised gripper opening of a frame in [0, 1], or nullopt without a gripper.
+  // Normalised gripper opening of a frame in [0, 1], or nullopt without a gripper (no spec,
+  // index outside the recorded vector, a NaN value, or an episode-range gripper that never
+  // moves). With normalise_episode_range each call scans the episode: use GripperOpenings.
   std::optional<double> GripperOpening(const FrameData& f, int64_t frame) const;
+  // The openings of every frame of an episode, or an empty vector when GripperOpening would be
+  // nullopt for any frame. One pass, so the segmenter and annotator use this.
+  std::vector<double> GripperOpenings(const FrameData& f) const;
 };
 
-// Loads one preset file.
+// Loads one preset file (schema: presets/embodiments/README.md). kNotFound: no such file;
+// kCorrupt: not JSON, or a key with the wrong type or value (the message names file and key).
+// A gripper given by "name_contains" instead of "index" keeps index -1 until resolved.
 Result<Embodiment> LoadEmbodiment(const std::string& path);
 
 // The preset for a dataset: `override_name_or_path` ("" = auto) is a preset name from the
-// presets directory or a path to a JSON file.
+// presets directory or a path to a JSON file. Auto picks, in file-name order, the first preset
+// whose match.robot_type lists info.robot_type, else the first whose state-name rules match,
+// else generic.json (else a built-in generic). Name-based fields ("name_contains") are resolved
+// against info's state/action names. kInvalidArgument: the override names no preset, or the
+// preset's indices do not fit the dataset's vectors; errors of LoadEmbodiment otherwise.
 Result<Embodiment> ResolveEmbodiment(const Info& info, const std::string& override_name_or_path = "");
 
-// Directory holding the shipped presets (DEMIAN_PRESETS env var, else <source>/presets).
+// Directory holding the preset JSON files: DEMIAN_PRESETS if set, else
+// DataDir()/presets/embodiments.
 std::string PresetsDir();
 
 }  // namespace demian::dataset
