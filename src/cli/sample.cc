@@ -1,0 +1,46 @@
+// demian sample — writes DeMiAn's own small LeRobot v3.0 dataset (see sample/sample.h).
+#include <CLI/CLI.hpp>
+
+#include <cstdio>
+#include <string>
+
+#include "cli/command.h"
+#include "sample/sample.h"
+
+namespace {
+
+int RunSample(int argc, char** argv) {
+  CLI::App app{"Write a small LeRobot v3.0 dataset of scripted gripper episodes (pick and place a cube,\n"
+               "open a drawer, press a button), rendered with MuJoCo from two cameras.\n"
+               "Prints the dataset path on stdout.",
+               "demian sample"};
+  demian::sample::SampleOptions o;
+  std::string size = "128x128";
+  app.add_option("--out", o.out, "Directory to write the dataset into")->required();
+  app.add_option("--episodes", o.episodes, "Number of episodes (task i mod 3)")->check(CLI::Range(1, 300));
+  app.add_option("--seed", o.seed, "Layout seed; the same seed gives the same numbers");
+  app.add_option("--size", size, "Camera image size WxH (even numbers)");
+  app.add_option("--fps", o.fps, "Frames per second")->check(CLI::Range(5, 60));
+  app.add_flag("--force", o.force, "Replace a dataset already in --out");
+  DEMIAN_PARSE(app, argc, argv);
+
+  int w = 0, h = 0;
+  char tail = 0;
+  if (std::sscanf(size.c_str(), "%dx%d%c", &w, &h, &tail) != 2) {
+    return demian::cli::Fail("sample", demian::Status::InvalidArgument("--size '" + size + "' is not WxH"));
+  }
+  o.width = w;
+  o.height = h;
+  auto summary = demian::sample::WriteSampleDataset(o);
+  if (!summary.ok()) return demian::cli::Fail("sample", summary.status());
+  std::fprintf(stderr, "demian sample: %lld episodes, %lld frames, %zu tasks, cameras %s (%s)\n",
+               static_cast<long long>(summary->episodes), static_cast<long long>(summary->frames),
+               summary->tasks.size(), (summary->cameras[0] + ", " + summary->cameras[1]).c_str(),
+               summary->codec.c_str());
+  std::printf("%s\n", summary->root.c_str());
+  return 0;
+}
+
+}  // namespace
+
+DEMIAN_COMMAND("sample", "write a small scripted LeRobot v3.0 dataset (MuJoCo-rendered)", RunSample);

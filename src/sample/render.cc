@@ -1,0 +1,96 @@
+#include "sample/render.h"
+
+#include <GL/osmesa.h>
+
+#include <cstring>
+#include <utility>
+#include <vector>
+
+namespace demian::sample {
+
+struct Renderer::State {
+  const mjModel* model = nullptr;
+  int width = 0;
+  int height = 0;
+  OSMesaContext context = nullptr;
+  std::vector<unsigned char> buffer;  // OSMesa's RGBA colour buffer
+  mjvScene scene;
+  mjvOption option;
+  mjrContext render_context;
+  bool mujoco_ready = false;
+
+  ~State() {
+    if (mujoco_ready) {
+      mjr_freeContext(&render_context);
+      mjv_freeScene(&scene);
+    }
+    if (context != nullptr) OSMesaDestroyContext(context);
+  }
+};
+
+Renderer::Renderer(std::unique_ptr<State> state) : state_(std::move(state)) {}
+Renderer::~Renderer() = default;
+Renderer::Renderer(Renderer&& other) noexcept = default;
+Renderer& Renderer::operator=(Renderer&& other) noexcept = default;
+
+Result<Renderer> Renderer::Create(const mjModel* model, int width, int height) {
+  if (model == nullptr) return Status::Internal("Renderer::Create without a model");
+  if (width < 1 || height < 1 || width > model->vis.global.offwidth || height > model->vis.global.offheight) {
+    return Status::InvalidArgument("render size " + std::to_string(width) + "x" + std::to_string(height) +
+                                   " exceeds the model's offscreen buffer " +
+                                   std::to_string(model->vis.global.offwidth) + "x" +
+                                   std::to_string(model->vis.global.offheight));
+  }
+  auto s = std::make_unique<State>();
+  s->model = model;
+  s->width = width;
+  s->height = height;
+  s->context = OSMesaCreateContextExt(OSMESA_RGBA, 24, 8, 0, nullptr);
+  if (s->context == nullptr) return Status::Unavailable("OSMesa: cannot create an RGBA context with a 24-bit depth buffer");
+  // OSMesa renders into the default framebuffer of this buffer; MuJoCo then draws into its own
+  // offscreen framebuffer object, which needs the context current first.
+  s->buffer.resize(static_cast<size_t>(model->vis.global.offwidth) * model->vis.global.offheight * 4);
+  if (!OSMesaMakeCurrent(s->context, s->buffer.data(), GL_UNSIGNED_BYTE, model->vis.global.offwidth,
+                         model->vis.global.offheight)) {
+    return Status::Unavailable("OSMesa: cannot make the context current");
+  }
+  mjv_defaultOption(&s->option);
+  mjv_defaultScene(&s->scene);
+  mjr_defaultContext(&s->render_context);
+  mjv_makeScene(model, &s->scene, 2000);
+  mjr_makeContext(model, &s->render_context, mjFONTSCALE_100);
+  s->mujoco_ready = true;
+  mjr_setBuffer(mjFB_OFFSCREEN, &s->render_context);
+  if (s->render_context.currentBuffer != mjFB_OFFSCREEN) {
+    return Status::Unavailable("MuJoCo: the OSMesa context has no offscreen framebuffer");
+  }
+  return Renderer(std::move(s));
+}
+
+Result<Image> Renderer::Render(mjData* data, const std::string& camera) {
+  State& s = *state_;
+  int id = mj_name2id(s.model, mjOBJ_CAMERA, camera.c_str());
+  if (id < 0) return Status::InvalidArgument("the sample model has no camera '" + camera + "'");
+  mjvCamera cam;
+  mjv_defaultCamera(&cam);
+  cam.type = mjCAMERA_FIXED;
+  cam.fixedcamid = id;
+  mjv_updateScene(s.model, data, &s.option, nullptr, &cam, mjCAT_ALL, &s.scene);
+  mjrRect viewport = {0, 0, s.width, s.height};
+  mjr_render(viewport, &s.scene, &s.render_context);
+
+  Image out;
+  out.width = s.width;
+  out.height = s.height;
+  out.rgb.resize(static_cast<size_t>(s.width) * s.height * 3);
+  std::vector<unsigned char> bottom_up(out.rgb.size());
+  mjr_readPixels(bottom_up.data(), nullptr, viewport, &s.render_context);
+  const size_t row = static_cast<size_t>(s.width) * 3;
+  for (int y = 0; y < s.height; ++y) {
+    std::memcpy(out.rgb.data() + static_cast<size_t>(y) * row,
+                bottom_up.data() + static_cast<size_t>(s.height - 1 - y) * row, row);
+  }
+  return out;
+}
+
+}  // namespace demian::sample
