@@ -1,0 +1,141 @@
+// kinematic.h — the embedded annotator: captions from proprioception and metadata, no model.
+//
+// The `kinematic` backend answers the four DeMiAn aspects from the recorded numbers alone, in
+// the register of a VLM caption and never more than request.max_sentences sentences
+// (SPEC.md §11, docs/kinematic.md):
+//
+//   physical_motion    end-effector displacement (base-frame axis words from the embodiment
+//                      preset: forward/backward/left/right/up/down, "rotates") and gripper
+//                      events (closes/opens, with hysteresis). Joint-only robots are described
+//                      joint by joint with the preset's words ("the shoulder pans left while the
+//                      elbow flexes"). A recording with neither (human video) is `unavailable`.
+//   arm_pose           the state at the start, middle and end of the segment: gripper
+//                      open/closed, height within the segment, reach relative to the start.
+//   reasoning          the segment's place in the episode (approach / main manipulation /
+//                      retreat, chosen from primitive index, count and gripper events) and its
+//                      neighbours' labels. Structure only.
+//   scene_composition  objects, fixtures and scene from EpisodeMeta; `unavailable` without it.
+//                      Never invented.
+//
+// The pure functions below are what the backend runs; they are public so tests (and the
+// grounding check) can call them directly.
+//
+// Errors: Describe* return kInvalidArgument when the frame range or the embodiment's indices do
+// not fit the FrameData (the message names the preset and the index); the backend turns those
+// into per-aspect `failed` results. "Cannot say" is not an error: it is a summary with
+// available = false and a reason, which the backend reports as `unavailable`.
+//
+// Thread-safety: the free functions are pure and safe to call concurrently. The backend keeps
+// no state between requests; Submit answers synchronously (calls `done` before returning).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "backend/backend.h"
+#include "dataset/dataset.h"
+#include "dataset/embodiment.h"
+#include "segment/segment.h"
+
+namespace demian::backend {
+
+// Bump when the wording or the analysis changes, so stores keep old and new texts apart.
+inline constexpr const char* kKinematicModel = "kinematic-v1";
+
+// Knobs that are properties of the annotator rather than of a robot (robot thresholds live in
+// the embodiment preset: smoothing_seconds, motion_fraction, min_displacement, gripper
+// close_below/open_above).
+struct KinematicOptions {
+  // "rotates" is said when the orientation turns by more than this over a stroke.
+  double rotation_degrees = 20.0;
+  // Within one movement, an axis whose travel is below this fraction of the largest axis' travel
+  // is not named (a 2 cm sag during a 25 cm reach is not "down").
+  double minor_axis_fraction = 0.2;
+  // Frame rate used when the timestamps do not give one (missing, constant or non-finite).
+  double fallback_fps = 30.0;
+};
+
+// Where the motion facts come from.
+enum class MotionSource {
+  kNone,         // nothing to say: no end-effector, joints or gripper (available == false)
+  kEndEffector,  // Cartesian words from eef_pos (+ eef_quat)
+  kJoints,       // per-joint words from the preset's joints
+  kGripperOnly,  // only gripper events
+};
+
+enum class GripperEvent { kNone, kCloses, kOpens };
+const char* GripperEventName(GripperEvent e);  // "" | "closes" | "opens"
+
+// One step of a segment's motion: either a movement (words non-empty, gripper_event kNone) or
+// a gripper event (words empty). Frames are episode-relative; [from, to).
+struct MotionPhase {
+  int64_t from = 0;
+  int64_t to = 0;
+  // Cartesian: axis words from the preset, in axis order x, y, z, then "rotates".
+  // Joints: "<joint> <word>" phrases, e.g. "shoulder pans left", in preset order.
+  std::vector<std::string> words;
+  GripperEvent gripper_event = GripperEvent::kNone;
+};
+
+struct MotionSummary {
+  bool available = false;
+  std::string unavailable_reason;  // set when !available
+  MotionSource source = MotionSource::kNone;
+  std::vector<MotionPhase> phases;  // in time order
+  bool gripper_read = false;        // the gripper opening was read (events are then meaningful)
+  std::string text;                 // the physical_motion caption ("" when !available)
+};
+
+struct ArmPoseSummary {
+  bool available = false;
+  std::string unavailable_reason;
+  std::string text;
+};
+
+// How the caption refers to things; derived from the request by the backend.
+struct DescribeOptions {
+  std::string object = "the object";  // noun phrase with article, e.g. "the cube"
+  std::string surface;                // "the table", "the counter" or "" when unknown
+  int max_sentences = 2;              // >= 1
+  KinematicOptions kinematic;
+};
+
+// Motion of frames [from, to) of one episode. fps is the recording rate (frames per second);
+// values <= 0 fall back to options.kinematic.fallback_fps.
+Result<MotionSummary> DescribeMotion(const dataset::FrameData& frames, int64_t from, int64_t to,
+                                     const dataset::Embodiment& embodiment, double fps,
+                                     const DescribeOptions& options = {});
+
+// Arm pose at the start, middle and end of frames [from, to).
+Result<ArmPoseSummary> DescribeArmPose(const dataset::FrameData& frames, int64_t from, int64_t to,
+                                       const dataset::Embodiment& embodiment, double fps,
+                                       const DescribeOptions& options = {});
+
+// The reasoning caption from the segment's place in its episode. `episode_labels` are the labels
+// of every segment of the episode in order (used when the segment's own prev/next are empty);
+// `events` are the segment's gripper events when known (nullptr: decide by position only).
+std::string DescribeReasoning(const segment::Segment& segment, const std::vector<std::string>& episode_labels,
+                              const std::vector<GripperEvent>* events = nullptr, int max_sentences = 2);
+
+// The scene caption from episode metadata, or nullopt when there is nothing to say (no
+// metadata, or metadata without objects, fixtures or scene).
+std::optional<std::string> DescribeScene(const dataset::EpisodeMeta* metadata, int max_sentences = 2);
+
+// The metadata object that best matches the task text ("the cube" for "pick up the red cube"
+// when the objects include "cube"), or "the object" when none matches or there is no metadata.
+std::string PickObject(const dataset::EpisodeMeta* metadata, const std::string& task);
+
+// The support surface named by the metadata fixtures ("the counter", "the table"), or "".
+std::string PickSurface(const dataset::EpisodeMeta* metadata);
+
+// Frames per second estimated from the timestamps of [from, to) (median step); 0 when they do
+// not give a rate.
+double EstimateFps(const dataset::FrameData& frames, int64_t from, int64_t to);
+
+// The backend: name() "kinematic", model() kKinematicModel, needs_frames() false.
+Result<std::unique_ptr<Backend>> MakeKinematicBackend(const KinematicOptions& options = {});
+
+}  // namespace demian::backend

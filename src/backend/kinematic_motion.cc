@@ -1,0 +1,865 @@
+// kinematic_motion.cc — from proprioception to motion phases, and phases to captions.
+//
+// The analysis, per channel (an end-effector axis, the orientation angle, or a joint):
+//   1. Smooth with a centred moving average of smoothing_seconds (the preset's window), so
+//      sensor jitter does not look like motion.
+//   2. Find strokes with a zig-zag filter: a stroke is a monotone run between two turning
+//      points whose travel exceeds the channel's threshold max(motion_fraction * range,
+//      min_displacement). A turn is only confirmed once the signal has come back by that
+//      threshold, so jitter around a plateau never splits or starts a stroke.
+//   3. Trim each stroke to its active part (from 10% to 90% of its travel): the plateau before
+//      and after is not motion.
+// Strokes of different channels that overlap in time form one movement ("forward and down");
+// a gripper event between them, or a second stroke on the same channel, starts a new one.
+// Gripper events come from the normalised opening with hysteresis (close_below / open_above).
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "backend/kinematic.h"
+#include "backend/kinematic_internal.h"
+
+namespace demian::backend {
+
+const char* GripperEventName(GripperEvent e) {
+  switch (e) {
+    case GripperEvent::kCloses: return "closes";
+    case GripperEvent::kOpens: return "opens";
+    case GripperEvent::kNone: break;
+  }
+  return "";
+}
+
+double EstimateFps(const dataset::FrameData& frames, int64_t from, int64_t to) {
+  from = std::max<int64_t>(from, 0);
+  to = std::min<int64_t>(to, static_cast<int64_t>(frames.timestamp.size()));
+  std::vector<double> steps;
+  for (int64_t i = from + 1; i < to; ++i) {
+    double d = frames.timestamp[i] - frames.timestamp[i - 1];
+    if (std::isfinite(d) && d > 0) steps.push_back(d);
+  }
+  if (steps.empty()) return 0;
+  std::nth_element(steps.begin(), steps.begin() + steps.size() / 2, steps.end());
+  double median = steps[steps.size() / 2];
+  return median > 0 ? 1.0 / median : 0;
+}
+
+namespace {
+
+using dataset::Embodiment;
+using dataset::FrameData;
+using kinematic::AsSentence;
+using kinematic::JoinList;
+
+constexpr double kActiveTrim = 0.1;     // a stroke is active between 10% and 90% of its travel
+constexpr double kGroupOverlap = 0.3;   // strokes overlapping this much of the shorter one move together
+constexpr size_t kClausesPerSentence = 4;
+constexpr size_t kJointsPerPhase = 3;
+
+struct Stroke {
+  int channel = 0;
+  int sign = 0;      // +1 / -1
+  int64_t a = 0;     // local frames, active part [a, b]
+  int64_t b = 0;
+  double amplitude = 0;
+};
+
+struct Channel {
+  std::string pos_word, neg_word;  // what a movement says: "forward", "shoulder pans left"
+  std::string display, pos_verb, neg_verb;  // joints only: "shoulder", "pans left", "pans right"
+  std::vector<double> signal;  // smoothed, one value per local frame
+  double range = 0;
+  double threshold = 0;
+  bool rotation = false;
+};
+
+// Everything the captions are made from. Frames are local (0 = the segment's first frame)
+// except in `phases`, which are episode-relative.
+struct Analysis {
+  MotionSource source = MotionSource::kNone;
+  std::string reason;  // why nothing can be said (source == kNone)
+  int64_t from = 0;
+  int64_t n = 0;
+  int window = 1;
+  std::vector<Channel> channels;     // eef x, y, z (+ rotation) or joints
+  bool has_gripper = false;
+  std::vector<double> opening;       // smoothed normalised opening
+  std::vector<int> grip;             // -1 closed, 0 in between since the start, +1 open
+  std::vector<std::pair<int64_t, GripperEvent>> events;  // local frame of each change
+  std::vector<MotionPhase> phases;
+};
+
+std::string PresetName(const Embodiment& e) {
+  std::string s = "embodiment '" + e.name + "'";
+  if (!e.file.empty()) s += " (" + e.file + ")";
+  return s;
+}
+
+Status CheckIndex(const Embodiment& e, const FrameData& f, const std::string& what, const std::string& source,
+                  int index) {
+  if (source != "state" && source != "action") {
+    return Status::InvalidArgument(PresetName(e) + ": " + what + " source '" + source + "' is neither state nor action");
+  }
+  const bool action = source == "action";
+  const int dim = action ? f.action_dim : f.state_dim;
+  const size_t have = action ? f.action.size() : f.state.size();
+  const char* column = action ? "action" : "observation.state";
+  if (dim <= 0 || have < static_cast<size_t>(f.frames) * static_cast<size_t>(dim)) {
+    return Status::InvalidArgument(PresetName(e) + ": " + what + " reads " + column + ", which this episode does not have");
+  }
+  if (index < 0 || index >= dim) {
+    return Status::InvalidArgument(PresetName(e) + ": " + what + " index " + std::to_string(index) + " is outside " +
+                                   column + " of " + std::to_string(dim) + " values");
+  }
+  return Status::Ok();
+}
+
+// The column over [from, from + n). Non-finite samples take the last finite value before them
+// (or the first one after), so one bad sample does not poison the smoothing. Empty when the
+// column has no finite value at all.
+std::vector<double> Column(const FrameData& f, const std::string& source, int index, int64_t from, int64_t n) {
+  const bool action = source == "action";
+  std::vector<double> v(static_cast<size_t>(n));
+  double last = std::numeric_limits<double>::quiet_NaN();
+  for (int64_t i = 0; i < n; ++i) {
+    double x = action ? f.Action(from + i, index) : f.State(from + i, index);
+    if (std::isfinite(x)) last = x;
+    v[i] = last;
+  }
+  if (!std::isfinite(last)) return {};
+  double first = std::numeric_limits<double>::quiet_NaN();
+  for (double x : v) {
+    if (std::isfinite(x)) {
+      first = x;
+      break;
+    }
+  }
+  for (double& x : v) {
+    if (!std::isfinite(x)) x = first;
+  }
+  return v;
+}
+
+// Centred moving average; the window shrinks at the ends instead of padding.
+std::vector<double> Smooth(const std::vector<double>& v, int window) {
+  const int64_t n = static_cast<int64_t>(v.size());
+  if (window <= 1 || n < 3) return v;
+  std::vector<double> prefix(n + 1, 0.0);
+  for (int64_t i = 0; i < n; ++i) prefix[i + 1] = prefix[i] + v[i];
+  const int64_t half = window / 2;
+  std::vector<double> out(n);
+  for (int64_t i = 0; i < n; ++i) {
+    int64_t lo = std::max<int64_t>(0, i - half), hi = std::min<int64_t>(n, i + half + 1);
+    out[i] = (prefix[hi] - prefix[lo]) / static_cast<double>(hi - lo);
+  }
+  return out;
+}
+
+double Range(const std::vector<double>& v) {
+  if (v.empty()) return 0;
+  auto [lo, hi] = std::minmax_element(v.begin(), v.end());
+  return *hi - *lo;
+}
+
+Stroke MakeStroke(const std::vector<double>& s, int64_t pivot, int64_t extreme, int channel) {
+  Stroke st;
+  st.channel = channel;
+  st.sign = s[extreme] > s[pivot] ? 1 : -1;
+  st.amplitude = std::fabs(s[extreme] - s[pivot]);
+  const double trim = kActiveTrim * st.amplitude;
+  st.a = pivot;
+  while (st.a < extreme && std::fabs(s[st.a] - s[pivot]) <= trim) ++st.a;
+  st.b = st.a;
+  while (st.b < extreme && std::fabs(s[extreme] - s[st.b]) > trim) ++st.b;
+  return st;
+}
+
+// Zig-zag filter: monotone runs whose travel exceeds `threshold`, turning points confirmed by a
+// retrace of at least `threshold`.
+std::vector<Stroke> FindStrokes(const std::vector<double>& s, double threshold, int channel) {
+  std::vector<Stroke> out;
+  const int64_t n = static_cast<int64_t>(s.size());
+  if (n < 2) return out;
+  int dir = 0;
+  int64_t lo = 0, hi = 0, pivot = 0, extreme = 0;
+  for (int64_t i = 1; i < n; ++i) {
+    if (dir == 0) {
+      if (s[i] > s[hi]) hi = i;
+      if (s[i] < s[lo]) lo = i;
+      if (s[hi] - s[lo] > threshold) {
+        dir = hi > lo ? 1 : -1;
+        pivot = hi > lo ? lo : hi;
+        extreme = i;
+      }
+    } else if ((dir > 0 && s[i] >= s[extreme]) || (dir < 0 && s[i] <= s[extreme])) {
+      extreme = i;
+    } else if (std::fabs(s[extreme] - s[i]) > threshold) {
+      out.push_back(MakeStroke(s, pivot, extreme, channel));
+      pivot = extreme;
+      extreme = i;
+      dir = -dir;
+    }
+  }
+  if (dir != 0 && std::fabs(s[extreme] - s[pivot]) > threshold) out.push_back(MakeStroke(s, pivot, extreme, channel));
+  return out;
+}
+
+// Angle in degrees between two unit quaternions (either sign represents the same rotation).
+double AngleDegrees(const double q[4], const double r[4]) {
+  double dot = std::fabs(q[0] * r[0] + q[1] * r[1] + q[2] * r[2] + q[3] * r[3]);
+  return 2.0 * std::acos(std::min(1.0, dot)) * 180.0 / M_PI;
+}
+
+Result<Analysis> Analyse(const FrameData& f, int64_t from, int64_t to, const Embodiment& e, double fps,
+                         const KinematicOptions& opt) {
+  if (from < 0 || to > f.frames || from >= to) {
+    return Status::InvalidArgument("frame range [" + std::to_string(from) + ", " + std::to_string(to) +
+                                   ") is not inside the episode's " + std::to_string(f.frames) + " frames");
+  }
+  Analysis an;
+  an.from = from;
+  an.n = to - from;
+  if (!(fps > 0) || !std::isfinite(fps)) fps = opt.fallback_fps > 0 ? opt.fallback_fps : 30.0;
+  const double seconds = std::isfinite(e.smoothing_seconds) && e.smoothing_seconds > 0 ? e.smoothing_seconds : 0;
+  an.window = static_cast<int>(std::clamp<double>(std::lround(seconds * fps), 1.0, static_cast<double>(an.n)));
+  const double fraction = std::isfinite(e.motion_fraction) && e.motion_fraction > 0 ? e.motion_fraction : 0;
+  const double min_disp = std::isfinite(e.min_displacement) && e.min_displacement > 0 ? e.min_displacement : 0;
+  auto threshold_for = [&](double range, double floor) {
+    // Never zero: a flat channel must not produce strokes from rounding noise.
+    return std::max({fraction * range, floor, 1e-9});
+  };
+
+  if (e.eef_pos) {
+    const auto& ref = *e.eef_pos;
+    if (ref.indices.size() != 3) {
+      return Status::InvalidArgument(PresetName(e) + ": eef_pos needs 3 indices, has " + std::to_string(ref.indices.size()));
+    }
+    const std::string words[3][2] = {{e.pos_x, e.neg_x}, {e.pos_y, e.neg_y}, {e.pos_z, e.neg_z}};
+    for (int axis = 0; axis < 3; ++axis) {
+      DEMIAN_RETURN_IF_ERROR(CheckIndex(e, f, "eef_pos", ref.source, ref.indices[axis]));
+      Channel c;
+      c.pos_word = words[axis][0];
+      c.neg_word = words[axis][1];
+      std::vector<double> raw = Column(f, ref.source, ref.indices[axis], from, an.n);
+      if (raw.empty()) raw.assign(an.n, 0.0);  // no finite sample: the axis does not move
+      c.signal = Smooth(raw, an.window);
+      c.range = Range(c.signal);
+      c.threshold = threshold_for(c.range, min_disp);
+      an.channels.push_back(std::move(c));
+    }
+    if (e.eef_quat) {
+      const auto& q = *e.eef_quat;
+      if (q.indices.size() != 4) {
+        return Status::InvalidArgument(PresetName(e) + ": eef_quat needs 4 indices, has " + std::to_string(q.indices.size()));
+      }
+      std::vector<double> comp[4];
+      bool usable = true;
+      for (int k = 0; k < 4; ++k) {
+        DEMIAN_RETURN_IF_ERROR(CheckIndex(e, f, "eef_quat", q.source, q.indices[k]));
+        comp[k] = Column(f, q.source, q.indices[k], from, an.n);
+        usable = usable && !comp[k].empty();
+      }
+      if (usable) {
+        // Smooth the components, then measure the angle from the segment's first orientation.
+        // Sign flips (q and -q) are folded onto the first sample's hemisphere before smoothing.
+        for (int64_t i = 1; i < an.n; ++i) {
+          double dot = 0;
+          for (int k = 0; k < 4; ++k) dot += comp[k][i] * comp[k][0];
+          if (dot < 0) {
+            for (int k = 0; k < 4; ++k) comp[k][i] = -comp[k][i];
+          }
+        }
+        for (auto& c : comp) c = Smooth(c, an.window);
+        std::vector<double> angle(an.n, 0.0);
+        double q0[4] = {comp[0][0], comp[1][0], comp[2][0], comp[3][0]};
+        double norm0 = std::sqrt(q0[0] * q0[0] + q0[1] * q0[1] + q0[2] * q0[2] + q0[3] * q0[3]);
+        if (norm0 > 1e-9) {
+          for (double& x : q0) x /= norm0;
+          for (int64_t i = 0; i < an.n; ++i) {
+            double qi[4] = {comp[0][i], comp[1][i], comp[2][i], comp[3][i]};
+            double norm = std::sqrt(qi[0] * qi[0] + qi[1] * qi[1] + qi[2] * qi[2] + qi[3] * qi[3]);
+            if (norm <= 1e-9) {
+              angle[i] = i > 0 ? angle[i - 1] : 0;
+              continue;
+            }
+            for (double& x : qi) x /= norm;
+            angle[i] = AngleDegrees(q0, qi);
+          }
+          Channel c;
+          c.pos_word = c.neg_word = "rotates";
+          c.rotation = true;
+          c.signal = std::move(angle);
+          c.range = Range(c.signal);
+          c.threshold = threshold_for(c.range, std::max(opt.rotation_degrees, 1e-6));
+          an.channels.push_back(std::move(c));
+        }
+      }
+    }
+    an.source = MotionSource::kEndEffector;
+  } else if (!e.joints.empty()) {
+    for (const auto& j : e.joints) {
+      if (e.gripper && e.gripper->source == "state" && e.gripper->index == j.index) continue;  // said as the gripper
+      DEMIAN_RETURN_IF_ERROR(CheckIndex(e, f, "joint '" + j.name + "'", "state", j.index));
+      std::string pos = j.positive_word.empty() ? "moves" : kinematic::CleanPhrase(j.positive_word, 40);
+      std::string neg = j.negative_word.empty() ? "moves back" : kinematic::CleanPhrase(j.negative_word, 40);
+      std::string display = kinematic::JointDisplayName(j.name, pos);
+      std::string display_neg = kinematic::JointDisplayName(j.name, neg);
+      if (display_neg.size() < display.size()) display = display_neg;
+      Channel c;
+      c.display = display;
+      c.pos_verb = pos;
+      c.neg_verb = neg;
+      c.pos_word = display + " " + pos;
+      c.neg_word = display + " " + neg;
+      std::vector<double> raw = Column(f, "state", j.index, from, an.n);
+      if (raw.empty()) raw.assign(an.n, 0.0);
+      c.signal = Smooth(raw, an.window);
+      c.range = Range(c.signal);
+      c.threshold = threshold_for(c.range, min_disp);
+      an.channels.push_back(std::move(c));
+    }
+    an.source = MotionSource::kJoints;
+  }
+
+  // index < 0: a by-name gripper (generic preset) that this dataset's names did not resolve.
+  if (e.gripper && e.gripper->index >= 0) {
+    const auto& g = *e.gripper;
+    DEMIAN_RETURN_IF_ERROR(CheckIndex(e, f, "gripper", g.source, g.index));
+    if (!(g.close_below < g.open_above)) {
+      return Status::InvalidArgument(PresetName(e) + ": gripper close_below (" + std::to_string(g.close_below) +
+                                     ") must be below open_above (" + std::to_string(g.open_above) + ")");
+    }
+    // One pass over the episode: with episode-range normalisation a per-frame call would rescan
+    // it for every frame. Empty means the preset cannot read this episode's gripper at all.
+    std::vector<double> all = e.GripperOpenings(f);
+    if (all.empty() && !g.normalise_episode_range) {
+      // Fixed normalisation fails as a whole on one non-finite sample; per frame it does not.
+      all.assign(static_cast<size_t>(f.frames), std::numeric_limits<double>::quiet_NaN());
+      for (int64_t i = from; i < to; ++i) {
+        if (auto o = e.GripperOpening(f, i)) all[static_cast<size_t>(i)] = *o;
+      }
+    }
+    std::vector<double> raw(an.n, std::numeric_limits<double>::quiet_NaN());
+    double last = std::numeric_limits<double>::quiet_NaN();
+    for (int64_t i = 0; i < an.n && static_cast<size_t>(from + i) < all.size(); ++i) {
+      double o = all[static_cast<size_t>(from + i)];
+      if (std::isfinite(o)) last = std::clamp(o, 0.0, 1.0);
+      raw[i] = last;
+    }
+    double first = std::numeric_limits<double>::quiet_NaN();
+    for (double x : raw) {
+      if (std::isfinite(x)) {
+        first = x;
+        break;
+      }
+    }
+    if (std::isfinite(first)) {
+      for (double& x : raw) {
+        if (!std::isfinite(x)) x = first;
+      }
+      an.has_gripper = true;
+      an.opening = Smooth(raw, an.window);
+      an.grip.resize(an.n);
+      int state = an.opening[0] > g.open_above ? 1 : an.opening[0] < g.close_below ? -1 : 0;
+      an.grip[0] = state;
+      for (int64_t i = 1; i < an.n; ++i) {
+        if (state != -1 && an.opening[i] < g.close_below) {
+          state = -1;
+          an.events.push_back({i, GripperEvent::kCloses});
+        } else if (state != 1 && an.opening[i] > g.open_above) {
+          state = 1;
+          an.events.push_back({i, GripperEvent::kOpens});
+        }
+        an.grip[i] = state;
+      }
+    }
+  }
+
+  if (an.channels.empty()) {
+    if (an.has_gripper) {
+      an.source = MotionSource::kGripperOnly;
+    } else {
+      an.source = MotionSource::kNone;
+      an.reason = PresetName(e) +
+                  " names no end-effector, joints or gripper, so there is no proprioception to describe "
+                  "(a human or camera-only recording)";
+      return an;
+    }
+  }
+
+  // Strokes of every channel.
+  std::vector<Stroke> strokes;
+  for (size_t c = 0; c < an.channels.size(); ++c) {
+    auto s = FindStrokes(an.channels[c].signal, an.channels[c].threshold, static_cast<int>(c));
+    strokes.insert(strokes.end(), s.begin(), s.end());
+  }
+  if (an.source == MotionSource::kJoints && !strokes.empty()) {
+    // Joint units differ between robots, so a joint's twitch is judged against the largest
+    // joint movement of the segment rather than against an absolute floor alone.
+    double largest = 0;
+    for (const auto& s : strokes) largest = std::max(largest, s.amplitude);
+    std::erase_if(strokes, [&](const Stroke& s) { return s.amplitude < opt.minor_axis_fraction * largest; });
+  }
+  std::sort(strokes.begin(), strokes.end(), [](const Stroke& x, const Stroke& y) {
+    return x.a != y.a ? x.a < y.a : x.channel < y.channel;
+  });
+
+  // Group overlapping strokes into movements.
+  std::vector<std::vector<Stroke>> groups;
+  int64_t group_a = 0, group_b = 0;
+  for (const Stroke& s : strokes) {
+    bool join = false;
+    if (!groups.empty()) {
+      const auto& g = groups.back();
+      bool same_channel = std::any_of(g.begin(), g.end(), [&](const Stroke& x) { return x.channel == s.channel; });
+      bool event_between = std::any_of(an.events.begin(), an.events.end(),
+                                       [&](const auto& ev) { return ev.first > group_a && ev.first <= s.a; });
+      int64_t overlap = std::min(group_b, s.b) - s.a;
+      int64_t shorter = std::max<int64_t>(1, std::min(s.b - s.a, group_b - group_a));
+      join = !same_channel && !event_between && overlap > 0 &&
+             static_cast<double>(overlap) >= kGroupOverlap * static_cast<double>(shorter);
+    }
+    if (join) {
+      groups.back().push_back(s);
+      group_b = std::max(group_b, s.b);
+    } else {
+      groups.push_back({s});
+      group_a = s.a;
+      group_b = s.b;
+    }
+  }
+
+  struct Timed {
+    int64_t key;
+    int order;  // movements before gripper events at the same frame
+    MotionPhase phase;
+  };
+  std::vector<Timed> timed;
+  for (auto& g : groups) {
+    double largest = 0;
+    for (const auto& s : g) {
+      if (!an.channels[s.channel].rotation) largest = std::max(largest, s.amplitude / (an.source == MotionSource::kJoints ? std::max(an.channels[s.channel].range, 1e-12) : 1.0));
+    }
+    std::vector<Stroke> kept;
+    for (const auto& s : g) {
+      const Channel& c = an.channels[s.channel];
+      double size = an.source == MotionSource::kJoints ? s.amplitude / std::max(c.range, 1e-12) : s.amplitude;
+      if (c.rotation || size >= opt.minor_axis_fraction * largest) kept.push_back(s);
+    }
+    if (an.source == MotionSource::kJoints && kept.size() > kJointsPerPhase) {
+      std::sort(kept.begin(), kept.end(), [&](const Stroke& x, const Stroke& y) {
+        return x.amplitude / std::max(an.channels[x.channel].range, 1e-12) >
+               y.amplitude / std::max(an.channels[y.channel].range, 1e-12);
+      });
+      kept.resize(kJointsPerPhase);
+    }
+    std::sort(kept.begin(), kept.end(), [](const Stroke& x, const Stroke& y) { return x.channel < y.channel; });
+    MotionPhase p;
+    int64_t a = an.n, b = 0;
+    for (const auto& s : kept) {
+      const Channel& c = an.channels[s.channel];
+      p.words.push_back(s.sign > 0 ? c.pos_word : c.neg_word);
+      a = std::min(a, s.a);
+      b = std::max(b, s.b);
+    }
+    for (const auto& s : g) a = std::min(a, s.a);
+    p.from = from + a;
+    p.to = from + b + 1;
+    timed.push_back({a, 0, std::move(p)});
+  }
+  for (const auto& [frame, ev] : an.events) {
+    MotionPhase p;
+    p.from = from + frame;
+    p.to = from + frame + 1;
+    p.gripper_event = ev;
+    timed.push_back({frame, 1, std::move(p)});
+  }
+  std::stable_sort(timed.begin(), timed.end(), [](const Timed& x, const Timed& y) {
+    return x.key != y.key ? x.key < y.key : x.order < y.order;
+  });
+  for (auto& t : timed) {
+    if (!an.phases.empty() && t.phase.gripper_event == GripperEvent::kNone &&
+        an.phases.back().gripper_event == GripperEvent::kNone && an.phases.back().words == t.phase.words) {
+      an.phases.back().to = std::max(an.phases.back().to, t.phase.to);  // the same movement, resumed
+      continue;
+    }
+    an.phases.push_back(std::move(t.phase));
+  }
+  return an;
+}
+
+// --- captions ---------------------------------------------------------------------------------
+
+std::string CountWord(size_t k) {
+  if (k == 1) return "once";
+  if (k == 2) return "twice";
+  return std::to_string(k) + " times";
+}
+
+// Consecutive movements merged into one (their words, first occurrence order), gripper events
+// kept: what a caption of a long clip can still say in a few clauses.
+std::vector<MotionPhase> CollapseMovements(const std::vector<MotionPhase>& phases) {
+  std::vector<MotionPhase> out;
+  for (const auto& p : phases) {
+    if (p.gripper_event == GripperEvent::kNone && !out.empty() && out.back().gripper_event == GripperEvent::kNone) {
+      for (const auto& w : p.words) {
+        if (std::find(out.back().words.begin(), out.back().words.end(), w) == out.back().words.end()) {
+          out.back().words.push_back(w);
+        }
+      }
+      out.back().to = p.to;
+      continue;
+    }
+    out.push_back(p);
+  }
+  return out;
+}
+
+// One-sentence summary for clips with more steps than the sentence budget can carry.
+std::string SummaryText(const std::vector<MotionPhase>& phases, const char* subject, bool joints) {
+  std::vector<std::string> words;
+  size_t closes = 0, opens = 0;
+  for (const auto& p : phases) {
+    if (p.gripper_event == GripperEvent::kCloses) ++closes;
+    if (p.gripper_event == GripperEvent::kOpens) ++opens;
+    for (const auto& w : p.words) {
+      if (std::find(words.begin(), words.end(), w) == words.end() && words.size() < 4) words.push_back(w);
+    }
+  }
+  std::vector<std::string> grip;
+  if (closes) grip.push_back("closing " + CountWord(closes));
+  if (opens) grip.push_back("opening " + CountWord(opens));
+  std::string text;
+  if (joints) {
+    std::vector<std::string> with_article;
+    for (const auto& w : words) with_article.push_back("the " + w);
+    text = with_article.empty() ? std::string("the arm holds its pose") : "over many steps " + JoinList(with_article);
+    if (!grip.empty()) text += ", the gripper " + JoinList(grip);
+  } else {
+    text = std::string(subject) + (words.empty() ? " holds its position" : " moves " + JoinList(words));
+    if (!grip.empty()) text += ", " + JoinList(grip);
+  }
+  return AsSentence(text);
+}
+
+// Splits n clauses over at most max_sentences sentences: index of the first clause of sentence 2
+// (n when everything fits in one).
+size_t SplitPoint(size_t n, int max_sentences) {
+  if (max_sentences < 2 || n <= 3) return n;
+  return (n + 1) / 2;
+}
+
+std::string GripperStay(const Analysis& an) {
+  if (!an.has_gripper) return "";
+  int s = an.grip.back();
+  return s > 0 ? "open" : s < 0 ? "closed" : "partly open";
+}
+
+std::string CartesianText(const Analysis& an, const Embodiment& e, const DescribeOptions& opt) {
+  std::vector<MotionPhase> phases = an.phases;
+  const size_t budget = kClausesPerSentence * static_cast<size_t>(std::max(1, opt.max_sentences));
+  if (phases.size() > budget) phases = CollapseMovements(phases);
+  if (phases.size() > budget) return SummaryText(phases, "The gripper", false);
+  if (phases.empty()) {
+    std::string stay = GripperStay(an);
+    return AsSentence("The gripper holds its position" + (stay.empty() ? "" : ", staying " + stay));
+  }
+
+  bool opens_later = std::any_of(phases.begin(), phases.end(), [](const MotionPhase& p) {
+    return p.gripper_event == GripperEvent::kOpens;
+  });
+  bool holding = an.has_gripper && an.grip.front() < 0 && opens_later;
+  bool mentioned = false;
+  const size_t split = SplitPoint(phases.size(), opt.max_sentences);
+  std::vector<std::string> first, second;
+  for (size_t i = 0; i < phases.size(); ++i) {
+    if (i == split) mentioned = false;  // a new sentence names the object again
+    const MotionPhase& p = phases[i];
+    auto ref = [&]() {
+      std::string r = mentioned ? "it" : opt.object;
+      mentioned = true;
+      return r;
+    };
+    std::string clause;
+    if (p.gripper_event == GripperEvent::kCloses) {
+      clause = "closes on " + ref();
+      holding = true;
+    } else if (p.gripper_event == GripperEvent::kOpens) {
+      clause = holding ? "opens to release " + ref() : "opens";
+      holding = false;
+    } else {
+      std::vector<std::string> moves;
+      bool rotates = false;
+      for (const auto& w : p.words) {
+        if (w == "rotates") {
+          rotates = true;
+        } else {
+          moves.push_back(w);
+        }
+      }
+      auto front = [&](const std::string& word) {
+        std::vector<std::string> ordered{word};
+        for (const auto& m : moves) {
+          if (m != word) ordered.push_back(m);
+        }
+        return JoinList(ordered);
+      };
+      bool up = std::find(moves.begin(), moves.end(), e.pos_z) != moves.end();
+      bool down = std::find(moves.begin(), moves.end(), e.neg_z) != moves.end();
+      if (holding) {
+        if (moves.empty()) {
+          clause = "rotates " + ref();
+        } else if (up) {
+          clause = "lifts " + ref() + " " + front(e.pos_z);
+        } else if (down) {
+          clause = "lowers " + ref() + " " + front(e.neg_z);
+        } else {
+          clause = "carries " + ref() + " " + JoinList(moves);
+        }
+      } else if (moves.empty()) {
+        clause = "rotates";
+      } else {
+        clause = "moves " + JoinList(moves);
+        bool approach = i + 1 < phases.size() && phases[i + 1].gripper_event == GripperEvent::kCloses;
+        if (approach && i + 1 != split) {
+          clause += " to " + opt.object;
+          mentioned = true;
+        }
+      }
+      if (rotates && !moves.empty()) clause += " while rotating";
+    }
+    (i < split ? first : second).push_back(clause);
+  }
+  std::string text = AsSentence("The gripper " + JoinList(first, true));
+  if (!second.empty()) text += " " + AsSentence("It then " + JoinList(second, true));
+  return text;
+}
+
+std::string JoinThen(const std::vector<std::string>& clauses) {
+  std::string out;
+  for (size_t i = 0; i < clauses.size(); ++i) out += (i ? ", then " : "") + clauses[i];
+  return out;
+}
+
+std::string JointPhrase(const MotionPhase& p) {
+  std::vector<std::string> parts;
+  for (const auto& w : p.words) parts.push_back("the " + w);
+  if (parts.size() == 2) return parts[0] + " while " + parts[1];
+  return JoinList(parts);
+}
+
+std::string JointText(const Analysis& an, const DescribeOptions& opt) {
+  std::vector<MotionPhase> phases = an.phases;
+  const size_t budget = kClausesPerSentence * static_cast<size_t>(std::max(1, opt.max_sentences));
+  if (phases.size() > budget) phases = CollapseMovements(phases);
+  if (phases.size() > budget) return SummaryText(phases, "The arm", true);
+  if (phases.empty()) {
+    std::string stay = GripperStay(an);
+    return AsSentence("The arm holds its pose" + (stay.empty() ? "" : " and the gripper stays " + stay));
+  }
+  const size_t split = SplitPoint(phases.size(), opt.max_sentences);
+  std::vector<std::string> first, second;
+  for (size_t i = 0; i < phases.size(); ++i) {
+    const MotionPhase& p = phases[i];
+    std::string clause = p.gripper_event == GripperEvent::kNone ? JointPhrase(p)
+                                                                 : std::string("the gripper ") + GripperEventName(p.gripper_event);
+    (i < split ? first : second).push_back(clause);
+  }
+  std::string text = AsSentence(JoinThen(first));
+  if (!second.empty()) text += " " + AsSentence("After that, " + JoinThen(second));
+  return text;
+}
+
+std::string GripperOnlyText(const Analysis& an, const DescribeOptions& opt) {
+  std::vector<std::string> clauses;
+  size_t closes = 0, opens = 0;
+  for (const auto& p : an.phases) {
+    if (p.gripper_event == GripperEvent::kNone) continue;
+    clauses.push_back(GripperEventName(p.gripper_event));
+    (p.gripper_event == GripperEvent::kCloses ? closes : opens)++;
+  }
+  if (clauses.empty()) return AsSentence("The gripper stays " + GripperStay(an));
+  if (clauses.size() > kClausesPerSentence) {
+    std::vector<std::string> parts;
+    if (closes) parts.push_back("closes " + CountWord(closes));
+    if (opens) parts.push_back("opens " + CountWord(opens));
+    return AsSentence("The gripper " + JoinList(parts));
+  }
+  return AsSentence("The gripper " + JoinList(clauses, true));
+}
+
+// --- arm pose ---------------------------------------------------------------------------------
+
+std::string GripperWord(const Analysis& an, int64_t i, bool grasped) {
+  if (!an.has_gripper) return "";
+  int s = an.grip[i];
+  if (s > 0) return "open";
+  if (s < 0) return grasped ? "closed around " : "closed";
+  return "partly open";
+}
+
+}  // namespace
+
+Result<MotionSummary> DescribeMotion(const dataset::FrameData& frames, int64_t from, int64_t to,
+                                     const dataset::Embodiment& embodiment, double fps, const DescribeOptions& options) {
+  DEMIAN_ASSIGN_OR_RETURN(Analysis an, Analyse(frames, from, to, embodiment, fps, options.kinematic));
+  MotionSummary out;
+  out.source = an.source;
+  if (an.source == MotionSource::kNone) {
+    out.unavailable_reason = an.reason;
+    return out;
+  }
+  out.available = true;
+  out.phases = an.phases;
+  out.gripper_read = an.has_gripper;
+  DescribeOptions opt = options;
+  if (opt.max_sentences < 1) opt.max_sentences = 1;
+  if (opt.object.empty()) opt.object = "the object";
+  switch (an.source) {
+    case MotionSource::kEndEffector: out.text = CartesianText(an, embodiment, opt); break;
+    case MotionSource::kJoints: out.text = JointText(an, opt); break;
+    case MotionSource::kGripperOnly: out.text = GripperOnlyText(an, opt); break;
+    case MotionSource::kNone: break;
+  }
+  return out;
+}
+
+Result<ArmPoseSummary> DescribeArmPose(const dataset::FrameData& frames, int64_t from, int64_t to,
+                                       const dataset::Embodiment& embodiment, double fps, const DescribeOptions& options) {
+  DEMIAN_ASSIGN_OR_RETURN(Analysis an, Analyse(frames, from, to, embodiment, fps, options.kinematic));
+  ArmPoseSummary out;
+  if (an.source == MotionSource::kNone) {
+    out.unavailable_reason = an.reason;
+    return out;
+  }
+  out.available = true;
+  const int max_sentences = std::max(1, options.max_sentences);
+  const std::string object = options.object.empty() ? "the object" : options.object;
+  const int64_t points[3] = {0, an.n / 2, an.n - 1};
+  // "closed around the cube" only when the clip shows the grasp: a close with no open after it.
+  bool grasped_at_end = !an.events.empty() && an.events.back().second == GripperEvent::kCloses;
+  bool grasped_mid = false;
+  for (const auto& [frame, ev] : an.events) {
+    if (frame <= points[1]) grasped_mid = ev == GripperEvent::kCloses;
+  }
+
+  std::vector<std::string> described[3];
+  if (an.source == MotionSource::kEndEffector) {
+    const Channel& x = an.channels[0];
+    const Channel& y = an.channels[1];
+    const Channel& z = an.channels[2];
+    auto level = [&](int64_t i) {  // 1 high, -1 low, 0 middle, 2 flat
+      if (z.range <= z.threshold) return 2;
+      double rel = (z.signal[i] - *std::min_element(z.signal.begin(), z.signal.end())) / z.range;
+      return rel >= 2.0 / 3 ? 1 : rel <= 1.0 / 3 ? -1 : 0;
+    };
+    const std::string& surface = options.surface;
+    int levels[3];
+    for (int k = 0; k < 3; ++k) levels[k] = level(points[k]);
+    for (int k = 0; k < 3; ++k) {
+      int64_t i = points[k];
+      std::vector<std::string>& parts = described[k];
+      bool grasped = (k == 2 && grasped_at_end) || (k == 1 && grasped_mid);
+      std::string g = GripperWord(an, i, grasped);
+      if (!g.empty()) parts.push_back(g.back() == ' ' ? g + object : g);
+      std::string h;
+      if (levels[k] == 1) {
+        bool again = k > 0 && levels[k - 1] == -1;
+        h = again ? (levels[0] == 1 && k == 2 ? "raised again" : "raised") : (surface.empty() ? "high" : "high above " + surface);
+      } else if (levels[k] == -1) {
+        h = k > 0 && (levels[0] == 1 || levels[k - 1] == 1) ? "lowered" : (surface.empty() ? "low" : "low, near " + surface);
+        if (h == "lowered" && !surface.empty()) h += " close to " + surface;
+      } else if (levels[k] == 0) {
+        h = "at mid height";
+      }
+      if (!h.empty()) parts.push_back(h);
+      if (k > 0) {
+        double dx = x.signal[i] - x.signal[0];
+        double dy = y.signal[i] - y.signal[0];
+        if (dx > x.threshold) parts.push_back("extended " + embodiment.pos_x);
+        if (dx < -x.threshold) parts.push_back(embodiment.neg_x == "backward" ? "pulled back" : "pulled " + embodiment.neg_x);
+        if (std::fabs(dy) > y.threshold) {
+          const std::string& w = dy > 0 ? embodiment.pos_y : embodiment.neg_y;
+          bool side = w == "left" || w == "right";
+          parts.push_back((side ? "to the " + w : w) + " of where it started");
+        }
+      }
+    }
+  } else {
+    for (int k = 0; k < 3; ++k) {
+      bool grasped = (k == 2 && grasped_at_end) || (k == 1 && grasped_mid);
+      std::string g = GripperWord(an, points[k], grasped);
+      if (!g.empty()) described[k].push_back(g.back() == ' ' ? g + object : g);
+    }
+    if (an.source == MotionSource::kJoints) {
+      // Net joint changes from start to end, largest first, at most three.
+      struct Change {
+        size_t channel;
+        double size;
+        bool positive;
+      };
+      std::vector<Change> changes;
+      double largest = 0;
+      for (size_t c = 0; c < an.channels.size(); ++c) {
+        const Channel& ch = an.channels[c];
+        double d = ch.signal.back() - ch.signal.front();
+        if (std::fabs(d) > ch.threshold) changes.push_back({c, std::fabs(d) / std::max(ch.range, 1e-12), d > 0});
+        largest = std::max(largest, std::fabs(d));
+      }
+      std::erase_if(changes, [&](const Change& c) {
+        const Channel& ch = an.channels[c.channel];
+        return std::fabs(ch.signal.back() - ch.signal.front()) < options.kinematic.minor_axis_fraction * largest;
+      });
+      std::sort(changes.begin(), changes.end(), [](const Change& a, const Change& b) { return a.size > b.size; });
+      if (changes.size() > kJointsPerPhase) changes.resize(kJointsPerPhase);
+      std::sort(changes.begin(), changes.end(), [](const Change& a, const Change& b) { return a.channel < b.channel; });
+      std::vector<std::string> moved;
+      for (const auto& c : changes) {
+        const Channel& ch = an.channels[c.channel];
+        moved.push_back("the " + ch.display + " " + kinematic::PastParticiple(c.positive ? ch.pos_verb : ch.neg_verb));
+      }
+      if (!moved.empty()) {
+        if (described[2].empty()) {
+          described[2].push_back("with " + JoinList(moved) + " relative to the start");
+        } else {
+          described[2].back() += ", with " + JoinList(moved);
+        }
+      } else if (described[2].empty()) {
+        described[2].push_back("back in its starting pose");
+      }
+    }
+  }
+
+  auto phrase = [&](int k) { return JoinList(described[k]); };
+  const bool has_start = !described[0].empty();
+  const bool mid_differs = !described[1].empty() && described[1] != described[0] && described[1] != described[2];
+  std::string subject = an.source == MotionSource::kJoints && !an.has_gripper ? "the arm" : "the gripper";
+  std::vector<std::string> clauses;
+  if (has_start) clauses.push_back("at the start " + subject + " is " + phrase(0));
+  if (mid_differs) clauses.push_back(std::string(has_start ? "midway it" : "midway " + subject) + " is " + phrase(1));
+  if (!described[2].empty()) {
+    std::string end = phrase(2);
+    bool with = end.rfind("with ", 0) == 0;
+    std::string who = clauses.empty() ? subject : "it";
+    clauses.push_back(with ? "by the end the arm has moved, " + end : "by the end " + who + " is " + end);
+  }
+  if (clauses.empty()) {
+    out.text = AsSentence("The arm keeps its pose throughout");
+    return out;
+  }
+  if (max_sentences >= 2 && clauses.size() == 3) {
+    out.text = AsSentence(clauses[0]) + " " + AsSentence(clauses[1] + "; " + clauses[2]);
+  } else {
+    std::string joined;
+    for (size_t i = 0; i < clauses.size(); ++i) joined += (i ? "; " : "") + clauses[i];
+    out.text = AsSentence(joined);
+  }
+  return out;
+}
+
+}  // namespace demian::backend

@@ -1,0 +1,445 @@
+// kinematic_text.cc — wording: phrase hygiene, reasoning from structure, scene from metadata.
+
+#include <algorithm>
+#include <cctype>
+#include <map>
+#include <optional>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "backend/kinematic.h"
+#include "backend/kinematic_internal.h"
+
+namespace demian::backend {
+namespace kinematic {
+namespace {
+
+bool IsTerminator(char c) { return c == '.' || c == '!' || c == '?'; }
+bool IsAsciiSpace(char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\f' || c == '\v'; }
+
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+std::vector<std::string> Words(const std::string& s) {
+  std::vector<std::string> out;
+  std::string cur;
+  for (char c : s) {
+    if (std::isalnum(static_cast<unsigned char>(c))) {
+      cur += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    } else if (!cur.empty()) {
+      out.push_back(cur);
+      cur.clear();
+    }
+  }
+  if (!cur.empty()) out.push_back(cur);
+  return out;
+}
+
+bool IsVowel(char c) {
+  c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return c == 'a' || c == 'e' || c == 'i' || c == 'o' || c == 'u';
+}
+
+}  // namespace
+
+std::string CleanPhrase(std::string_view text, size_t max_chars) {
+  std::string out;
+  out.reserve(std::min(text.size(), max_chars + 8));
+  for (size_t i = 0; i < text.size(); ++i) {
+    char c = text[i];
+    if (c == '_') c = ' ';
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = ' ';
+    if (c == '"' || c == '\'' || c == '`') {
+      // Quotes would fight with the single quotes the captions put around tasks; apostrophes
+      // inside words ("robot's") are kept.
+      bool inside_word = i > 0 && i + 1 < text.size() && std::isalpha(static_cast<unsigned char>(text[i - 1])) &&
+                         std::isalpha(static_cast<unsigned char>(text[i + 1]));
+      if (!(c == '\'' && inside_word)) continue;
+    }
+    if (IsTerminator(c)) {
+      // A terminator that ends a sentence (followed by space or the end) would add a sentence
+      // to the caption; one inside a token ("0.5", "v2.1") cannot, so it stays.
+      bool boundary = i + 1 == text.size() || IsAsciiSpace(text[i + 1]) || IsTerminator(text[i + 1]);
+      if (boundary) {
+        while (i + 1 < text.size() && IsTerminator(text[i + 1])) ++i;
+        if (i + 1 < text.size()) out += ',';
+        continue;
+      }
+    }
+    if (IsAsciiSpace(c)) {
+      if (!out.empty() && out.back() != ' ') out += ' ';
+      continue;
+    }
+    out += c;
+  }
+  auto trim_tail = [&out] {
+    while (!out.empty() && (out.back() == ' ' || out.back() == ',' || out.back() == ';' || out.back() == ':' ||
+                            out.back() == '-' || IsTerminator(out.back()))) {
+      out.pop_back();
+    }
+  };
+  trim_tail();
+  while (!out.empty() && (out.front() == ' ' || out.front() == ',')) out.erase(out.begin());
+  if (out.size() > max_chars) {
+    size_t cut = out.rfind(' ', max_chars);
+    out.resize(cut == std::string::npos || cut < max_chars / 2 ? max_chars : cut);
+    trim_tail();
+  }
+  return out;
+}
+
+std::string JoinList(const std::vector<std::string>& items, bool oxford) {
+  std::string out;
+  for (size_t i = 0; i < items.size(); ++i) {
+    if (i > 0) {
+      if (i + 1 == items.size()) {
+        out += (oxford && items.size() > 2) ? ", and " : " and ";
+      } else {
+        out += ", ";
+      }
+    }
+    out += items[i];
+  }
+  return out;
+}
+
+std::string WithArticle(const std::string& noun) {
+  if (noun.empty()) return noun;
+  std::vector<std::string> w = Words(noun);
+  if (!w.empty()) {
+    static const std::set<std::string> kDeterminers{"a", "an", "the", "some", "two", "three", "four", "several"};
+    if (kDeterminers.count(w[0]) || std::isdigit(static_cast<unsigned char>(w[0][0]))) return noun;
+  }
+  return (IsVowel(noun[0]) ? "an " : "a ") + noun;
+}
+
+std::string AsSentence(std::string text) {
+  while (!text.empty() && (text.back() == ' ' || IsTerminator(text.back()))) text.pop_back();
+  size_t i = 0;
+  while (i < text.size() && text[i] == ' ') ++i;
+  text.erase(0, i);
+  if (text.empty()) return text;
+  text[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(text[0])));
+  return text + ".";
+}
+
+namespace {
+
+// Imperative verbs that start step labels, mapped to their -ing form. Irregular spellings are
+// listed explicitly; the rest follow the e-drop rule.
+std::string Gerund(const std::string& verb) {
+  static const std::set<std::string> kDouble{"put", "drop", "grab", "stop", "cut", "dip", "tap", "set", "get", "hit",
+                                             "pat", "tip", "flip", "slip", "plug", "tug", "rub", "run", "spin"};
+  if (kDouble.count(verb)) return verb + verb.back() + "ing";
+  if (verb.size() > 2 && verb.back() == 'e' && verb[verb.size() - 2] != 'e') return verb.substr(0, verb.size() - 1) + "ing";
+  return verb + "ing";
+}
+
+bool IsStepVerb(const std::string& w) {
+  static const std::set<std::string> kVerbs{
+      "pick", "place", "put", "move", "open", "close", "push", "pull", "lift", "grasp", "grab", "reach", "turn",
+      "press", "slide", "pour", "insert", "drop", "release", "rotate", "stack", "wipe", "take", "go", "navigate",
+      "carry", "bring", "hold", "lower", "raise", "flip", "fold", "hang", "set", "transfer", "throw", "retrieve",
+      "approach", "retreat", "return", "align", "twist", "unscrew", "screw", "plug", "unplug", "scoop", "stir",
+      "cut", "hand", "give", "fetch", "get", "navigate", "transport", "deliver", "tap", "touch", "point"};
+  return kVerbs.count(w) > 0;
+}
+
+}  // namespace
+
+std::string NeighbourPhrase(const std::string& label) {
+  std::string clean = CleanPhrase(label, 100);
+  if (clean.empty()) return clean;
+  std::string lower = Lower(clean);
+  // A label with only one word that names a step ("approach", "grasp", "lift", "retreat").
+  if (lower.find(' ') == std::string::npos && std::all_of(lower.begin(), lower.end(), [](char c) {
+        return std::isalpha(static_cast<unsigned char>(c));
+      })) {
+    return "the " + lower;
+  }
+  size_t sp = lower.find(' ');
+  std::string first = lower.substr(0, sp);
+  if (IsStepVerb(first)) return Gerund(first) + lower.substr(sp);
+  // Not an imperative ("gripper release", "the pear goes to the plate"): quote it instead.
+  return "'" + clean + "'";
+}
+
+std::string PastParticiple(const std::string& word) {
+  size_t sp = word.find(' ');
+  std::string verb = word.substr(0, sp);
+  std::string rest = sp == std::string::npos ? "" : word.substr(sp);
+  // Third person singular back to the base form.
+  std::string base = verb;
+  if (base.size() > 3 && base.compare(base.size() - 3, 3, "ies") == 0) {
+    base = base.substr(0, base.size() - 3) + "y";
+  } else if (base.size() > 3 && base.compare(base.size() - 2, 2, "es") == 0 &&
+             (base[base.size() - 3] == 's' || base[base.size() - 3] == 'x' || base[base.size() - 3] == 'z' ||
+              (base.size() > 4 && (base.compare(base.size() - 4, 2, "sh") == 0 || base.compare(base.size() - 4, 2, "ch") == 0)))) {
+    base = base.substr(0, base.size() - 2);
+  } else if (base.size() > 2 && base.back() == 's' && base[base.size() - 2] != 's') {
+    base.pop_back();
+  }
+  static const std::map<std::string, std::string> kIrregular{{"bend", "bent"}, {"swing", "swung"}, {"hold", "held"},
+                                                             {"spin", "spun"}, {"turn", "turned"}, {"go", "gone"}};
+  auto it = kIrregular.find(base);
+  std::string participle;
+  if (it != kIrregular.end()) {
+    participle = it->second;
+  } else if (!base.empty() && base.back() == 'e') {
+    participle = base + "d";
+  } else if (base.size() == 3 && !IsVowel(base[0]) && IsVowel(base[1]) && !IsVowel(base[2]) &&
+             base[2] != 'w' && base[2] != 'x' && base[2] != 'y') {
+    participle = base + base.back() + "ed";  // pan -> panned, tip -> tipped
+  } else if (base.size() > 1 && base.back() == 'y' && !IsVowel(base[base.size() - 2])) {
+    participle = base.substr(0, base.size() - 1) + "ied";
+  } else {
+    participle = base + "ed";
+  }
+  return participle + rest;
+}
+
+std::string JointDisplayName(const std::string& name, const std::string& word) {
+  std::string clean = Lower(CleanPhrase(name, 60));
+  // Drop a ".pos"-style suffix that survives from feature names ("shoulder_pan.pos").
+  size_t dot = clean.find('.');
+  if (dot != std::string::npos) clean = clean.substr(0, dot);
+  std::vector<std::string> parts = Words(clean);
+  if (parts.empty()) return "joint";
+  std::vector<std::string> verb = Words(word);
+  if (parts.size() > 1 && !verb.empty()) {
+    const std::string& last = parts.back();
+    // "pan" in "pans", "flex" in "flexes", "lift" in "lifts": the word says it already.
+    if (verb[0].rfind(last, 0) == 0) parts.pop_back();
+  }
+  std::string out;
+  for (size_t i = 0; i < parts.size(); ++i) out += (i ? " " : "") + parts[i];
+  return out;
+}
+
+}  // namespace kinematic
+
+using kinematic::AsSentence;
+using kinematic::CleanPhrase;
+using kinematic::JoinList;
+using kinematic::NeighbourPhrase;
+using kinematic::WithArticle;
+
+namespace {
+
+std::string NormaliseObjectName(const std::string& raw) {
+  std::string s = kinematic::CleanPhrase(raw, 60);
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  // RoboCasa-style instance suffixes ("apple 1", "obj 2") are not part of the name.
+  while (!s.empty() && (std::isdigit(static_cast<unsigned char>(s.back())) || s.back() == ' ')) s.pop_back();
+  return s;
+}
+
+std::vector<std::string> Tokens(const std::string& s) {
+  std::vector<std::string> out;
+  std::string cur;
+  for (char c : s) {
+    if (std::isalnum(static_cast<unsigned char>(c))) {
+      cur += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    } else if (!cur.empty()) {
+      out.push_back(cur);
+      cur.clear();
+    }
+  }
+  if (!cur.empty()) out.push_back(cur);
+  return out;
+}
+
+bool SameNoun(const std::string& a, const std::string& b) {
+  if (a == b) return true;
+  auto plural = [](const std::string& x, const std::string& y) {
+    return y == x + "s" || y == x + "es" || (x.size() > 1 && x.back() == 'y' && y == x.substr(0, x.size() - 1) + "ies");
+  };
+  return plural(a, b) || plural(b, a);
+}
+
+// Distinct cleaned names, first occurrence order, empty ones dropped.
+std::vector<std::string> DistinctNames(const std::vector<std::string>& raw, size_t limit) {
+  std::vector<std::string> out;
+  for (const std::string& r : raw) {
+    std::string n = NormaliseObjectName(r);
+    if (n.empty() || std::find(out.begin(), out.end(), n) != out.end()) continue;
+    out.push_back(n);
+    if (out.size() >= limit) break;
+  }
+  return out;
+}
+
+const std::set<std::string>& SurfaceWords() {
+  static const std::set<std::string> k{"table", "counter", "countertop", "desk", "workbench", "bench", "tabletop"};
+  return k;
+}
+
+}  // namespace
+
+std::string PickObject(const dataset::EpisodeMeta* metadata, const std::string& task) {
+  if (metadata == nullptr) return "the object";
+  std::vector<std::string> task_tokens = Tokens(task);
+  std::string best;
+  int best_score = 0;
+  size_t best_pos = SIZE_MAX;
+  for (const std::string& name : DistinctNames(metadata->objects, 256)) {
+    std::vector<std::string> tokens = Tokens(name);
+    int score = 0;
+    size_t first = SIZE_MAX;
+    for (const std::string& t : tokens) {
+      for (size_t i = 0; i < task_tokens.size(); ++i) {
+        if (SameNoun(t, task_tokens[i])) {
+          ++score;
+          first = std::min(first, i);
+          break;
+        }
+      }
+    }
+    // More matching words wins ("red cube" over "cube" for "the red cube"); then the object the
+    // task mentions first, which is usually the one manipulated.
+    if (score > best_score || (score == best_score && score > 0 && first < best_pos)) {
+      best = name;
+      best_score = score;
+      best_pos = first;
+    }
+  }
+  if (best_score == 0) return "the object";
+  return "the " + best;
+}
+
+std::string PickSurface(const dataset::EpisodeMeta* metadata) {
+  if (metadata == nullptr) return "";
+  for (const std::string& f : DistinctNames(metadata->fixtures, 256)) {
+    for (const std::string& t : Tokens(f)) {
+      if (SurfaceWords().count(t)) return "the " + (t == "countertop" ? std::string("counter") : t);
+    }
+  }
+  return "";
+}
+
+std::optional<std::string> DescribeScene(const dataset::EpisodeMeta* metadata, int max_sentences) {
+  if (metadata == nullptr) return std::nullopt;
+  constexpr size_t kMaxListed = 6;
+  std::vector<std::string> fixtures = DistinctNames(metadata->fixtures, 64);
+  std::vector<std::string> objects = DistinctNames(metadata->objects, 64);
+  std::string scene = CleanPhrase(metadata->scene, 80);
+
+  std::string surface;
+  std::vector<std::string> others;
+  for (const std::string& f : fixtures) {
+    bool is_surface = false;
+    for (const std::string& t : Tokens(f)) is_surface = is_surface || SurfaceWords().count(t) > 0;
+    if (is_surface && surface.empty()) {
+      surface = f;
+    } else {
+      others.push_back(f);
+    }
+  }
+  auto listed = [&](const std::vector<std::string>& names) {
+    std::vector<std::string> items;
+    for (size_t i = 0; i < names.size() && i < kMaxListed; ++i) items.push_back(WithArticle(names[i]));
+    if (names.size() > kMaxListed) {
+      size_t rest = names.size() - kMaxListed;
+      items.push_back(std::to_string(rest) + (rest == 1 ? " other item" : " other items"));
+    }
+    return JoinList(items);
+  };
+
+  std::string fixture_part;
+  if (!surface.empty()) {
+    fixture_part = WithArticle(surface);
+    if (!others.empty()) fixture_part += " with " + listed(others);
+  } else if (!others.empty()) {
+    fixture_part = listed(others);
+  }
+  std::string object_part;
+  if (!objects.empty()) {
+    std::string verb = objects.size() == 1 ? " lies" : " lie";
+    object_part = listed(objects) + (surface.empty() ? (objects.size() == 1 ? " is in view" : " are in view")
+                                                     : verb + " on it");
+  }
+
+  std::string main;
+  if (!fixture_part.empty() && !object_part.empty()) {
+    main = "The scene shows " + fixture_part + "; " + object_part;
+  } else if (!fixture_part.empty()) {
+    main = "The scene shows " + fixture_part;
+  } else if (!objects.empty()) {
+    main = "The scene shows " + listed(objects);
+  }
+  if (main.empty()) {
+    if (scene.empty()) return std::nullopt;
+    return AsSentence("The scene is " + scene);
+  }
+  std::string text = AsSentence(main);
+  if (!scene.empty() && max_sentences >= 2) text += " " + AsSentence("The setting is " + scene);
+  return text;
+}
+
+std::string DescribeReasoning(const segment::Segment& segment, const std::vector<std::string>& episode_labels,
+                              const std::vector<GripperEvent>* events, int max_sentences) {
+  std::string task = CleanPhrase(segment.task, 120);
+  if (task.empty()) task = CleanPhrase(segment.label, 120);
+  std::string quoted = task.empty() ? std::string("the task") : "'" + task + "'";
+
+  const int count = std::max(1, segment.primitive_count);
+  const int index = std::clamp(segment.primitive_index, 0, count - 1);
+  bool closes = false, opens = false;
+  if (events != nullptr) {
+    for (GripperEvent e : *events) {
+      closes = closes || e == GripperEvent::kCloses;
+      opens = opens || e == GripperEvent::kOpens;
+    }
+  }
+
+  std::string prev = segment.prev_label;
+  std::string next = segment.next_label;
+  if (prev.empty() && index > 0 && static_cast<size_t>(index) <= episode_labels.size()) prev = episode_labels[index - 1];
+  if (next.empty() && static_cast<size_t>(index + 1) < episode_labels.size()) next = episode_labels[index + 1];
+  std::string prev_phrase = index > 0 ? NeighbourPhrase(prev) : "";
+  std::string next_phrase = index + 1 < count ? NeighbourPhrase(next) : "";
+
+  std::string lead;
+  if (count == 1) {
+    lead = "The whole of " + quoted + " in one clip";
+    if (closes && opens) {
+      lead += ": the gripper takes hold of the object and later lets go";
+    } else if (closes) {
+      lead += ": the gripper takes hold of the object";
+    } else if (opens) {
+      lead += ": the gripper lets go of what it holds";
+    }
+    return AsSentence(lead);
+  }
+  bool first = index == 0, last = index == count - 1;
+  if (events != nullptr) {
+    if (closes) {
+      lead = "Main manipulation of " + quoted;
+    } else if (first) {
+      lead = "Preparation and approach for " + quoted;
+    } else if (last) {
+      lead = opens ? "Release and retreat at the end of " + quoted : "Cleanup and retreat after " + quoted;
+    } else if (opens) {
+      lead = "Release step of " + quoted;
+    } else {
+      lead = "Intermediate step of " + quoted;
+    }
+  } else {
+    lead = first ? "Preparation and approach for " + quoted
+                 : last ? "Cleanup and retreat after " + quoted : "Main manipulation of " + quoted;
+  }
+  std::vector<std::string> relations;
+  if (!prev_phrase.empty()) relations.push_back("follows " + prev_phrase);
+  if (!next_phrase.empty()) relations.push_back("precedes " + next_phrase);
+  if (relations.empty()) {
+    std::string where = "step " + std::to_string(index + 1) + " of " + std::to_string(count);
+    return AsSentence(lead + ", " + where);
+  }
+  (void)max_sentences;  // one sentence always fits
+  return AsSentence(lead + ": it " + JoinList(relations));
+}
+
+}  // namespace demian::backend
