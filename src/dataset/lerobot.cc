@@ -149,10 +149,13 @@ Camera ParseCamera(const std::string& key, const nlohmann::json& f) {
       }
     }
     const auto& s = f["shape"];
-    if (s[static_cast<size_t>(h)].is_number_integer() && s[static_cast<size_t>(w)].is_number_integer()) {
-      if (!c.height) c.height = s[static_cast<size_t>(h)].get<int>();
-      if (!c.width) c.width = s[static_cast<size_t>(w)].get<int>();
-    }
+    auto dim = [&](int i) {
+      const auto& d = s[static_cast<size_t>(i)];
+      int64_t v = d.is_number_integer() ? d.get<int64_t>() : 0;
+      return v > 0 && v < 1000000 ? static_cast<int>(v) : 0;
+    };
+    if (!c.height) c.height = dim(h);
+    if (!c.width) c.width = dim(w);
   }
   return c;
 }
@@ -794,7 +797,11 @@ Result<std::optional<EpisodeMeta>> LeRobotDataset::Metadata(int64_t episode_inde
   if (!fs::exists(path, ec)) return std::optional<EpisodeMeta>();
   DEMIAN_ASSIGN_OR_RETURN(auto con, NewConnection());
   DEMIAN_ASSIGN_OR_RETURN(nlohmann::json j, LoadJson(con, path));
-  return std::optional<EpisodeMeta>(ParseEpisodeMeta(std::move(j)));
+  try {
+    return std::optional<EpisodeMeta>(ParseEpisodeMeta(std::move(j)));
+  } catch (const std::exception& e) {  // e.g. dump() of a value holding invalid UTF-8
+    return Status::Corrupt(path + ": " + FirstLine(e.what()));
+  }
 }
 
 }  // namespace
@@ -806,8 +813,8 @@ Result<std::unique_ptr<Dataset>> OpenLeRobot(const std::string& root) {
   Status s;
   try {
     s = ds->Load(root);
-  } catch (const std::exception& e) {  // nlohmann type errors on hostile metadata
-    s = Status::Corrupt(root + "/meta/info.json: " + e.what());
+  } catch (const std::exception& e) {  // nlohmann / filesystem errors on hostile metadata
+    s = Status::Corrupt(root + ": " + FirstLine(e.what()));
   }
   if (!s.ok()) return s;
   return std::unique_ptr<Dataset>(std::move(ds));
