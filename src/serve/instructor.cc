@@ -1,0 +1,411 @@
+#include "serve/instructor.h"
+
+#include <curl/curl.h>
+#include <turbojpeg.h>
+
+#include <algorithm>
+#include <cctype>
+#include <condition_variable>
+#include <deque>
+#include <map>
+#include <mutex>
+#include <queue>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+namespace demian::serve {
+
+namespace {
+
+// --- a small thread pool whose pending work is dropped on destruction -----------------------
+
+class Worker {
+ public:
+  explicit Worker(int threads, size_t max_queue) : max_queue_(max_queue) {
+    for (int i = 0; i < threads; ++i) threads_.emplace_back([this] { Loop(); });
+  }
+  ~Worker() {
+    {
+      std::lock_guard lock(mu_);
+      stop_ = true;
+    }
+    cv_.notify_all();
+    for (auto& t : threads_) t.join();
+  }
+  // Runs `fn` at or after `when`. Returns false when the queue is full.
+  bool Schedule(std::chrono::steady_clock::time_point when, std::function<void()> fn) {
+    {
+      std::lock_guard lock(mu_);
+      if (queue_.size() >= max_queue_) return false;
+      queue_.push({when, seq_++, std::move(fn)});
+    }
+    cv_.notify_one();
+    return true;
+  }
+
+ private:
+  struct Item {
+    std::chrono::steady_clock::time_point when;
+    uint64_t seq;
+    std::function<void()> fn;
+    bool operator>(const Item& o) const { return when != o.when ? when > o.when : seq > o.seq; }
+  };
+
+  void Loop() {
+    std::unique_lock lock(mu_);
+    while (!stop_) {
+      if (queue_.empty()) {
+        cv_.wait(lock);
+        continue;
+      }
+      auto when = queue_.top().when;
+      if (std::chrono::steady_clock::now() < when) {
+        cv_.wait_until(lock, when);
+        continue;
+      }
+      // priority_queue::top is const; the function object is moved out before pop.
+      auto fn = std::move(const_cast<Item&>(queue_.top()).fn);
+      queue_.pop();
+      lock.unlock();
+      fn();
+      lock.lock();
+    }
+  }
+
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue_;
+  uint64_t seq_ = 0;
+  bool stop_ = false;
+  size_t max_queue_;
+  std::vector<std::thread> threads_;
+};
+
+// --- text:TEXT -------------------------------------------------------------------------------
+
+class TextSource : public InstructionSource {
+ public:
+  TextSource(std::string text, std::chrono::milliseconds delay)
+      : text_(std::move(text)), delay_(delay), worker_(1, 4096) {}
+
+  void Ask(InstructorInput input, InstructorCallback done) override {
+    auto answer = ValidateAnnotation(text_);
+    auto shared = std::make_shared<InstructorCallback>(std::move(done));
+    if (!worker_.Schedule(std::chrono::steady_clock::now() + delay_,
+                          [shared, answer = std::move(answer)]() mutable { (*shared)(std::move(answer)); })) {
+      (*shared)(Status::Unavailable("text instructor: too many pending questions"));
+    }
+  }
+  std::string Describe() const override {
+    return "text(" + std::to_string(text_.size()) + " chars, delay " + std::to_string(delay_.count()) + " ms)";
+  }
+
+ private:
+  std::string text_;
+  std::chrono::milliseconds delay_;
+  Worker worker_;  // last: joined before the members it uses are destroyed
+};
+
+// --- openai ----------------------------------------------------------------------------------
+
+std::string Base64(const unsigned char* data, size_t n) {
+  static const char* kAlphabet = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((n + 2) / 3 * 4);
+  for (size_t i = 0; i < n; i += 3) {
+    uint32_t v = data[i] << 16;
+    if (i + 1 < n) v |= data[i + 1] << 8;
+    if (i + 2 < n) v |= data[i + 2];
+    out.push_back(kAlphabet[(v >> 18) & 63]);
+    out.push_back(kAlphabet[(v >> 12) & 63]);
+    out.push_back(i + 1 < n ? kAlphabet[(v >> 6) & 63] : '=');
+    out.push_back(i + 2 < n ? kAlphabet[v & 63] : '=');
+  }
+  return out;
+}
+
+Result<std::string> JpegDataUrl(const Image& image, int quality) {
+  if (image.empty() || image.width <= 0 || image.height <= 0 ||
+      image.rgb.size() != static_cast<size_t>(image.width) * image.height * 3) {
+    return Status::InvalidArgument("instructor image is empty or its size does not match width x height");
+  }
+  tjhandle tj = tjInitCompress();
+  if (!tj) return Status::Internal("tjInitCompress failed");
+  unsigned char* jpeg = nullptr;
+  unsigned long size = 0;
+  int rc = tjCompress2(tj, image.rgb.data(), image.width, 0, image.height, TJPF_RGB, &jpeg, &size, TJSAMP_420,
+                       quality, TJFLAG_FASTDCT);
+  std::string url;
+  if (rc == 0) url = "data:image/jpeg;base64," + Base64(jpeg, size);
+  std::string err = rc == 0 ? "" : tjGetErrorStr2(tj);
+  tjFree(jpeg);
+  tjDestroy(tj);
+  if (rc != 0) return Status::Internal("JPEG encoding of an instructor image failed: " + err);
+  return url;
+}
+
+size_t AppendBody(char* ptr, size_t size, size_t nmemb, void* user) {
+  auto* out = static_cast<std::string*>(user);
+  constexpr size_t kMaxReply = 4 << 20;  // an instructor reply is a few hundred bytes
+  if (out->size() + size * nmemb > kMaxReply) return 0;  // aborts the transfer
+  out->append(ptr, size * nmemb);
+  return size * nmemb;
+}
+
+// Strips a leading "<think>...</think>" block some reasoning models emit in the content.
+std::string StripThinking(std::string text) {
+  auto end = text.find("</think>");
+  if (text.rfind("<think>", 0) == 0 && end != std::string::npos) text.erase(0, end + 8);
+  return text;
+}
+
+class OpenAiSource : public InstructionSource {
+ public:
+  explicit OpenAiSource(InstructionSourceOptions options)
+      : options_(std::move(options)), worker_(2, 256) {
+    static std::once_flag curl_once;
+    std::call_once(curl_once, [] { curl_global_init(CURL_GLOBAL_DEFAULT); });
+    url_ = options_.endpoint;
+    while (!url_.empty() && url_.back() == '/') url_.pop_back();
+    if (url_.size() < 17 || url_.substr(url_.size() - 17) != "/chat/completions") url_ += "/chat/completions";
+  }
+
+  void Ask(InstructorInput input, InstructorCallback done) override {
+    auto shared = std::make_shared<InstructorCallback>(std::move(done));
+    auto in = std::make_shared<InstructorInput>(std::move(input));
+    if (!worker_.Schedule(std::chrono::steady_clock::now(), [this, shared, in] { (*shared)(AskNow(*in)); })) {
+      (*shared)(Status::Unavailable("openai instructor at " + url_ + ": too many pending questions"));
+    }
+  }
+
+  std::string Describe() const override { return "openai(" + url_ + ", " + options_.model + ")"; }
+
+ private:
+  InstructorAnswer AskNow(const InstructorInput& in) {
+    nlohmann::json content = nlohmann::json::array();
+    for (size_t k = 0; k < in.images.size() && k < 3; ++k) {
+      DEMIAN_ASSIGN_OR_RETURN(std::string url, JpegDataUrl(in.images[k], options_.jpeg_quality));
+      content.push_back({{"type", "image_url"}, {"image_url", {{"url", std::move(url)}}}});
+    }
+    std::string text = in.task;
+    if (in.phase >= 0) {
+      text += "\n(phase " + std::to_string(in.phase + 1) + " of " + std::to_string(in.phase_count) + ")";
+    }
+    content.push_back({{"type", "text"}, {"text", text}});
+    nlohmann::json messages = nlohmann::json::array();
+    if (!options_.system_prompt.empty()) messages.push_back({{"role", "system"}, {"content", options_.system_prompt}});
+    messages.push_back({{"role", "user"}, {"content", std::move(content)}});
+    nlohmann::json body = {{"model", options_.model.empty() ? "instructor" : options_.model},
+                           {"messages", std::move(messages)},
+                           {"max_tokens", options_.max_tokens},
+                           {"temperature", 0}};
+    std::string request = body.dump();
+
+    CURL* curl = curl_easy_init();
+    if (!curl) return Status::Internal("curl_easy_init failed");
+    std::string reply;
+    struct curl_slist* headers = curl_slist_append(nullptr, "Content-Type: application/json");
+    std::string auth;
+    if (!options_.api_key.empty()) {
+      auth = "Authorization: Bearer " + options_.api_key;
+      headers = curl_slist_append(headers, auth.c_str());
+    }
+    curl_easy_setopt(curl, CURLOPT_URL, url_.c_str());
+    curl_easy_setopt(curl, CURLOPT_HTTPHEADER, headers);
+    curl_easy_setopt(curl, CURLOPT_POSTFIELDS, request.c_str());
+    curl_easy_setopt(curl, CURLOPT_POSTFIELDSIZE_LARGE, static_cast<curl_off_t>(request.size()));
+    curl_easy_setopt(curl, CURLOPT_WRITEFUNCTION, AppendBody);
+    curl_easy_setopt(curl, CURLOPT_WRITEDATA, &reply);
+    curl_easy_setopt(curl, CURLOPT_TIMEOUT_MS, static_cast<long>(options_.timeout.count()));
+    curl_easy_setopt(curl, CURLOPT_NOSIGNAL, 1L);
+    CURLcode rc = curl_easy_perform(curl);
+    long http = 0;
+    curl_easy_getinfo(curl, CURLINFO_RESPONSE_CODE, &http);
+    curl_slist_free_all(headers);
+    curl_easy_cleanup(curl);
+    const std::string where = "openai instructor at " + url_;
+    if (rc != CURLE_OK) return Status::Unavailable(where + ": " + curl_easy_strerror(rc));
+    if (http != 200) {
+      std::string snippet = reply.substr(0, 200);
+      std::replace(snippet.begin(), snippet.end(), '\n', ' ');
+      std::string msg = where + ": HTTP " + std::to_string(http) + ": " + snippet;
+      if (http == 408 || http == 429 || http >= 500) return Status::Unavailable(msg);
+      return Status::InvalidArgument(msg);
+    }
+    return ParseReply(reply, where);
+  }
+
+  static InstructorAnswer ParseReply(const std::string& reply, const std::string& where) {
+    try {
+      return ParseReplyOrThrow(reply, where);
+    } catch (const nlohmann::json::exception& e) {  // a reply of an unexpected shape
+      return Status::Corrupt(where + ": unexpected reply: " + e.what());
+    }
+  }
+
+  static InstructorAnswer ParseReplyOrThrow(const std::string& reply, const std::string& where) {
+    nlohmann::json j = nlohmann::json::parse(reply, nullptr, /*allow_exceptions=*/false);
+    if (j.is_discarded()) return Status::Corrupt(where + ": reply is not JSON");
+    if (!j.is_object() || !j.contains("choices") || !j["choices"].is_array() || j["choices"].empty()) {
+      return Status::Corrupt(where + ": reply has no choices");
+    }
+    const auto& choice = j["choices"][0];
+    if (!choice.is_object() || !choice.contains("message")) return Status::Corrupt(where + ": reply choice has no message");
+    const auto& msg = choice["message"];
+    if (!msg.is_object()) return Status::Corrupt(where + ": reply choice has no message");
+    std::string text;
+    const auto it = msg.find("content");
+    if (it == msg.end() || it->is_null()) {
+      text = "";
+    } else if (it->is_string()) {
+      text = it->get<std::string>();
+    } else if (it->is_array()) {  // content parts
+      for (const auto& part : *it) {
+        if (part.is_object() && part.value("type", "") == "text" && part.contains("text") && part["text"].is_string())
+          text += part["text"].get<std::string>();
+      }
+    } else {
+      return Status::Corrupt(where + ": reply message content is neither a string nor parts");
+    }
+    text = StripThinking(std::move(text));
+    // A model trained on JSON targets may answer {"annotation": "..."}.
+    nlohmann::json inner = nlohmann::json::parse(text, nullptr, false);
+    if (inner.is_object()) {
+      for (const char* key : {"annotation", "text", "instruction"}) {
+        if (inner.contains(key) && inner[key].is_string()) {
+          text = inner[key].get<std::string>();
+          break;
+        }
+      }
+    }
+    auto valid = ValidateAnnotation(text);
+    if (!valid.ok()) return valid.status().WithContext(where);
+    return valid;
+  }
+
+  InstructionSourceOptions options_;
+  std::string url_;
+  Worker worker_;  // last: joined first
+};
+
+std::mutex& RegistryMutex() {
+  static std::mutex mu;
+  return mu;
+}
+std::map<std::string, InstructionSourceFactory>& Registry() {
+  static std::map<std::string, InstructionSourceFactory> registry;
+  return registry;
+}
+
+bool IsKnownAspect(const std::string& a) {
+  return a == "physical_motion" || a == "scene_composition" || a == "arm_pose" || a == "reasoning";
+}
+
+std::string Trim(const std::string& s) {
+  size_t b = 0, e = s.size();
+  while (b < e && std::isspace(static_cast<unsigned char>(s[b]))) ++b;
+  while (e > b && std::isspace(static_cast<unsigned char>(s[e - 1]))) --e;
+  return s.substr(b, e - b);
+}
+
+}  // namespace
+
+void RegisterInstructionSourceFactory(const std::string& name, InstructionSourceFactory factory) {
+  std::lock_guard lock(RegistryMutex());
+  if (factory) {
+    Registry()[name] = std::move(factory);
+  } else {
+    Registry().erase(name);
+  }
+}
+
+Result<std::unique_ptr<InstructionSource>> MakeInstructionSource(const std::string& spec,
+                                                                 const InstructionSourceOptions& options) {
+  const auto colon = spec.find(':');
+  const std::string name = spec.substr(0, colon);
+  const std::string arg = colon == std::string::npos ? "" : spec.substr(colon + 1);
+  {
+    std::lock_guard lock(RegistryMutex());
+    auto it = Registry().find(name);
+    if (it != Registry().end()) return it->second(arg, options);
+  }
+  if (name == "text") {
+    return std::unique_ptr<InstructionSource>(std::make_unique<TextSource>(arg, options.delay));
+  }
+  if (name == "openai") {
+    if (options.endpoint.empty()) {
+      return Status::InvalidArgument("--instructor openai needs --instructor-endpoint URL (e.g. http://127.0.0.1:8002/v1)");
+    }
+    if (options.endpoint.rfind("http://", 0) != 0 && options.endpoint.rfind("https://", 0) != 0) {
+      return Status::InvalidArgument("instructor endpoint '" + options.endpoint + "' must start with http:// or https://");
+    }
+    return std::unique_ptr<InstructionSource>(std::make_unique<OpenAiSource>(options));
+  }
+  // EXTENSION POINT: the store-backed sources arrive with the instruct module, which registers
+  // them through RegisterInstructionSourceFactory (or adds a branch here).
+  if (name == "fixed") {
+    if (!IsKnownAspect(arg)) {
+      return Status::InvalidArgument("--instructor fixed:ASPECT needs one of physical_motion, scene_composition, "
+                                     "arm_pose, reasoning (got '" + arg + "'); for a constant text use text:TEXT");
+    }
+  }
+  if (name == "embedded" || name == "fixed" || name == "random") {
+    return Status::Unavailable("instructor '" + spec +
+                               "' is not available in this build: it needs --store/--rewards support from the "
+                               "instruct module; use --instructor openai, text:TEXT or --mode off");
+  }
+  return Status::InvalidArgument("unknown instructor '" + spec +
+                                 "': expected embedded, openai, fixed:ASPECT, random or text:TEXT");
+}
+
+int CountSentences(const std::string& text) {
+  int count = 0;
+  bool in_sentence = false;
+  for (size_t i = 0; i < text.size(); ++i) {
+    char c = text[i];
+    if (!std::isspace(static_cast<unsigned char>(c))) in_sentence = true;
+    if (c != '.' && c != '!' && c != '?') continue;
+    // Collapse runs like "..." or "?!".
+    size_t j = i;
+    while (j + 1 < text.size() && (text[j + 1] == '.' || text[j + 1] == '!' || text[j + 1] == '?')) ++j;
+    bool at_end = j + 1 >= text.size() || std::isspace(static_cast<unsigned char>(text[j + 1])) ||
+                  text[j + 1] == '"' || text[j + 1] == '\'' || text[j + 1] == ')';
+    if (!at_end) {  // "3.5", "e.g.x"
+      i = j;
+      continue;
+    }
+    // Abbreviations such as "e.g." or "i.e." end in a single letter after a dot.
+    if (c == '.' && i >= 2 && text[i - 2] == '.' && std::isalpha(static_cast<unsigned char>(text[i - 1]))) {
+      i = j;
+      continue;
+    }
+    if (in_sentence) ++count;
+    in_sentence = false;
+    i = j;
+  }
+  if (in_sentence) ++count;
+  return count;
+}
+
+Result<std::optional<std::string>> ValidateAnnotation(const std::string& raw) {
+  std::string text = Trim(raw);
+  if (text.size() >= 2 && ((text.front() == '"' && text.back() == '"') || (text.front() == '\'' && text.back() == '\''))) {
+    text = Trim(text.substr(1, text.size() - 2));
+  }
+  if (text.empty()) return std::optional<std::string>();
+  if (text.size() > 600) {
+    return Status::Corrupt("annotation has " + std::to_string(text.size()) + " characters; at most 600 allowed");
+  }
+  int sentences = CountSentences(text);
+  if (sentences > 2) {
+    return Status::Corrupt("annotation has " + std::to_string(sentences) + " sentences; at most two allowed");
+  }
+  // One line: the prompt slot is a single string the policy tokenizes as is.
+  for (char& c : text) {
+    if (c == '\n' || c == '\r' || c == '\t') c = ' ';
+  }
+  return std::optional<std::string>(text);
+}
+
+}  // namespace demian::serve

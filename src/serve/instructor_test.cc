@@ -1,0 +1,225 @@
+#include "serve/instructor.h"
+
+#include <gtest/gtest.h>
+#include <sys/socket.h>
+
+#include <future>
+#include <thread>
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <nlohmann/json.hpp>
+
+namespace demian::serve {
+namespace {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace net = boost::asio;
+using tcp = net::ip::tcp;
+
+InstructorAnswer AskAndWait(InstructionSource& source, InstructorInput in, std::chrono::seconds limit = std::chrono::seconds(20)) {
+  std::promise<InstructorAnswer> p;
+  auto f = p.get_future();
+  source.Ask(std::move(in), [&p](InstructorAnswer a) { p.set_value(std::move(a)); });
+  if (f.wait_for(limit) != std::future_status::ready) return Status::Internal("no answer in time");
+  return f.get();
+}
+
+TEST(Instructor, CountsSentences) {
+  EXPECT_EQ(CountSentences("The gripper moves down."), 1);
+  EXPECT_EQ(CountSentences("Reach the mug. Then lift it!"), 2);
+  EXPECT_EQ(CountSentences("Reach. Grasp. Lift."), 3);
+  EXPECT_EQ(CountSentences("Move 3.5 cm left, e.g. toward the bowl."), 1);
+  EXPECT_EQ(CountSentences("no terminator"), 1);
+  EXPECT_EQ(CountSentences("Wait... then go."), 2);
+  EXPECT_EQ(CountSentences(""), 0);
+}
+
+TEST(Instructor, ValidatesAnnotations) {
+  EXPECT_FALSE(ValidateAnnotation("  ")->has_value());  // abstain
+  EXPECT_EQ(**ValidateAnnotation("  \"Grasp the mug.\" \n"), "Grasp the mug.");
+  EXPECT_EQ(**ValidateAnnotation("Line one.\nLine two."), "Line one. Line two.");
+  auto three = ValidateAnnotation("One. Two. Three.");
+  ASSERT_FALSE(three.ok());
+  EXPECT_EQ(three.status().code(), StatusCode::kCorrupt);
+  EXPECT_FALSE(ValidateAnnotation(std::string(700, 'a')).ok());
+}
+
+TEST(Instructor, TextSourceAnswersAfterItsDelay) {
+  InstructionSourceOptions o;
+  o.delay = std::chrono::milliseconds(150);
+  auto src = MakeInstructionSource("text:Grasp the handle first.", o);
+  ASSERT_TRUE(src.ok()) << src.status().ToString();
+  auto t0 = std::chrono::steady_clock::now();
+  auto a = AskAndWait(**src, {"open the drawer", {}});
+  double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_TRUE(a.ok());
+  EXPECT_EQ(**a, "Grasp the handle first.");
+  EXPECT_GE(s, 0.14);
+  auto abstain = MakeInstructionSource("text:", o);
+  ASSERT_TRUE(abstain.ok());
+  auto b = AskAndWait(**abstain, {"x", {}});
+  ASSERT_TRUE(b.ok());
+  EXPECT_FALSE(b->has_value());
+}
+
+TEST(Instructor, DestroyingASourceDropsPendingAnswers) {
+  InstructionSourceOptions o;
+  o.delay = std::chrono::milliseconds(5000);
+  auto src = MakeInstructionSource("text:late", o);
+  ASSERT_TRUE(src.ok());
+  std::atomic<bool> called{false};
+  (*src)->Ask({"t", {}}, [&](InstructorAnswer) { called = true; });
+  auto t0 = std::chrono::steady_clock::now();
+  src->reset();
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(2));
+  EXPECT_FALSE(called);
+}
+
+TEST(Instructor, FactoryErrors) {
+  InstructionSourceOptions o;
+  auto embedded = MakeInstructionSource("embedded", o);
+  ASSERT_FALSE(embedded.ok());
+  EXPECT_EQ(embedded.status().code(), StatusCode::kUnavailable);
+  EXPECT_NE(embedded.status().message().find("not available in this build"), std::string::npos);
+  EXPECT_EQ(MakeInstructionSource("fixed:reasoning", o).status().code(), StatusCode::kUnavailable);
+  EXPECT_EQ(MakeInstructionSource("fixed:colour", o).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(MakeInstructionSource("random", o).status().code(), StatusCode::kUnavailable);
+  EXPECT_EQ(MakeInstructionSource("openai", o).status().code(), StatusCode::kInvalidArgument);  // no endpoint
+  EXPECT_EQ(MakeInstructionSource("bogus", o).status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(Instructor, RegisteredFactoryTakesPrecedence) {
+  struct Echo : InstructionSource {
+    std::string arg;
+    void Ask(InstructorInput in, InstructorCallback done) override { done(std::optional<std::string>(arg + ":" + in.task)); }
+    std::string Describe() const override { return "echo"; }
+  };
+  RegisterInstructionSourceFactory("random", [](const std::string& arg, const InstructionSourceOptions&) {
+    auto e = std::make_unique<Echo>();
+    e->arg = arg.empty() ? "r" : arg;
+    return Result<std::unique_ptr<InstructionSource>>(std::unique_ptr<InstructionSource>(std::move(e)));
+  });
+  auto src = MakeInstructionSource("random", {});
+  ASSERT_TRUE(src.ok());
+  EXPECT_EQ(**AskAndWait(**src, {"task", {}}), "r:task");
+  RegisterInstructionSourceFactory("random", nullptr);
+}
+
+// A one-shot HTTP server standing in for an OpenAI-compatible endpoint: records the request
+// body and answers with `status` and `body`.
+class FakeChatServer {
+ public:
+  FakeChatServer(int status, std::string body) : acceptor_(ioc_, {net::ip::make_address("127.0.0.1"), 0}) {
+    thread_ = std::thread([this, status, body] {
+      for (int i = 0; i < 1; ++i) {
+        tcp::socket s(ioc_);
+        beast::error_code ec;
+        acceptor_.accept(s, ec);
+        if (ec) return;
+        beast::flat_buffer buf;
+        http::request<http::string_body> req;
+        http::read(s, buf, req, ec);
+        request_body_ = req.body();
+        auto auth = req[http::field::authorization];
+        auth_.assign(auth.data(), auth.size());
+        target_.assign(req.target().data(), req.target().size());
+        http::response<http::string_body> res(static_cast<http::status>(status), 11);
+        res.body() = body;
+        res.set(http::field::content_type, "application/json");
+        res.prepare_payload();
+        http::write(s, res, ec);
+      }
+    });
+  }
+  ~FakeChatServer() {
+    ::shutdown(acceptor_.native_handle(), SHUT_RDWR);  // wakes an accept still waiting
+    thread_.join();
+  }
+  std::string url() const { return "http://127.0.0.1:" + std::to_string(acceptor_.local_endpoint().port()) + "/v1"; }
+  std::string request_body_, auth_, target_;
+
+ private:
+  net::io_context ioc_;
+  tcp::acceptor acceptor_;
+  std::thread thread_;
+};
+
+std::string ChatReply(const std::string& content) {
+  return nlohmann::json({{"choices", {{{"message", {{"role", "assistant"}, {"content", content}}}}}}}).dump();
+}
+
+Image Gray(int w, int h) {
+  Image img;
+  img.width = w;
+  img.height = h;
+  img.rgb.assign(static_cast<size_t>(w) * h * 3, 128);
+  return img;
+}
+
+TEST(Instructor, OpenAiSourceSendsImagesAndTaskAndReadsTheAnswer) {
+  FakeChatServer server(200, ChatReply("Grasp the mug by its handle."));
+  InstructionSourceOptions o;
+  o.endpoint = server.url();
+  o.model = "instructor-7b";
+  o.api_key = "sk-test";
+  auto src = MakeInstructionSource("openai", o);
+  ASSERT_TRUE(src.ok());
+  InstructorInput in{"pick up the mug", {Gray(32, 24), Gray(32, 24), Gray(32, 24)}};
+  auto a = AskAndWait(**src, in);
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  EXPECT_EQ(**a, "Grasp the mug by its handle.");
+  EXPECT_EQ(server.target_, "/v1/chat/completions");
+  EXPECT_EQ(server.auth_, "Bearer sk-test");
+  auto body = nlohmann::json::parse(server.request_body_);
+  EXPECT_EQ(body["model"], "instructor-7b");
+  const auto& content = body["messages"].back()["content"];
+  ASSERT_EQ(content.size(), 4u);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(content[i]["type"], "image_url");
+    EXPECT_EQ(content[i]["image_url"]["url"].get<std::string>().rfind("data:image/jpeg;base64,/9j/", 0), 0u);
+  }
+  EXPECT_EQ(content[3]["text"], "pick up the mug");
+}
+
+TEST(Instructor, OpenAiSourceRejectsLongAnswersAndReportsHttpErrors) {
+  {
+    FakeChatServer server(200, ChatReply("One. Two. Three."));
+    InstructionSourceOptions o;
+    o.endpoint = server.url();
+    auto a = AskAndWait(**MakeInstructionSource("openai", o), {"t", {}});
+    ASSERT_FALSE(a.ok());
+    EXPECT_EQ(a.status().code(), StatusCode::kCorrupt);
+  }
+  {
+    FakeChatServer server(503, "{\"error\":\"overloaded\"}");
+    InstructionSourceOptions o;
+    o.endpoint = server.url();
+    auto a = AskAndWait(**MakeInstructionSource("openai", o), {"t", {}});
+    ASSERT_FALSE(a.ok());
+    EXPECT_EQ(a.status().code(), StatusCode::kUnavailable);
+    EXPECT_NE(a.status().message().find("HTTP 503"), std::string::npos);
+  }
+  {
+    FakeChatServer server(200, ChatReply(""));
+    InstructionSourceOptions o;
+    o.endpoint = server.url();
+    auto a = AskAndWait(**MakeInstructionSource("openai", o), {"t", {}});
+    ASSERT_TRUE(a.ok());
+    EXPECT_FALSE(a->has_value());  // empty = abstain
+  }
+}
+
+TEST(Instructor, OpenAiSourceReportsAnUnreachableEndpoint) {
+  InstructionSourceOptions o;
+  o.endpoint = "http://127.0.0.1:1/v1";
+  o.timeout = std::chrono::milliseconds(2000);
+  auto a = AskAndWait(**MakeInstructionSource("openai", o), {"t", {}});
+  ASSERT_FALSE(a.ok());
+  EXPECT_EQ(a.status().code(), StatusCode::kUnavailable);
+}
+
+}  // namespace
+}  // namespace demian::serve
