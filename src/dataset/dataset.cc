@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <system_error>
 
+#include "dataset/hdf5.h"
 #include "dataset/lerobot.h"
 
 namespace demian::dataset {
@@ -57,9 +58,7 @@ Result<std::unique_ptr<Dataset>> Dataset::Open(const std::string& path) {
   if (ec || !fs::exists(st)) return Status::NotFound(p.string() + ": no such file or directory");
 
   // --- HDF5 (robomimic / RoboCasa, MolmoBot): a regular file ending .h5 / .hdf5 -------------
-  // The HDF5 reader adds its branch here: `return OpenHdf5(p.string());`.
-  if (fs::is_regular_file(st) && HasExtension(p, {".h5", ".hdf5"}))
-    return Status::InvalidArgument(p.string() + ": HDF5 datasets are not supported yet");
+  if (fs::is_regular_file(st) && HasExtension(p, {".h5", ".hdf5"})) return OpenHdf5(p.string());
 
   // --- LeRobot v2.x / v3.0: a directory with meta/info.json ----------------------------------
   if (fs::is_directory(st)) {

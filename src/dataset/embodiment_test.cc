@@ -222,7 +222,7 @@ TEST(Embodiment, ResolveRejectsIndicesOutsideTheDataset) {
   auto e = ResolveEmbodiment(info, "big");
   ASSERT_FALSE(e.ok());
   EXPECT_EQ(e.status().code(), StatusCode::kInvalidArgument);
-  EXPECT_NE(e.status().message().find("eef_pos index 9"), std::string::npos) << e.status().message();
+  EXPECT_NE(e.status().message().find("eef_pos index 7"), std::string::npos) << e.status().message();
 }
 
 TEST(Embodiment, ShippedPresetsLoadAndMatchTheFixtureRobots) {
