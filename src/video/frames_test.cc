@@ -524,5 +524,58 @@ TEST(Png, LosslessAndReadableByFfmpeg) {
   EXPECT_EQ(DecodePng("abc", 3).status().code(), StatusCode::kCorrupt);
 }
 
+// --- `demian frames`, run as a user does -----------------------------------------------------
+
+TEST(FramesCommand, WritesPngsEqualToFfmpegFrames) {
+  DEMIAN_FIXTURE_OR_SKIP(root, kEgoView);
+  FFMPEG_OR_SKIP();
+  TempDir dir("framescli");
+  auto r = testing::RunDemian({"frames", root, "--episode", "3", "--count", "4", "--out", dir / "out"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto indices = UniformIndices(0, 412, 4);  // episode 3 has 412 frames
+  std::string listed;
+  for (int64_t i : indices) listed += (dir.path() / "out" / ("frame_" + std::to_string(i) + ".png")).string() + "\n";
+  EXPECT_EQ(r.out, listed);
+  auto refs = References(EgoViewPath(root, 3), indices);
+  for (int64_t i : indices) {
+    std::string png = testing::ReadFile(dir / ("out/frame_" + std::to_string(i) + ".png"));
+    auto img = DecodePng(png.data(), png.size());
+    ASSERT_TRUE(img.ok()) << img.status().ToString();
+    EXPECT_EQ(Compare(*img, refs[i]).max, 0) << "frame " << i;
+  }
+  auto sized = testing::RunDemian({"frames", root, "--episode", "0", "--camera", "observation.images.ego_view",
+                                   "--index", "250,3", "--size", "64x48", "--out", dir / "sized"});
+  ASSERT_EQ(sized.exit_code, 0) << sized.err;
+  std::string png = testing::ReadFile(dir / "sized/frame_250.png");
+  auto img = DecodePng(png.data(), png.size());
+  ASSERT_TRUE(img.ok());
+  EXPECT_EQ(img->width, 64);
+  EXPECT_EQ(img->height, 48);
+  EXPECT_TRUE(std::filesystem::exists(dir / "sized/frame_3.png"));
+}
+
+TEST(FramesCommand, BadRequestsFailWithOneLine) {
+  DEMIAN_FIXTURE_OR_SKIP(root, kEgoView);
+  TempDir dir("framesbad");
+  auto check = [&](std::vector<std::string> args, int code, const std::string& mentions) {
+    auto r = testing::RunDemian(args);
+    if (code < 0) {
+      EXPECT_GT(r.exit_code, 0) << r.err;  // the dataset reader decides usage vs runtime error
+    } else {
+      EXPECT_EQ(r.exit_code, code) << r.err;
+    }
+    EXPECT_NE(r.err.find(mentions), std::string::npos) << r.err;
+    EXPECT_TRUE(r.out.empty());
+  };
+  check({"frames", root, "--episode", "0", "--index", "416", "--out", dir / "o"}, 2, "out of range");
+  check({"frames", root, "--episode", "0", "--index", "1,x", "--out", dir / "o"}, 2, "'x'");
+  check({"frames", root, "--episode", "0", "--size", "64", "--out", dir / "o"}, 2, "WxH");
+  check({"frames", root, "--episode", "99", "--out", dir / "o"}, 1, "99");
+  check({"frames", root, "--episode", "0", "--camera", "observation.images.egoview", "--out", dir / "o"}, 1,
+        "egoview");
+  check({"frames", dir / "nowhere", "--episode", "0", "--out", dir / "o"}, -1, "nowhere");
+  check({"frames", root, "--episode", "0", "--count", "3", "--index", "1", "--out", dir / "o"}, 2, "");
+}
+
 }  // namespace
 }  // namespace demian::video

@@ -112,6 +112,7 @@ struct VideoReader::State {
     draining = false;
     exhausted = false;
     last_packet_dts = std::numeric_limits<int64_t>::min();
+    last_read_error = 0;
     previous.reset();
     current.reset();
     return Status::Ok();
@@ -123,6 +124,7 @@ struct VideoReader::State {
     if (exhausted) return false;
     FramePtr frame(av_frame_alloc());
     if (!frame) return Fail(StatusCode::kInternal, "out of memory");
+    int errors_in_a_row = 0;
     while (true) {
       int ret = avcodec_receive_frame(codec, frame.get());
       if (ret == 0) {
@@ -136,9 +138,10 @@ struct VideoReader::State {
         return false;
       }
       if (ret != AVERROR(EAGAIN)) {
-        // A frame the decoder cannot reconstruct: skip it, as the ffmpeg CLI does.
+        // A frame the decoder cannot reconstruct: skip it, as the ffmpeg CLI does (but do not
+        // spin on a decoder that keeps failing while draining).
         ++stats.decode_errors;
-        if (draining) continue;
+        if (draining && ++errors_in_a_row < 64) continue;
       }
       if (draining) {
         exhausted = true;  // defensive: a decoder that neither returns frames nor EOF
