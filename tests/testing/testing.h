@@ -39,6 +39,34 @@ RunResult RunDemian(const std::vector<std::string>& args, const std::string& std
 // Runs any program (argv[0] looked up on PATH when it has no slash).
 RunResult Run(const std::vector<std::string>& argv, const std::string& stdin_text = "");
 
+// A program running in the background (a fake server, a job to be killed). Its stdout is
+// readable line by line; the destructor kills it (SIGKILL) and reaps it.
+class Background {
+ public:
+  explicit Background(const std::vector<std::string>& argv);
+  ~Background();
+  Background(const Background&) = delete;
+  Background& operator=(const Background&) = delete;
+
+  bool running() const { return pid_ > 0; }
+  int pid() const { return pid_; }
+  // Next line of stdout (without the newline); "" on EOF or after `timeout_ms`.
+  std::string ReadLine(int timeout_ms = 10000);
+  // Sends `sig` and waits; returns the exit code (or -signal).
+  int Stop(int sig = 15);
+
+ private:
+  int pid_ = -1;
+  int out_fd_ = -1;
+  std::string buffer_;
+};
+
+// Starts a tools/ server that prints its port as the first stdout line; 0 when it did not.
+int StartServerPort(Background& server);
+
+// Minimal HTTP GET on 127.0.0.1:port, returning the body ("" on failure).
+std::string HttpGet(int port, const std::string& path);
+
 std::string DemianBin();
 std::string SourceDir();
 // Path of a built helper executable (tools/*.cc), e.g. ToolBin("fake_vlm_server").

@@ -1,0 +1,118 @@
+#include "store/store.h"
+
+#include <gtest/gtest.h>
+
+#include "testing/testing.h"
+
+namespace demian::store {
+namespace {
+
+SegmentRow Seg(const std::string& id, int64_t ep, int64_t from, int64_t to) {
+  SegmentRow r;
+  r.segment.id = id;
+  r.segment.episode = ep;
+  r.segment.from = from;
+  r.segment.to = to;
+  r.segment.task = "open the drawer";
+  r.segment.label = "open the drawer";
+  r.dataset_id = "ds";
+  r.dataset_root = "/data/ds";
+  return r;
+}
+
+AnnotationRow Ann(const std::string& seg, const std::string& aspect, const std::string& status,
+                  const std::string& text = "") {
+  AnnotationRow a;
+  a.segment_id = seg;
+  a.aspect = aspect;
+  a.status = status;
+  a.text = text;
+  a.backend = "openai";
+  a.model = "m";
+  a.prompt_hash = "h-" + aspect;
+  a.tokens_in = 700;
+  a.tokens_out = 40;
+  a.attempts = 1;
+  if (status == "failed") a.error = "3 sentences > 2";
+  return a;
+}
+
+TEST(Store, UpsertNeverDuplicates) {
+  testing::TempDir dir("store");
+  auto st = Store::Open(dir / "s.duckdb");
+  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  ASSERT_TRUE(st->PutSegments({Seg("a", 0, 0, 10), Seg("b", 0, 10, 20)}).ok());
+  ASSERT_TRUE(st->PutSegments({Seg("a", 0, 0, 10)}).ok());
+  ASSERT_TRUE(st->PutAnnotations({Ann("a", "arm_pose", "failed")}).ok());
+  ASSERT_TRUE(st->PutAnnotations({Ann("a", "arm_pose", "ok", "The gripper is open.")}).ok());
+  auto segs = st->Segments();
+  auto anns = st->Annotations();
+  ASSERT_TRUE(segs.ok() && anns.ok());
+  EXPECT_EQ(segs->size(), 2u);
+  ASSERT_EQ(anns->size(), 1u);
+  EXPECT_EQ((*anns)[0].status, "ok");
+  EXPECT_EQ((*anns)[0].text, "The gripper is open.");
+  EXPECT_EQ((*anns)[0].error, "");
+  EXPECT_FALSE((*anns)[0].tokens_cached.has_value());  // unknown stays unknown
+}
+
+TEST(Store, DoneKeysRespectsPromptHashAndFailures) {
+  testing::TempDir dir("store");
+  auto st = Store::Open(dir / "s.duckdb");
+  ASSERT_TRUE(st.ok());
+  ASSERT_TRUE(st->PutAnnotations({Ann("a", "arm_pose", "ok", "x."), Ann("a", "reasoning", "failed"),
+                                  Ann("b", "arm_pose", "unavailable")})
+                  .ok());
+  std::vector<std::pair<std::string, std::string>> hashes = {{"arm_pose", "h-arm_pose"}, {"reasoning", "h-reasoning"}};
+  auto with_failed = st->DoneKeys("openai", "m", hashes, true);
+  ASSERT_TRUE(with_failed.ok());
+  EXPECT_EQ(with_failed->size(), 3u);
+  auto without = st->DoneKeys("openai", "m", hashes, false);
+  ASSERT_TRUE(without.ok());
+  EXPECT_EQ(without->size(), 2u);
+  EXPECT_FALSE(without->count({"a", "reasoning"}));
+  // A changed prompt (different hash) means nothing is done yet.
+  auto changed = st->DoneKeys("openai", "m", {{"arm_pose", "other"}}, true);
+  ASSERT_TRUE(changed.ok());
+  EXPECT_TRUE(changed->empty());
+  auto other_model = st->DoneKeys("openai", "m2", hashes, true);
+  ASSERT_TRUE(other_model.ok());
+  EXPECT_TRUE(other_model->empty());
+}
+
+TEST(Store, MergeCombinesShards) {
+  testing::TempDir dir("store");
+  {
+    auto a = Store::Open(dir / "a.duckdb");
+    auto b = Store::Open(dir / "b.duckdb");
+    ASSERT_TRUE(a.ok() && b.ok());
+    ASSERT_TRUE(a->PutSegments({Seg("s1", 0, 0, 5)}).ok());
+    ASSERT_TRUE(a->PutAnnotations({Ann("s1", "arm_pose", "ok", "A.")}).ok());
+    ASSERT_TRUE(b->PutSegments({Seg("s2", 1, 0, 5)}).ok());
+    ASSERT_TRUE(b->PutAnnotations({Ann("s2", "arm_pose", "ok", "B."), Ann("s2", "reasoning", "ok", "C.")}).ok());
+  }
+  auto m = Store::Open(dir / "m.duckdb");
+  ASSERT_TRUE(m.ok());
+  ASSERT_TRUE(m->MergeFrom(dir / "a.duckdb").ok());
+  ASSERT_TRUE(m->MergeFrom(dir / "b.duckdb").ok());
+  ASSERT_TRUE(m->MergeFrom(dir / "b.duckdb").ok());  // idempotent
+  EXPECT_EQ(m->Segments()->size(), 2u);
+  EXPECT_EQ(m->Annotations()->size(), 3u);
+  auto missing = m->MergeFrom(dir / "nope.duckdb");
+  EXPECT_FALSE(missing.ok());
+  EXPECT_NE(missing.message().find("nope.duckdb"), std::string::npos);
+}
+
+TEST(Store, RejectsNonStoreFiles) {
+  testing::TempDir dir("store");
+  testing::WriteFile(dir / "junk.duckdb", "this is not a database");
+  auto st = Store::Open(dir / "junk.duckdb");
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.status().message().find("junk.duckdb"), std::string::npos);
+  auto nodir = Store::Open(dir / "no/such/dir/s.duckdb");
+  ASSERT_FALSE(nodir.ok());
+  EXPECT_NE(nodir.status().message().find("no/such/dir"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace demian::store
