@@ -1,0 +1,1 @@
+demian_fuzz(reply_fuzz backend/reply.cc common/status.cc)

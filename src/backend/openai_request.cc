@@ -1,0 +1,129 @@
+// openai_request.cc — see openai_request.h.
+#include "backend/openai_request.h"
+
+#include <algorithm>
+
+namespace demian::backend {
+namespace {
+
+using nlohmann::json;
+
+// {"physical_motion": "...", "arm_pose": "..."}: the shape shown to the model in plain text.
+std::string ShapeText(const std::vector<std::string>& aspects) {
+  std::string s = "{";
+  for (size_t i = 0; i < aspects.size(); ++i) s += (i ? ", \"" : "\"") + aspects[i] + "\": \"...\"";
+  return s + "}";
+}
+
+std::string Humanise(const std::string& aspect) {
+  std::string s = aspect;
+  std::replace(s.begin(), s.end(), '_', ' ');
+  return s;
+}
+
+}  // namespace
+
+std::string Base64Encode(std::string_view bytes) {
+  static constexpr char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.resize((bytes.size() + 2) / 3 * 4);
+  const auto* p = reinterpret_cast<const unsigned char*>(bytes.data());
+  size_t n = bytes.size(), i = 0, o = 0;
+  for (; i + 3 <= n; i += 3) {
+    uint32_t v = (uint32_t{p[i]} << 16) | (uint32_t{p[i + 1]} << 8) | p[i + 2];
+    out[o++] = kAlphabet[(v >> 18) & 63];
+    out[o++] = kAlphabet[(v >> 12) & 63];
+    out[o++] = kAlphabet[(v >> 6) & 63];
+    out[o++] = kAlphabet[v & 63];
+  }
+  if (i < n) {
+    uint32_t v = uint32_t{p[i]} << 16;
+    if (i + 1 < n) v |= uint32_t{p[i + 1]} << 8;
+    out[o++] = kAlphabet[(v >> 18) & 63];
+    out[o++] = kAlphabet[(v >> 12) & 63];
+    out[o++] = i + 1 < n ? kAlphabet[(v >> 6) & 63] : '=';
+    out[o++] = '=';
+  }
+  return out;
+}
+
+std::string JpegDataUrl(std::string_view jpeg) { return "data:image/jpeg;base64," + Base64Encode(jpeg); }
+
+std::string FramesIntro(size_t frames) {
+  return "The following " + std::to_string(frames) + (frames == 1 ? " frame is" : " frames are") +
+         " sampled in temporal order from one clip.";
+}
+
+std::string InstructionText(const AnnotationRequest& request, const std::vector<std::string>& aspects) {
+  std::string s;
+  for (const auto& aspect : aspects) {
+    auto it = request.instructions.find(aspect);
+    std::string text = it != request.instructions.end() && !Trim(it->second).empty()
+                           ? std::string(Trim(it->second))
+                           : "Describe the " + Humanise(aspect) + " in this clip.";
+    if (aspects.size() > 1) s += aspect + ": ";
+    s += text + "\n";
+  }
+  int n = request.max_sentences;
+  s += "\nAnswer with only the JSON object " + ShapeText(aspects) + ", each value at most " +
+       std::to_string(n) + (n == 1 ? " sentence." : " sentences.");
+  return s;
+}
+
+ChatPrompt MakeChatPrompt(const AnnotationRequest& request,
+                          std::shared_ptr<const std::vector<std::string>> image_urls) {
+  ChatPrompt p;
+  p.system_text = request.system_text;
+  p.image_urls = image_urls ? std::move(image_urls) : std::make_shared<const std::vector<std::string>>();
+  p.context_text = request.context_text;
+  p.aspects = request.aspects;
+  p.max_sentences = request.max_sentences;
+  p.instruction = InstructionText(request, request.aspects);
+  return p;
+}
+
+json ResponseFormat(const std::vector<std::string>& aspects) {
+  json props = json::object();
+  for (const auto& a : aspects) props[a] = {{"type", "string"}};
+  json schema = {{"type", "object"},
+                 {"properties", props},
+                 {"required", aspects},
+                 {"additionalProperties", false}};
+  std::string name = aspects.size() == 1 ? "demian_" + aspects[0] : "demian_joint";
+  return {{"type", "json_schema"}, {"json_schema", {{"name", name}, {"strict", true}, {"schema", schema}}}};
+}
+
+std::string BuildChatBody(const ChatPrompt& prompt, const ChatOptions& options,
+                          const std::vector<ChatCorrection>& corrections) {
+  json user = json::array();
+  const auto& urls = *prompt.image_urls;
+  if (!urls.empty()) user.push_back({{"type", "text"}, {"text", FramesIntro(urls.size())}});
+  for (const auto& url : urls) user.push_back({{"type", "image_url"}, {"image_url", {{"url", url}}}});
+  if (!prompt.context_text.empty()) user.push_back({{"type", "text"}, {"text", prompt.context_text}});
+  user.push_back({{"type", "text"}, {"text", prompt.instruction}});
+
+  json messages = json::array();
+  if (!prompt.system_text.empty()) messages.push_back({{"role", "system"}, {"content", prompt.system_text}});
+  messages.push_back({{"role", "user"}, {"content", std::move(user)}});
+  for (const auto& c : corrections) {
+    messages.push_back({{"role", "assistant"}, {"content", c.assistant}});
+    messages.push_back({{"role", "user"}, {"content", c.user}});
+  }
+  json body = {{"model", options.model},
+               {"messages", std::move(messages)},
+               {"max_tokens", options.max_tokens},
+               {"temperature", options.temperature},
+               {"response_format", ResponseFormat(prompt.aspects)}};
+  if (options.no_thinking) body["chat_template_kwargs"] = {{"enable_thinking", false}};
+  // Invalid UTF-8 in a prompt file must not abort the run: replace it.
+  return body.dump(-1, ' ', false, json::error_handler_t::replace);
+}
+
+std::string CorrectionText(const ContentCheck& check, const std::vector<std::string>& aspects,
+                           int max_sentences) {
+  return "Your answer was invalid (" + check.reason + "). Answer again with at most " +
+         std::to_string(max_sentences) + (max_sentences == 1 ? " sentence" : " sentences") +
+         " per field, as only the JSON object " + ShapeText(aspects) + ".";
+}
+
+}  // namespace demian::backend
