@@ -33,6 +33,7 @@
 #include <vector>
 
 #include "backend/openai.h"
+#include "common/log.h"
 
 namespace {
 

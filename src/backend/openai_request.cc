@@ -21,6 +21,11 @@ std::string Humanise(const std::string& aspect) {
   return s;
 }
 
+// Stands in for frame i's URL while the body is serialised. Control characters around it make a
+// collision need a prompt text that is exactly this string; even then the splice below stays
+// in bounds (a missing placeholder is an internal error, answered with the slow path).
+std::string FramePlaceholder(size_t i) { return std::string("\x01") + "demian-frame-" + std::to_string(i) + "\x01"; }
+
 }  // namespace
 
 std::string Base64Encode(std::string_view bytes) {
@@ -93,12 +98,21 @@ json ResponseFormat(const std::vector<std::string>& aspects) {
   return {{"type", "json_schema"}, {"json_schema", {{"name", name}, {"strict", true}, {"schema", schema}}}};
 }
 
-std::string BuildChatBody(const ChatPrompt& prompt, const ChatOptions& options,
-                          const std::vector<ChatCorrection>& corrections) {
+namespace {
+
+// Serialises the body. With `splice`, frame URLs are stood in for by placeholders and spliced
+// into the serialised text afterwards: a data URL needs no JSON escaping, and letting nlohmann
+// copy and escape-scan ~100 KB per frame per call dominated the client's CPU. Returns "" when a
+// placeholder is missing (cannot happen; the caller then serialises without splicing).
+std::string Serialise(const ChatPrompt& prompt, const ChatOptions& options,
+                      const std::vector<ChatCorrection>& corrections, bool splice) {
+  static const std::vector<std::string> kNone;
+  const auto& urls = prompt.image_urls ? *prompt.image_urls : kNone;
   json user = json::array();
-  const auto& urls = *prompt.image_urls;
   if (!urls.empty()) user.push_back({{"type", "text"}, {"text", FramesIntro(urls.size())}});
-  for (const auto& url : urls) user.push_back({{"type", "image_url"}, {"image_url", {{"url", url}}}});
+  for (size_t i = 0; i < urls.size(); ++i) {
+    user.push_back({{"type", "image_url"}, {"image_url", {{"url", splice ? FramePlaceholder(i) : urls[i]}}}});
+  }
   if (!prompt.context_text.empty()) user.push_back({{"type", "text"}, {"text", prompt.context_text}});
   user.push_back({{"type", "text"}, {"text", prompt.instruction}});
 
@@ -116,7 +130,33 @@ std::string BuildChatBody(const ChatPrompt& prompt, const ChatOptions& options,
                {"response_format", ResponseFormat(prompt.aspects)}};
   if (options.no_thinking) body["chat_template_kwargs"] = {{"enable_thinking", false}};
   // Invalid UTF-8 in a prompt file must not abort the run: replace it.
-  return body.dump(-1, ' ', false, json::error_handler_t::replace);
+  std::string skeleton = body.dump(-1, ' ', false, json::error_handler_t::replace);
+  if (!splice || urls.empty()) return skeleton;
+  size_t total = skeleton.size();
+  for (const auto& url : urls) total += url.size();
+  std::string out;
+  out.reserve(total);
+  size_t pos = 0;
+  for (size_t i = 0; i < urls.size(); ++i) {
+    std::string placeholder = json(FramePlaceholder(i)).dump();  // as serialised, quotes included
+    size_t at = skeleton.find(placeholder, pos);
+    if (at == std::string::npos) return "";
+    out.append(skeleton, pos, at - pos);
+    out += '"';
+    out += urls[i];
+    out += '"';
+    pos = at + placeholder.size();
+  }
+  out.append(skeleton, pos, std::string::npos);
+  return out;
+}
+
+}  // namespace
+
+std::string BuildChatBody(const ChatPrompt& prompt, const ChatOptions& options,
+                          const std::vector<ChatCorrection>& corrections) {
+  std::string body = Serialise(prompt, options, corrections, /*splice=*/true);
+  return body.empty() ? Serialise(prompt, options, corrections, /*splice=*/false) : body;
 }
 
 std::string CorrectionText(const ContentCheck& check, const std::vector<std::string>& aspects,
