@@ -19,11 +19,12 @@ std::string Lower(std::string s) {
 }
 
 Result<double> ParseNumber(const std::string& text, const std::string& what) {
-  DEMIAN_ASSIGN_OR_RETURN(Ratio r, ParseDecimal(text, what));
-  (void)r;  // validates the syntax; FLOPs need range more than exactness
+  // FLOPs span 1e15..1e25: a double, not an exact Ratio (whose range ends near 9e18).
   char* end = nullptr;
   double v = std::strtod(text.c_str(), &end);
-  if (!std::isfinite(v)) return Status::InvalidArgument(what + ": '" + text + "' is not finite");
+  while (end && (*end == ' ' || *end == '\t' || *end == '\r')) ++end;
+  if (text.empty() || end == text.c_str() || *end != '\0' || !std::isfinite(v))
+    return Status::InvalidArgument(what + ": '" + text + "' is not a number");
   return v;
 }
 

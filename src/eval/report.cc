@@ -407,7 +407,7 @@ std::string ReportToCsv(const Report& report) {
         out << CsvField(b.architecture) << "," << CsvField(row) << "," << CsvField(report.columns[c].name) << ","
             << (cell.value ? FormatFixed(*cell.value, 6, true) : "") << "," << (cell.value ? FormatFixed(*cell.value) : "")
             << "," << (cell.underline ? 1 : 0) << "," << (cell.bold ? 1 : 0) << ","
-            << (cell.delta ? FormatSigned(*cell.delta, 6) : "") << "\n";
+            << (cell.delta ? FormatFixed(*cell.delta, 6, true) : "") << "\n";
       }
     };
     for (const auto& r : b.rows) emit(r.condition, r.cells);

@@ -1,0 +1,108 @@
+// `demian report RESULTS [--suite NAME|FILE] [--format md|latex|csv|json] [--svg DIR]`:
+// paper-style success-rate tables and plots (see eval/report.h, eval/suite.h, eval/svg.h).
+#include <CLI/CLI.hpp>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "cli/command.h"
+#include "eval/report.h"
+#include "eval/svg.h"
+
+namespace demian::cli {
+namespace {
+
+Status WriteText(const std::filesystem::path& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << text;
+  if (!out.good()) return Status::Io(path.string() + ": cannot write");
+  return Status::Ok();
+}
+
+std::string FileSafe(const std::string& s) {
+  std::string out;
+  for (char c : s) out += std::isalnum(static_cast<unsigned char>(c)) || c == '-' ? c : '_';
+  return out.empty() ? "all" : out;
+}
+
+int RunReport(int argc, char** argv) {
+  CLI::App app{"Paper-style success-rate tables (Markdown, LaTeX, CSV, JSON) and SVG plots from rollout results"};
+  std::string results_path, suite_name, format = "md", svg_dir, units = "fraction";
+  app.add_option("RESULTS", results_path, "rollout results (CSV or JSONL; per episode, counts or rates)")->required();
+  app.add_option("--suite", suite_name,
+                 "column rules: robocasa, molmospaces, molmospaces-detail, composite, or a suite file "
+                 "(default: every task a column plus Avg.)");
+  app.add_option("--format", format, "output format")->check(CLI::IsMember({"md", "latex", "csv", "json"}));
+  app.add_option("--svg", svg_dir, "write heatmap_<arch>.svg and averages.svg into this directory");
+  app.add_option("--units", units, "unit of rate values in RESULTS")->check(CLI::IsMember({"fraction", "percent"}));
+  DEMIAN_PARSE(app, argc, argv);
+
+  eval::LoadOptions options;
+  options.units = units == "percent" ? eval::Units::kPercent : eval::Units::kFraction;
+  auto results = eval::LoadResults(results_path, options);
+  if (!results.ok()) return Fail("report", results.status());
+
+  eval::Suite suite = eval::DefaultSuite();
+  if (!suite_name.empty()) {
+    auto loaded = eval::LoadSuite(suite_name);
+    if (!loaded.ok()) return Fail("report", loaded.status());
+    suite = *loaded;
+  } else {
+    bool has_phases = false;
+    for (const auto& r : results->records()) has_phases |= !r.phase_sr.empty();
+    if (has_phases) {
+      suite.kind = "composite";
+      suite.name = "composite";
+    }
+  }
+  if (!svg_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(svg_dir, ec);
+    if (ec) return Fail("report", Status::Io(svg_dir + ": cannot create: " + ec.message()));
+  }
+
+  if (suite.kind == "composite") {
+    auto report = eval::BuildCompositeReport(*results, suite);
+    if (!report.ok()) return Fail("report", report.status().WithContext(results_path));
+    for (const auto& w : report->warnings) std::fprintf(stderr, "demian report: warning: %s\n", w.c_str());
+    if (!svg_dir.empty()) std::fprintf(stderr, "demian report: note: no SVG plots for composite suites\n");
+    std::string text = format == "md" ? eval::CompositeToMarkdown(*report)
+                       : format == "latex" ? eval::CompositeToLatex(*report)
+                       : format == "csv" ? eval::CompositeToCsv(*report)
+                                         : eval::CompositeToJson(*report).dump(2) + "\n";
+    std::fputs(text.c_str(), stdout);
+    return 0;
+  }
+
+  eval::ReportOptions report_options;
+  report_options.units = options.units;
+  auto report = eval::BuildReport(*results, suite, report_options);
+  if (!report.ok()) return Fail("report", report.status().WithContext(results_path));
+  for (const auto& w : report->warnings) std::fprintf(stderr, "demian report: warning: %s\n", w.c_str());
+  if (!svg_dir.empty()) {
+    for (size_t b = 0; b < report->blocks.size(); ++b) {
+      auto path = std::filesystem::path(svg_dir) / ("heatmap_" + FileSafe(report->blocks[b].architecture) + ".svg");
+      Status s = WriteText(path, eval::HeatmapSvg(*report, b));
+      if (!s.ok()) return Fail("report", s);
+      std::fprintf(stderr, "demian report: wrote %s\n", path.string().c_str());
+    }
+    auto path = std::filesystem::path(svg_dir) / "averages.svg";
+    Status s = WriteText(path, eval::AveragesSvg(*report));
+    if (!s.ok()) return Fail("report", s);
+    std::fprintf(stderr, "demian report: wrote %s\n", path.string().c_str());
+  }
+  std::string text = format == "md" ? eval::ReportToMarkdown(*report)
+                     : format == "latex" ? eval::ReportToLatex(*report)
+                     : format == "csv" ? eval::ReportToCsv(*report)
+                                       : eval::ReportToJson(*report).dump(2) + "\n";
+  std::fputs(text.c_str(), stdout);
+  return 0;
+}
+
+}  // namespace
+
+DEMIAN_COMMAND("report", "paper-style success-rate tables (md, LaTeX, CSV, JSON) and SVG plots", RunReport);
+
+}  // namespace demian::cli

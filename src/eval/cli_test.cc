@@ -1,0 +1,91 @@
+// Black-box tests: `demian rewards`, `demian report` and `demian frontier` as a user runs them.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include <nlohmann/json.hpp>
+
+#include "testing/testing.h"
+
+namespace demian::eval {
+namespace {
+
+using testing::RunDemian;
+
+std::string Data(const std::string& f) { return testing::SourceDir() + "/tests/data/eval/" + f; }
+
+TEST(Cli, RewardsJsonForTheSftBuilder) {
+  testing::TempDir dir;
+  auto r = RunDemian({"rewards", Data("table1_robocasa.csv"), "--architecture", "VLA", "--json", "--out", dir / "rewards.json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["abstain"].size(), 6u);
+  EXPECT_EQ(j["best_fixed"]["aspects"][0], "physical_motion");
+  EXPECT_DOUBLE_EQ(j["tasks"]["SlideDishwasherRack"]["aspects"]["physical_motion"].get<double>(), 0.75);
+  EXPECT_EQ(nlohmann::json::parse(testing::ReadFile(dir / "rewards.json")), j);
+  auto md = RunDemian({"rewards", Data("table1_robocasa.csv"), "--architecture", "WAM"});
+  ASSERT_EQ(md.exit_code, 0) << md.err;
+  EXPECT_NE(md.out.find("Abstain ("), std::string::npos);
+}
+
+TEST(Cli, RewardsErrors) {
+  auto several = RunDemian({"rewards", Data("table1_robocasa.csv")});
+  EXPECT_EQ(several.exit_code, 2);
+  EXPECT_NE(several.err.find("--architecture"), std::string::npos) << several.err;
+  auto missing = RunDemian({"rewards", "/nonexistent.csv"});
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.err.find("/nonexistent.csv"), std::string::npos);
+  testing::TempDir dir;
+  testing::WriteFile(dir / "pct.csv", "task,condition,sr\nA,baseline,44.3\nA,reasoning,50.1\n");
+  auto pct = RunDemian({"rewards", dir / "pct.csv"});
+  EXPECT_EQ(pct.exit_code, 2);
+  EXPECT_NE(pct.err.find("pct.csv:2"), std::string::npos) << pct.err;
+  EXPECT_EQ(RunDemian({"rewards", dir / "pct.csv", "--units", "percent"}).exit_code, 0);
+  EXPECT_EQ(RunDemian({"rewards"}).exit_code, 2);
+}
+
+TEST(Cli, ReportFormatsAndSvg) {
+  testing::TempDir dir;
+  auto md = RunDemian({"report", Data("table1_robocasa.csv"), "--suite", "robocasa", "--svg", dir / "plots"});
+  ASSERT_EQ(md.exit_code, 0) << md.err;
+  EXPECT_NE(md.out.find("| Per-task Best (oracle) |"), std::string::npos);
+  for (const char* f : {"heatmap_VLA.svg", "heatmap_WAM.svg", "averages.svg"})
+    EXPECT_TRUE(std::filesystem::exists(dir / (std::string("plots/") + f))) << f;
+  auto latex = RunDemian({"report", Data("molmospaces_detail.csv"), "--suite", "molmospaces", "--format", "latex"});
+  ASSERT_EQ(latex.exit_code, 0) << latex.err;
+  EXPECT_NE(latex.out.find("Reasoning & .59 & .60 & \\textbf{\\underline{.33}} & .39 & \\underline{.48}"), std::string::npos)
+      << latex.out;
+  auto json = RunDemian({"report", Data("molmospaces_detail.csv"), "--suite", "molmospaces-detail", "--format", "json"});
+  ASSERT_EQ(json.exit_code, 0) << json.err;
+  EXPECT_EQ(nlohmann::json::parse(json.out)["columns"].size(), 12u);
+  auto csv = RunDemian({"report", Data("composite_aggregate.csv"), "--suite", "composite", "--units", "percent", "--format", "csv"});
+  ASSERT_EQ(csv.exit_code, 0) << csv.err;
+  EXPECT_NE(csv.out.find(",(mean),ours-dynamic,phase-1,0.650000,.65,1"), std::string::npos) << csv.out;
+}
+
+TEST(Cli, ReportWarnsOnStderr) {
+  testing::TempDir dir;
+  testing::WriteFile(dir / "r.csv", "task,condition,sr\nA,baseline,0.5\nA,reasoning,0.6\nB,baseline,0.2\n");
+  auto r = RunDemian({"report", dir / "r.csv", "--format", "json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("warning: task B has no 'reasoning' row"), std::string::npos) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["warnings"].size(), 1u);
+  EXPECT_EQ(RunDemian({"report", dir / "r.csv", "--suite", "nope"}).exit_code, 1);
+  EXPECT_EQ(RunDemian({"report", dir / "r.csv", "--format", "pdf"}).exit_code, 2);
+}
+
+TEST(Cli, Frontier) {
+  testing::TempDir dir;
+  auto r = RunDemian({"frontier", Data("frontier_molmobot_like.csv"), "--charge-annotation", "5e19", "--svg", dir / "f.svg"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("62% less compute, saving 1.3e+20 FLOPs"), std::string::npos) << r.out;
+  EXPECT_TRUE(std::filesystem::exists(dir / "f.svg"));
+  auto j = RunDemian({"frontier", Data("frontier_molmobot_like.csv"), "--charge-annotation", "5e19", "--json"});
+  ASSERT_EQ(j.exit_code, 0) << j.err;
+  EXPECT_NEAR(nlohmann::json::parse(j.out)["saving_percent"].get<double>(), 61.9, 0.05);
+  EXPECT_EQ(RunDemian({"frontier", Data("frontier_molmobot_like.csv"), "--charge-annotation", "lots"}).exit_code, 2);
+  EXPECT_EQ(RunDemian({"frontier", Data("frontier_molmobot_like.csv"), "--charge-annotation", "1", "--store", "x"}).exit_code, 2);
+}
+
+}  // namespace
+}  // namespace demian::eval

@@ -1,0 +1,130 @@
+#include "eval/svg.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <cstring>
+
+#include "testing/testing.h"
+
+namespace demian::eval {
+namespace {
+
+std::string Data(const std::string& f) { return testing::SourceDir() + "/tests/data/eval/" + f; }
+
+// A strict enough well-formedness check: balanced tags, quoted attributes, known entities.
+::testing::AssertionResult WellFormed(const std::string& xml) {
+  std::vector<std::string> stack;
+  size_t i = xml.find("<svg");
+  if (i == std::string::npos) return ::testing::AssertionFailure() << "no <svg> root";
+  while (i < xml.size()) {
+    size_t lt = xml.find('<', i);
+    std::string text = xml.substr(i, lt == std::string::npos ? std::string::npos : lt - i);
+    for (size_t a = text.find('&'); a != std::string::npos; a = text.find('&', a + 1)) {
+      bool known = false;
+      for (const char* e : {"amp;", "lt;", "gt;", "quot;", "apos;"}) known |= text.compare(a + 1, std::strlen(e), e) == 0;
+      if (!known) return ::testing::AssertionFailure() << "bad entity near: " << text.substr(a, 12);
+    }
+    if (lt == std::string::npos) break;
+    size_t gt = xml.find('>', lt);
+    if (gt == std::string::npos) return ::testing::AssertionFailure() << "unterminated tag";
+    std::string tag = xml.substr(lt + 1, gt - lt - 1);
+    if (tag.find('<') != std::string::npos) return ::testing::AssertionFailure() << "'<' inside a tag: " << tag;
+    size_t quotes = std::count(tag.begin(), tag.end(), '"');
+    if (quotes % 2) return ::testing::AssertionFailure() << "unbalanced quotes in <" << tag << ">";
+    if (tag[0] == '/') {
+      std::string name = tag.substr(1);
+      if (stack.empty() || stack.back() != name)
+        return ::testing::AssertionFailure() << "</" << name << "> closes " << (stack.empty() ? "nothing" : stack.back());
+      stack.pop_back();
+    } else if (tag.back() != '/') {
+      stack.push_back(tag.substr(0, tag.find_first_of(" \n\t")));
+    }
+    i = gt + 1;
+  }
+  if (!stack.empty()) return ::testing::AssertionFailure() << "<" << stack.back() << "> never closed";
+  return ::testing::AssertionSuccess();
+}
+
+// The system Python's XML parser as a second opinion, when there is one.
+void ParsesWithPython(const std::string& path) {
+  if (!std::filesystem::exists("/usr/bin/python3")) return;
+  auto r = testing::Run({"/usr/bin/python3", "-c", "import sys, xml.dom.minidom; xml.dom.minidom.parse(sys.argv[1])", path});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+}
+
+Report PaperReport() {
+  auto results = LoadResults(Data("table1_robocasa.csv"));
+  EXPECT_TRUE(results.ok());
+  auto suite = LoadSuite(testing::SourceDir() + "/suites/robocasa.json");
+  EXPECT_TRUE(suite.ok());
+  auto report = BuildReport(*results, *suite);
+  EXPECT_TRUE(report.ok());
+  return *report;
+}
+
+TEST(Svg, HeatmapIsWellFormedAndHoldsTheData) {
+  Report report = PaperReport();
+  std::string svg = HeatmapSvg(report, 0);
+  EXPECT_TRUE(WellFormed(svg));
+  for (const char* label : {"CloseBlenderLid", "TurnOnSinkFaucet", "Avg.", "Physical Motion", "w/ instructor",
+                            "Per-task Best (oracle)", "VLA"})
+    EXPECT_NE(svg.find(label), std::string::npos) << label;
+  EXPECT_NE(svg.find(">.75<"), std::string::npos);  // SlideDishwasherRack, Physical Motion
+  // One winner frame per underlined cell.
+  size_t underlined = 0;
+  for (const auto& r : report.blocks[0].rows)
+    for (const auto& c : r.cells) underlined += c.underline;
+  size_t frames = 0;
+  for (size_t p = svg.find("class=\"winner\""); p != std::string::npos; p = svg.find("class=\"winner\"", p + 1)) ++frames;
+  EXPECT_EQ(frames, underlined);
+  testing::TempDir dir;
+  testing::WriteFile(dir / "h.svg", svg);
+  ParsesWithPython(dir / "h.svg");
+}
+
+TEST(Svg, AveragesBarChart) {
+  Report report = PaperReport();
+  std::string svg = AveragesSvg(report);
+  EXPECT_TRUE(WellFormed(svg));
+  size_t bars = 0;
+  for (size_t p = svg.find("class=\"bar\""); p != std::string::npos; p = svg.find("class=\"bar\"", p + 1)) ++bars;
+  EXPECT_EQ(bars, 2u * 7u);  // six rows + oracle, per architecture
+  EXPECT_NE(svg.find("VLA w/ instructor: .49"), std::string::npos);
+  EXPECT_NE(svg.find("WAM Per-task Best (oracle): .20"), std::string::npos);
+  testing::TempDir dir;
+  testing::WriteFile(dir / "a.svg", svg);
+  ParsesWithPython(dir / "a.svg");
+}
+
+TEST(Svg, EscapesLabels) {
+  auto results = ParseResultsCsv("task,condition,sr\n\"<T&1>\",baseline,0.5\n\"<T&1>\",reasoning,0.4\n", "r.csv");
+  ASSERT_TRUE(results.ok());
+  auto report = BuildReport(*results, DefaultSuite());
+  ASSERT_TRUE(report.ok());
+  std::string svg = HeatmapSvg(*report, 0);
+  EXPECT_TRUE(WellFormed(svg));
+  EXPECT_NE(svg.find("&lt;T&amp;1&gt;"), std::string::npos);
+}
+
+TEST(Svg, FrontierPlot) {
+  auto curves = LoadCurves(Data("frontier_molmobot_like.csv"));
+  ASSERT_TRUE(curves.ok());
+  FrontierOptions o;
+  o.annotation_flops = 5e19;
+  auto r = ComputeFrontier(*curves, o);
+  ASSERT_TRUE(r.ok());
+  std::string svg = FrontierSvg(*r);
+  EXPECT_TRUE(WellFormed(svg));
+  EXPECT_NE(svg.find("class=\"curve-baseline\""), std::string::npos);
+  EXPECT_NE(svg.find("class=\"curve-annotated\""), std::string::npos);
+  EXPECT_NE(svg.find("class=\"match\""), std::string::npos);
+  EXPECT_NE(svg.find("62% less compute"), std::string::npos);
+  EXPECT_NE(svg.find(">1e20<"), std::string::npos);  // log-x decade label
+  testing::TempDir dir;
+  testing::WriteFile(dir / "f.svg", svg);
+  ParsesWithPython(dir / "f.svg");
+}
+
+}  // namespace
+}  // namespace demian::eval
