@@ -198,15 +198,28 @@ TEST_F(SampleDataset, RenderedFramesShowTheSceneAndTheGripperMoving) {
                                                             static_cast<unsigned char>(f1[i]));
     EXPECT_GT(diff / f0.size(), 1.0);
   }
-  // In the front view a red cube is visible at the start of the pick episode.
-  auto front = DecodeFrames(root_ + "/videos/" + std::string(kFront) + "/chunk-000/file-000.mp4", tmp / "g.rgb", 64, 48);
+  // While the pick episode grasps, the red cube fills a good part of the wrist view.
+  std::istringstream lines(ReadFile(root_ + "/meta/demian_script.jsonl"));
+  std::string first;
+  std::getline(lines, first);
+  Json grasp_phase = Json::parse(first)["phases"][2];
+  ASSERT_EQ(grasp_phase["name"], "close");
+  auto wrist = DecodeFrames(root_ + "/videos/" + std::string(kWrist) + "/chunk-000/file-000.mp4", tmp / "g.rgb", 64, 48);
+  const std::string& grasp = wrist.at((grasp_phase["from"].get<int>() + grasp_phase["to"].get<int>()) / 2);
   int red = 0;
-  for (size_t i = 0; i + 2 < front[0].size(); i += 3) {
-    int r = static_cast<unsigned char>(front[0][i]), g = static_cast<unsigned char>(front[0][i + 1]),
-        b = static_cast<unsigned char>(front[0][i + 2]);
-    if (r > 120 && g < 70 && b < 70) ++red;
+  for (size_t i = 0; i + 2 < grasp.size(); i += 3) {
+    int r = static_cast<unsigned char>(grasp[i]), g = static_cast<unsigned char>(grasp[i + 1]),
+        b = static_cast<unsigned char>(grasp[i + 2]);
+    if (r > 100 && g < 70 && b < 70) ++red;
   }
-  EXPECT_GT(red, 2);
+  EXPECT_GT(red, 64 * 48 / 20);
+  int red_at_start = 0;
+  for (size_t i = 0; i + 2 < wrist[0].size(); i += 3) {
+    int r = static_cast<unsigned char>(wrist[0][i]), g = static_cast<unsigned char>(wrist[0][i + 1]),
+        b = static_cast<unsigned char>(wrist[0][i + 2]);
+    if (r > 100 && g < 70 && b < 70) ++red_at_start;
+  }
+  EXPECT_LT(red_at_start, red / 2);  // far from the cube at the start
 }
 
 TEST_F(SampleDataset, ScriptMatchesTheRecordedState) {
@@ -279,10 +292,11 @@ TEST(Sample, SameSeedSameNumbersOtherSeedOtherLayout) {
   auto con = sql::Connection::Open(":memory:");
   ASSERT_TRUE(con.ok());
   auto digest = [&](const std::string& sub) {
-    auto t = con->Query("SELECT count(*), sum(hash(\"observation.state\"::VARCHAR || action::VARCHAR || timestamp::VARCHAR)) "
-                        "FROM read_parquet(" + sql::Quote(dir / (sub + "/data/chunk-000/file-000.parquet")) + ")");
+    auto t = con->Query(
+        "SELECT string_agg(\"observation.state\"::VARCHAR || action::VARCHAR || timestamp::VARCHAR, ';' "
+        "ORDER BY \"index\") FROM read_parquet(" + sql::Quote(dir / (sub + "/data/chunk-000/file-000.parquet")) + ")");
     EXPECT_TRUE(t.ok()) << t.status().ToString();
-    return std::to_string(t->Int(0, 0)) + "/" + std::to_string(t->Double(1, 0));
+    return t.ok() ? t->String(0, 0) : std::string();
   };
   EXPECT_EQ(digest("a"), digest("b"));
   EXPECT_NE(digest("a"), digest("c"));
