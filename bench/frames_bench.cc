@@ -22,6 +22,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <spawn.h>
+#include <unistd.h>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -44,6 +45,14 @@ long PeakRssKb(int who) {
   return u.ru_maxrss;
 }
 
+// User + system CPU seconds used so far by this process (RUSAGE_SELF) or its waited-for
+// children (RUSAGE_CHILDREN): on a shared machine CPU time is steadier than wall time.
+double CpuSeconds(int who) {
+  rusage u{};
+  getrusage(who, &u);
+  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + (u.ru_utime.tv_usec + u.ru_stime.tv_usec) / 1e6;
+}
+
 // Runs argv with stdout/stderr to /dev/null; returns the exit code.
 int Spawn(const std::vector<std::string>& argv) {
   posix_spawn_file_actions_t fa;
@@ -60,6 +69,28 @@ int Spawn(const std::vector<std::string>& argv) {
   int status = 0;
   waitpid(pid, &status, 0);
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+// Peak RSS of an ffmpeg run in KB, measured by GNU time (ru_maxrss of our own children would
+// include this process's size: a spawned child inherits the parent's high-water mark at exec).
+// -1 when /usr/bin/time is not installed.
+long FfmpegPeakKb(const std::vector<std::string>& ffmpeg_argv) {
+  if (access("/usr/bin/time", X_OK) != 0) return -1;
+  char path[] = "/tmp/frames_bench_rss_XXXXXX";
+  int fd = mkstemp(path);
+  if (fd < 0) return -1;
+  close(fd);
+  std::vector<std::string> argv = {"/usr/bin/time", "-f", "%M", "-o", path};
+  argv.insert(argv.end(), ffmpeg_argv.begin(), ffmpeg_argv.end());
+  long kb = -1;
+  if (Spawn(argv) == 0) {
+    if (FILE* f = std::fopen(path, "r")) {
+      if (std::fscanf(f, "%ld", &kb) != 1) kb = -1;
+      std::fclose(f);
+    }
+  }
+  unlink(path);
+  return kb;
 }
 
 struct Episode {
@@ -143,11 +174,12 @@ int main(int argc, char** argv) {
               static_cast<long long>(total_frames), camera.empty() ? "-" : camera.c_str());
 
   // 1. DeMiAn: one reader per episode, --count uniform frames.
-  double best = 1e300;
+  double best = 1e300, best_cpu = 1e300;
   int64_t sampled = 0, decoded = 0;
   for (int r = 0; r < repeat; ++r) {
     sampled = decoded = 0;
     auto t0 = Clock::now();
+    double c0 = CpuSeconds(RUSAGE_SELF);
     for (const auto& e : episodes) {
       demian::video::ReaderOptions ro;
       ro.fps = e.src.fps;
@@ -166,42 +198,54 @@ int main(int argc, char** argv) {
       decoded += (*reader)->stats().frames_decoded;
     }
     best = std::min(best, Seconds(t0, Clock::now()));
+    best_cpu = std::min(best_cpu, CpuSeconds(RUSAGE_SELF) - c0);
   }
   long our_rss = PeakRssKb(RUSAGE_SELF);
   std::printf("demian  SampleFrames: %lld frames in %.3f s = %.1f frames/s; decoded %lld (%.1f per frame returned, "
-              "%.0f%% of the streams); peak RSS %.1f MB\n",
+              "%.0f%% of the streams); CPU %.3f s = %.1f frames/CPU-s; peak RSS %.1f MB\n",
               static_cast<long long>(sampled), best, sampled / best, static_cast<long long>(decoded),
-              double(decoded) / sampled, 100.0 * decoded / total_frames, our_rss / 1024.0);
+              double(decoded) / sampled, 100.0 * decoded / total_frames, best_cpu, sampled / best_cpu,
+              our_rss / 1024.0);
 
   // 2. The ffmpeg CLI selecting the same frames, one run per episode.
   if (!no_ffmpeg) {
-    double ff_best = 1e300;
+    double ff_best = 1e300, ff_cpu = 1e300;
+    long ff_rss = -1;
+    auto ffmpeg_argv = [&](const Episode& e) {
+      std::string select;
+      int64_t first = std::llround(e.src.from_timestamp * e.src.fps);
+      for (int64_t i : demian::video::UniformIndices(0, e.src.frames, count))
+        select += (select.empty() ? "" : "+") + std::string("eq(n\\,") + std::to_string(first + i) + ")";
+      return std::vector<std::string>{"ffmpeg", "-v", "error", "-nostdin", "-i", e.src.path, "-vf", "select=" + select,
+                                      "-vsync", "0", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"};
+    };
+    for (const auto& e : episodes) ff_rss = std::max(ff_rss, FfmpegPeakKb(ffmpeg_argv(e)));
     for (int r = 0; r < repeat; ++r) {
       auto t0 = Clock::now();
+      double c0 = CpuSeconds(RUSAGE_CHILDREN);
       for (const auto& e : episodes) {
-        std::string select;
-        int64_t first = std::llround(e.src.from_timestamp * e.src.fps);
-        for (int64_t i : demian::video::UniformIndices(0, e.src.frames, count))
-          select += (select.empty() ? "" : "+") + std::string("eq(n\\,") + std::to_string(first + i) + ")";
-        int rc = Spawn({"ffmpeg", "-v", "error", "-nostdin", "-i", e.src.path, "-vf", "select=" + select, "-vsync", "0",
-                        "-f", "rawvideo", "-pix_fmt", "rgb24", "-"});
+        int rc = Spawn(ffmpeg_argv(e));
         if (rc != 0) {
           std::fprintf(stderr, "ffmpeg failed (exit %d) on %s\n", rc, e.src.path.c_str());
           return 1;
         }
       }
       ff_best = std::min(ff_best, Seconds(t0, Clock::now()));
+      ff_cpu = std::min(ff_cpu, CpuSeconds(RUSAGE_CHILDREN) - c0);
     }
-    std::printf("ffmpeg  select=...  : %lld frames in %.3f s = %.1f frames/s; peak RSS %.1f MB (largest run)\n",
-                static_cast<long long>(sampled), ff_best, sampled / ff_best, PeakRssKb(RUSAGE_CHILDREN) / 1024.0);
-    std::printf("ratio   demian/ffmpeg throughput: %.2fx\n", ff_best / best);
+    std::printf("ffmpeg  select=...  : %lld frames in %.3f s = %.1f frames/s; CPU %.3f s = %.1f frames/CPU-s; "
+                "peak RSS %.1f MB (largest run)\n",
+                static_cast<long long>(sampled), ff_best, sampled / ff_best, ff_cpu, sampled / ff_cpu,
+                ff_rss / 1024.0);
+    std::printf("ratio   demian/ffmpeg: %.2fx wall, %.2fx CPU\n", ff_best / best, ff_cpu / best_cpu);
   }
 
   // 3. Several contiguous segments of one episode: one pass vs one call per segment.
-  double one_pass = 1e300, per_call = 1e300;
+  double one_pass = 1e300, per_call = 1e300, one_pass_cpu = 1e300, per_call_cpu = 1e300;
   int64_t seg_frames = 0;
   for (int r = 0; r < repeat; ++r) {
     auto t0 = Clock::now();
+    double c0 = CpuSeconds(RUSAGE_SELF);
     seg_frames = 0;
     for (const auto& e : episodes) {
       std::vector<std::vector<int64_t>> lists;
@@ -215,6 +259,7 @@ int main(int argc, char** argv) {
       for (const auto& l : *frames) seg_frames += static_cast<int64_t>(l.size());
     }
     auto t1 = Clock::now();
+    double c1 = CpuSeconds(RUSAGE_SELF);
     for (const auto& e : episodes) {
       for (int s = 0; s < segments; ++s) {
         auto frames = demian::video::SampleFrames(
@@ -226,13 +271,16 @@ int main(int argc, char** argv) {
       }
     }
     auto t2 = Clock::now();
+    double c2 = CpuSeconds(RUSAGE_SELF);
     one_pass = std::min(one_pass, Seconds(t0, t1));
     per_call = std::min(per_call, Seconds(t1, t2));
+    one_pass_cpu = std::min(one_pass_cpu, c1 - c0);
+    per_call_cpu = std::min(per_call_cpu, c2 - c1);
   }
-  std::printf("segments x%d: SampleEpisode %lld frames in %.3f s = %.1f frames/s; per-segment SampleFrames %.3f s = "
-              "%.1f frames/s (%.2fx)\n",
-              segments, static_cast<long long>(seg_frames), one_pass, seg_frames / one_pass, per_call,
-              seg_frames / per_call, per_call / one_pass);
+  std::printf("segments x%d: SampleEpisode %lld frames in %.3f s (CPU %.3f s) = %.1f frames/CPU-s; per-segment "
+              "SampleFrames %.3f s (CPU %.3f s) = %.1f frames/CPU-s; one pass is %.2fx (wall) %.2fx (CPU) faster\n",
+              segments, static_cast<long long>(seg_frames), one_pass, one_pass_cpu, seg_frames / one_pass_cpu,
+              per_call, per_call_cpu, seg_frames / per_call_cpu, per_call / one_pass, per_call_cpu / one_pass_cpu);
   std::printf("peak RSS (this process, all phases): %.1f MB\n", PeakRssKb(RUSAGE_SELF) / 1024.0);
   return 0;
 }
