@@ -124,11 +124,20 @@ class KinematicBackend final : public Backend {
         bool known = false;
         if (const auto* m = get_motion(); m != nullptr && m->ok() && (*m)->gripper_read) {
           known = true;
+          // Only grasps and releases of something say what the segment is for: a gripper that
+          // closes on nothing (to press a button) is neither.
+          bool holding = (*m)->holding_at_start;
           for (const auto& p : (*m)->phases) {
-            if (p.gripper_event != GripperEvent::kNone) events.push_back(p.gripper_event);
+            if (p.gripper_event == GripperEvent::kCloses && p.grasped) {
+              events.push_back(GripperEvent::kCloses);
+              holding = true;
+            } else if (p.gripper_event == GripperEvent::kOpens) {
+              if (holding) events.push_back(GripperEvent::kOpens);
+              holding = false;
+            }
           }
         }
-        r = Ok(DescribeReasoning(seg, req.episode_labels, known ? &events : nullptr, req.max_sentences));
+        r = Ok(DescribeReasoning(seg, req.episode_labels, known ? &events : nullptr, req.max_sentences, opt.object));
       } else if (aspect == "scene_composition") {
         auto scene = DescribeScene(req.metadata, req.max_sentences);
         r = scene ? Ok(*scene)

@@ -52,8 +52,11 @@ struct KinematicOptions {
   // "rotates" is said when the orientation turns by more than this over a stroke.
   double rotation_degrees = 20.0;
   // Within one movement, an axis whose travel is below this fraction of the largest axis' travel
-  // is not named (a 2 cm sag during a 25 cm reach is not "down").
-  double minor_axis_fraction = 0.2;
+  // is not named (a 1 cm sag during a 25 cm reach is not "down"). Kept small: a 3 cm sidestep
+  // during a 30 cm reach is real motion and the sample generator's script names it.
+  double minor_axis_fraction = 0.05;
+  // A measured gripper that closes below this opening closed on nothing (no "closes on it").
+  double empty_grip_below = 0.05;
   // Frame rate used when the timestamps do not give one (missing, constant or non-finite).
   double fallback_fps = 30.0;
 };
@@ -78,6 +81,10 @@ struct MotionPhase {
   // Joints: "<joint> <word>" phrases, e.g. "shoulder pans left", in preset order.
   std::vector<std::string> words;
   GripperEvent gripper_event = GripperEvent::kNone;
+  // kCloses only: the fingers stopped on something (the measured opening stayed at or above
+  // KinematicOptions::empty_grip_below until the next event; always true for a gripper read
+  // from `action`, whose command cannot tell).
+  bool grasped = false;
 };
 
 struct MotionSummary {
@@ -86,6 +93,7 @@ struct MotionSummary {
   MotionSource source = MotionSource::kNone;
   std::vector<MotionPhase> phases;  // in time order
   bool gripper_read = false;        // the gripper opening was read (events are then meaningful)
+  bool holding_at_start = false;    // closed on something at the start and released later
   std::string text;                 // the physical_motion caption ("" when !available)
 };
 
@@ -116,12 +124,15 @@ Result<ArmPoseSummary> DescribeArmPose(const dataset::FrameData& frames, int64_t
 
 // The reasoning caption from the segment's place in its episode. `episode_labels` are the labels
 // of every segment of the episode in order (used when the segment's own prev/next are empty);
-// `events` are the segment's gripper events when known (nullptr: decide by position only).
+// `events` are the segment's grasps (kCloses on something) and releases (kOpens of something
+// held) when known (nullptr: decide by position only); `object` names what is grasped.
 std::string DescribeReasoning(const segment::Segment& segment, const std::vector<std::string>& episode_labels,
-                              const std::vector<GripperEvent>* events = nullptr, int max_sentences = 2);
+                              const std::vector<GripperEvent>* events = nullptr, int max_sentences = 2,
+                              const std::string& object = "the object");
 
 // The scene caption from episode metadata, or nullopt when there is nothing to say (no
-// metadata, or metadata without objects, fixtures or scene).
+// metadata, or metadata without objects, fixtures or a descriptive scene; identifiers like
+// "layout 0, style 0" are not descriptive).
 std::optional<std::string> DescribeScene(const dataset::EpisodeMeta* metadata, int max_sentences = 2);
 
 // The metadata object that best matches the task text ("the cube" for "pick up the red cube"

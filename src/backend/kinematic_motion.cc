@@ -90,7 +90,13 @@ struct Analysis {
   bool has_gripper = false;
   std::vector<double> opening;       // smoothed normalised opening
   std::vector<int> grip;             // -1 closed, 0 in between since the start, +1 open
-  std::vector<std::pair<int64_t, GripperEvent>> events;  // local frame of each change
+  struct Event {
+    int64_t frame = 0;  // local frame of the change
+    GripperEvent event = GripperEvent::kNone;
+    bool grasped = false;  // kCloses: the fingers stopped on something
+  };
+  std::vector<Event> events;
+  bool holding_at_start = false;  // closed on something at the start, released later
   std::vector<MotionPhase> phases;
 };
 
@@ -370,12 +376,34 @@ Result<Analysis> Analyse(const FrameData& f, int64_t from, int64_t to, const Emb
       for (int64_t i = 1; i < an.n; ++i) {
         if (state != -1 && an.opening[i] < g.close_below) {
           state = -1;
-          an.events.push_back({i, GripperEvent::kCloses});
+          an.events.push_back({i, GripperEvent::kCloses, false});
         } else if (state != 1 && an.opening[i] > g.open_above) {
           state = 1;
-          an.events.push_back({i, GripperEvent::kOpens});
+          an.events.push_back({i, GripperEvent::kOpens, false});
         }
         an.grip[i] = state;
+      }
+      // Did a close stop on something? A measured opening that keeps the fingers apart (a cube
+      // reads ~0.3) says so; one that reaches empty_grip_below closed on nothing (a gripper
+      // closed to press a button). A commanded opening (source "action") cannot tell, so there
+      // a close counts as a grasp.
+      for (size_t k = 0; k < an.events.size(); ++k) {
+        if (an.events[k].event != GripperEvent::kCloses) continue;
+        if (g.source == "action") {
+          an.events[k].grasped = true;
+          continue;
+        }
+        int64_t end = k + 1 < an.events.size() ? an.events[k + 1].frame : an.n;
+        double lowest = 1.0;
+        for (int64_t i = an.events[k].frame; i < end; ++i) lowest = std::min(lowest, an.opening[i]);
+        an.events[k].grasped = lowest >= opt.empty_grip_below;
+      }
+      auto first_open = std::find_if(an.events.begin(), an.events.end(),
+                                     [](const Analysis::Event& ev) { return ev.event == GripperEvent::kOpens; });
+      // Closed at the start, the first change can only be an opening.
+      if (an.grip[0] < 0 && first_open == an.events.begin() && first_open != an.events.end()) {
+        double lowest = *std::min_element(an.opening.begin(), an.opening.begin() + first_open->frame);
+        an.holding_at_start = g.source == "action" || lowest >= opt.empty_grip_below;
       }
     }
   }
@@ -418,7 +446,7 @@ Result<Analysis> Analyse(const FrameData& f, int64_t from, int64_t to, const Emb
       const auto& g = groups.back();
       bool same_channel = std::any_of(g.begin(), g.end(), [&](const Stroke& x) { return x.channel == s.channel; });
       bool event_between = std::any_of(an.events.begin(), an.events.end(),
-                                       [&](const auto& ev) { return ev.first > group_a && ev.first <= s.a; });
+                                       [&](const auto& ev) { return ev.frame > group_a && ev.frame <= s.a; });
       int64_t overlap = std::min(group_b, s.b) - s.a;
       int64_t shorter = std::max<int64_t>(1, std::min(s.b - s.a, group_b - group_a));
       join = !same_channel && !event_between && overlap > 0 &&
@@ -472,12 +500,13 @@ Result<Analysis> Analyse(const FrameData& f, int64_t from, int64_t to, const Emb
     p.to = from + b + 1;
     timed.push_back({a, 0, std::move(p)});
   }
-  for (const auto& [frame, ev] : an.events) {
+  for (const auto& ev : an.events) {
     MotionPhase p;
-    p.from = from + frame;
-    p.to = from + frame + 1;
-    p.gripper_event = ev;
-    timed.push_back({frame, 1, std::move(p)});
+    p.from = from + ev.frame;
+    p.to = from + ev.frame + 1;
+    p.gripper_event = ev.event;
+    p.grasped = ev.grasped;
+    timed.push_back({ev.frame, 1, std::move(p)});
   }
   std::stable_sort(timed.begin(), timed.end(), [](const Timed& x, const Timed& y) {
     return x.key != y.key ? x.key < y.key : x.order < y.order;
@@ -521,7 +550,7 @@ std::vector<MotionPhase> CollapseMovements(const std::vector<MotionPhase>& phase
 }
 
 // One-sentence summary for clips with more steps than the sentence budget can carry.
-std::string SummaryText(const std::vector<MotionPhase>& phases, const char* subject, bool joints) {
+std::string SummaryText(const std::vector<MotionPhase>& phases) {
   std::vector<std::string> words;
   size_t closes = 0, opens = 0;
   for (const auto& p : phases) {
@@ -534,16 +563,8 @@ std::string SummaryText(const std::vector<MotionPhase>& phases, const char* subj
   std::vector<std::string> grip;
   if (closes) grip.push_back("closing " + CountWord(closes));
   if (opens) grip.push_back("opening " + CountWord(opens));
-  std::string text;
-  if (joints) {
-    std::vector<std::string> with_article;
-    for (const auto& w : words) with_article.push_back("the " + w);
-    text = with_article.empty() ? std::string("the arm holds its pose") : "over many steps " + JoinList(with_article);
-    if (!grip.empty()) text += ", the gripper " + JoinList(grip);
-  } else {
-    text = std::string(subject) + (words.empty() ? " holds its position" : " moves " + JoinList(words));
-    if (!grip.empty()) text += ", " + JoinList(grip);
-  }
+  std::string text = words.empty() ? "The gripper holds its position" : "The gripper moves " + JoinList(words);
+  if (!grip.empty()) text += ", " + JoinList(grip);
   return AsSentence(text);
 }
 
@@ -564,16 +585,13 @@ std::string CartesianText(const Analysis& an, const Embodiment& e, const Describ
   std::vector<MotionPhase> phases = an.phases;
   const size_t budget = kClausesPerSentence * static_cast<size_t>(std::max(1, opt.max_sentences));
   if (phases.size() > budget) phases = CollapseMovements(phases);
-  if (phases.size() > budget) return SummaryText(phases, "The gripper", false);
+  if (phases.size() > budget) return SummaryText(phases);
   if (phases.empty()) {
     std::string stay = GripperStay(an);
     return AsSentence("The gripper holds its position" + (stay.empty() ? "" : ", staying " + stay));
   }
 
-  bool opens_later = std::any_of(phases.begin(), phases.end(), [](const MotionPhase& p) {
-    return p.gripper_event == GripperEvent::kOpens;
-  });
-  bool holding = an.has_gripper && an.grip.front() < 0 && opens_later;
+  bool holding = an.holding_at_start;
   bool mentioned = false;
   const size_t split = SplitPoint(phases.size(), opt.max_sentences);
   std::vector<std::string> first, second;
@@ -587,8 +605,8 @@ std::string CartesianText(const Analysis& an, const Embodiment& e, const Describ
     };
     std::string clause;
     if (p.gripper_event == GripperEvent::kCloses) {
-      clause = "closes on " + ref();
-      holding = true;
+      clause = p.grasped ? "closes on " + ref() : "closes";
+      holding = p.grasped;
     } else if (p.gripper_event == GripperEvent::kOpens) {
       clause = holding ? "opens to release " + ref() : "opens";
       holding = false;
@@ -625,7 +643,8 @@ std::string CartesianText(const Analysis& an, const Embodiment& e, const Describ
         clause = "rotates";
       } else {
         clause = "moves " + JoinList(moves);
-        bool approach = i + 1 < phases.size() && phases[i + 1].gripper_event == GripperEvent::kCloses;
+        bool approach = i + 1 < phases.size() && phases[i + 1].gripper_event == GripperEvent::kCloses &&
+                        phases[i + 1].grasped;
         if (approach && i + 1 != split) {
           clause += " to " + opt.object;
           mentioned = true;
@@ -653,23 +672,63 @@ std::string JointPhrase(const MotionPhase& p) {
   return JoinList(parts);
 }
 
+// The joint that a movement word belongs to ("shoulder pans left" -> "shoulder").
+std::string JointOf(const Analysis& an, const std::string& word) {
+  for (const auto& c : an.channels) {
+    if (word == c.pos_word || word == c.neg_word) return c.display;
+  }
+  return word;
+}
+
+// "the shoulder, the elbow and the wrist move" for a run of movements too long to tell apart.
+std::string JointsMove(const Analysis& an, const std::vector<MotionPhase>& run, size_t begin, size_t end) {
+  std::vector<std::string> joints;
+  for (size_t i = begin; i < end; ++i) {
+    for (const auto& w : run[i].words) {
+      std::string j = "the " + JointOf(an, w);
+      if (std::find(joints.begin(), joints.end(), j) == joints.end()) joints.push_back(j);
+    }
+  }
+  if (joints.size() > 4) {
+    joints.resize(3);
+    joints.push_back("other joints");
+  }
+  return JoinList(joints) + (joints.size() == 1 ? " moves" : " move");
+}
+
 std::string JointText(const Analysis& an, const DescribeOptions& opt) {
-  std::vector<MotionPhase> phases = an.phases;
+  const std::vector<MotionPhase>& phases = an.phases;
   const size_t budget = kClausesPerSentence * static_cast<size_t>(std::max(1, opt.max_sentences));
-  if (phases.size() > budget) phases = CollapseMovements(phases);
-  if (phases.size() > budget) return SummaryText(phases, "The arm", true);
   if (phases.empty()) {
     std::string stay = GripperStay(an);
     return AsSentence("The arm holds its pose" + (stay.empty() ? "" : " and the gripper stays " + stay));
   }
-  const size_t split = SplitPoint(phases.size(), opt.max_sentences);
-  std::vector<std::string> first, second;
-  for (size_t i = 0; i < phases.size(); ++i) {
+  std::vector<std::string> clauses;
+  const bool collapse = phases.size() > budget;
+  size_t closes = 0, opens = 0;
+  for (size_t i = 0; i < phases.size();) {
     const MotionPhase& p = phases[i];
-    std::string clause = p.gripper_event == GripperEvent::kNone ? JointPhrase(p)
-                                                                 : std::string("the gripper ") + GripperEventName(p.gripper_event);
-    (i < split ? first : second).push_back(clause);
+    if (p.gripper_event != GripperEvent::kNone) {
+      clauses.push_back(std::string("the gripper ") + GripperEventName(p.gripper_event));
+      (p.gripper_event == GripperEvent::kCloses ? closes : opens)++;
+      ++i;
+      continue;
+    }
+    size_t j = i + 1;
+    while (collapse && j < phases.size() && phases[j].gripper_event == GripperEvent::kNone) ++j;
+    clauses.push_back(j - i == 1 ? JointPhrase(p) : JointsMove(an, phases, i, j));
+    i = j;
   }
+  if (clauses.size() > budget) {
+    std::string text = JointsMove(an, phases, 0, phases.size());
+    std::vector<std::string> grip;
+    if (closes) grip.push_back("closes " + CountWord(closes));
+    if (opens) grip.push_back("opens " + CountWord(opens));
+    if (!grip.empty()) text += " while the gripper " + JoinList(grip);
+    return AsSentence("Over many movements " + text);
+  }
+  const size_t split = SplitPoint(clauses.size(), opt.max_sentences);
+  std::vector<std::string> first(clauses.begin(), clauses.begin() + split), second(clauses.begin() + split, clauses.end());
   std::string text = AsSentence(JoinThen(first));
   if (!second.empty()) text += " " + AsSentence("After that, " + JoinThen(second));
   return text;
@@ -717,6 +776,7 @@ Result<MotionSummary> DescribeMotion(const dataset::FrameData& frames, int64_t f
   out.available = true;
   out.phases = an.phases;
   out.gripper_read = an.has_gripper;
+  out.holding_at_start = an.holding_at_start;
   DescribeOptions opt = options;
   if (opt.max_sentences < 1) opt.max_sentences = 1;
   if (opt.object.empty()) opt.object = "the object";
@@ -742,10 +802,10 @@ Result<ArmPoseSummary> DescribeArmPose(const dataset::FrameData& frames, int64_t
   const std::string object = options.object.empty() ? "the object" : options.object;
   const int64_t points[3] = {0, an.n / 2, an.n - 1};
   // "closed around the cube" only when the clip shows the grasp: a close with no open after it.
-  bool grasped_at_end = !an.events.empty() && an.events.back().second == GripperEvent::kCloses;
-  bool grasped_mid = false;
-  for (const auto& [frame, ev] : an.events) {
-    if (frame <= points[1]) grasped_mid = ev == GripperEvent::kCloses;
+  bool grasped_at_end = !an.events.empty() && an.events.back().grasped;
+  bool grasped_mid = an.holding_at_start;
+  for (const auto& ev : an.events) {
+    if (ev.frame <= points[1]) grasped_mid = ev.grasped;
   }
 
   std::vector<std::string> described[3];
@@ -764,7 +824,7 @@ Result<ArmPoseSummary> DescribeArmPose(const dataset::FrameData& frames, int64_t
     for (int k = 0; k < 3; ++k) {
       int64_t i = points[k];
       std::vector<std::string>& parts = described[k];
-      bool grasped = (k == 2 && grasped_at_end) || (k == 1 && grasped_mid);
+      bool grasped = (k == 0 && an.holding_at_start) || (k == 1 && grasped_mid) || (k == 2 && grasped_at_end);
       std::string g = GripperWord(an, i, grasped);
       if (!g.empty()) parts.push_back(g.back() == ' ' ? g + object : g);
       std::string h;
@@ -792,7 +852,7 @@ Result<ArmPoseSummary> DescribeArmPose(const dataset::FrameData& frames, int64_t
     }
   } else {
     for (int k = 0; k < 3; ++k) {
-      bool grasped = (k == 2 && grasped_at_end) || (k == 1 && grasped_mid);
+      bool grasped = (k == 0 && an.holding_at_start) || (k == 1 && grasped_mid) || (k == 2 && grasped_at_end);
       std::string g = GripperWord(an, points[k], grasped);
       if (!g.empty()) described[k].push_back(g.back() == ' ' ? g + object : g);
     }

@@ -143,7 +143,8 @@ std::vector<std::string> Steps(const MotionSummary& m) {
 // The script of the brief: forward + down 0.2 m, close, lift 0.15 m, move left, open.
 Script PickMoveRelease() {
   Script s;
-  s.Hold(0.5).Move(0.2, 0, -0.2, 1.5).Hold(0.3).Grip(0.0, 0.5).Hold(0.3).Move(0, 0, 0.15, 1.0).Hold(0.2);
+  // The fingers stop at 0.3 on the cube.
+  s.Hold(0.5).Move(0.2, 0, -0.2, 1.5).Hold(0.3).Grip(0.3, 0.5).Hold(0.3).Move(0, 0, 0.15, 1.0).Hold(0.2);
   s.Move(0, 0.2, 0, 1.2).Hold(0.3).Grip(1.0, 0.5).Hold(0.5);
   return s;
 }
@@ -217,9 +218,33 @@ TEST(KinematicMotion, RotationAboveThresholdIsNamed) {
 }
 
 TEST(KinematicMotion, SmallSagDuringLongReachIsNotNamed) {
+  Embodiment e = Arm();
+  e.min_displacement = 0.005;  // so that only the relative rule can drop the sag
   Script s;
-  s.Hold(0.3).Move(0.25, 0, -0.02, 1.5).Hold(0.3);
-  EXPECT_EQ(Steps(Describe(s.Frames(), Arm())), (std::vector<std::string>{"forward"}));
+  s.Hold(0.3).Move(0.25, 0, -0.01, 1.5).Hold(0.3);
+  EXPECT_EQ(Steps(Describe(s.Frames(), e)), (std::vector<std::string>{"forward"}));
+  // A 3 cm sidestep during a 30 cm reach is real motion and is named.
+  Script t;
+  t.Hold(0.3).Move(0.30, -0.03, 0, 1.5).Hold(0.3);
+  EXPECT_EQ(Steps(Describe(t.Frames(), Arm())), (std::vector<std::string>{"forward+right"}));
+}
+
+TEST(KinematicMotion, ClosingOnNothingIsNotAGrasp) {
+  // Close the fingers fully, press something, open again: no object was held.
+  Script s;
+  s.Hold(0.3).Grip(0.0, 0.5).Hold(0.3).Move(0, 0, -0.1, 0.8).Move(0, 0, 0.1, 0.8).Grip(1.0, 0.5).Hold(0.3);
+  MotionSummary m = Describe(s.Frames(), Arm());
+  EXPECT_EQ(Steps(m), (std::vector<std::string>{"closes", "down", "up", "opens"}));
+  ASSERT_EQ(m.phases.size(), 4u);
+  EXPECT_FALSE(m.phases[0].grasped);
+  EXPECT_EQ(m.text, "The gripper closes and moves down. It then moves up and opens.");
+  // The same with the fingers stopping at 0.3 (a cube between them) is a grasp.
+  Script t;
+  t.Hold(0.3).Grip(0.3, 0.5).Hold(0.3).Move(0, 0, 0.1, 0.8).Grip(1.0, 0.5).Hold(0.3);
+  MotionSummary g = Describe(t.Frames(), Arm());
+  ASSERT_EQ(Steps(g), (std::vector<std::string>{"closes", "up", "opens"}));
+  EXPECT_TRUE(g.phases[0].grasped);
+  EXPECT_EQ(g.text, "The gripper closes on the object, lifts it up, and opens to release it.");
 }
 
 TEST(KinematicMotion, PresetAxisWordsAreUsed) {
@@ -244,7 +269,7 @@ TEST(KinematicMotion, ThresholdsComeFromThePreset) {
 TEST(KinematicMotion, LongClipStaysWithinTheSentenceBudget) {
   Script s;
   for (int k = 0; k < 6; ++k) {
-    s.Move(0.15, 0, -0.15, 0.8).Grip(0.0, 0.3).Move(0, 0, 0.15, 0.6).Move(0, k % 2 ? 0.2 : -0.2, 0, 0.6);
+    s.Move(0.15, 0, -0.15, 0.8).Grip(0.3, 0.3).Move(0, 0, 0.15, 0.6).Move(0, k % 2 ? 0.2 : -0.2, 0, 0.6);
     s.Grip(1.0, 0.3).Move(-0.15, 0, 0, 0.6);
   }
   FrameData f = s.Frames();
@@ -323,7 +348,7 @@ TEST(KinematicMotion, JointOnlyRobotIsDescribedByJointNames) {
     f.state.push_back(10 + 30 * u + jitter(rng));   // shoulder pans left by 30 degrees
     f.state.push_back(-5 + jitter(rng));            // shoulder lift still
     f.state.push_back(40 + 25 * u + jitter(rng));   // elbow flexes by 25 degrees meanwhile
-    f.state.push_back(t < 2.6 ? -9.2 : -20.4);      // gripper closes at the end
+    f.state.push_back(t < 2.6 ? -9.2 : -17.0);      // gripper closes on something at the end
   }
   auto m = DescribeMotion(f, 0, n, e, 30);
   ASSERT_TRUE(m.ok()) << m.status().ToString();
@@ -391,7 +416,7 @@ TEST(KinematicMotion, NonFiniteSamplesDoNotCrashOrInventMotion) {
 
 TEST(KinematicArmPose, PickClip) {
   Script s;
-  s.Hold(0.3).Move(0.2, 0, -0.2, 1.5).Grip(0, 0.5).Hold(1.0).Move(0, 0, 0.2, 1.2).Hold(0.3);
+  s.Hold(0.3).Move(0.2, 0, -0.2, 1.5).Grip(0.3, 0.5).Hold(1.0).Move(0, 0, 0.2, 1.2).Hold(0.3);
   FrameData f = s.Frames();
   DescribeOptions opt;
   opt.object = "the cube";
@@ -470,6 +495,12 @@ TEST(KinematicScene, FromMetadataOnly) {
             "The scene shows a counter with a sink and a cabinet; an apple and an obj bowl lie on it. "
             "The setting is a kitchen.");
   ExpectCaption(DescribeScene(&kitchen, 1).value_or(""), 1);
+  EpisodeMeta ids;
+  ids.fixtures = {"table"};
+  ids.scene = "layout 0, style 0";
+  EXPECT_EQ(DescribeScene(&ids).value_or(""), "The scene shows a table.");
+  ids.fixtures.clear();
+  EXPECT_FALSE(DescribeScene(&ids).has_value());
 }
 
 TEST(KinematicScene, ObjectAndSurfaceChoice) {
@@ -481,6 +512,11 @@ TEST(KinematicScene, ObjectAndSurfaceChoice) {
   EXPECT_EQ(PickObject(&meta, "wave hello"), "the object");
   EXPECT_EQ(PickObject(nullptr, "pick the cube"), "the object");
   EXPECT_EQ(PickSurface(&meta), "the counter");
+  EpisodeMeta drawer;
+  drawer.objects = {"cube"};
+  drawer.fixtures = {"table", "drawer", "button"};
+  EXPECT_EQ(PickObject(&drawer, "open the drawer"), "the drawer");
+  EXPECT_EQ(PickObject(&drawer, "wipe the table"), "the object");
 }
 
 TEST(KinematicWords, Helpers) {
@@ -560,7 +596,7 @@ TEST(KinematicBackend, AnswersAllFourAspects) {
             "It then carries the cube left and opens to release it.");
   EXPECT_EQ(reply.results["scene_composition"].text, "The scene shows a table; a cube and a plate lie on it.");
   EXPECT_EQ(reply.results["reasoning"].text,
-            "The whole of 'pick up the cube' in one clip: the gripper takes hold of the object and later lets go.");
+            "The whole of 'pick up the cube' in one clip: the gripper takes hold of the cube and later lets go.");
 }
 
 TEST(KinematicBackend, UnavailableAndFailedCases) {

@@ -282,32 +282,45 @@ const std::set<std::string>& SurfaceWords() {
 std::string PickObject(const dataset::EpisodeMeta* metadata, const std::string& task) {
   if (metadata == nullptr) return "the object";
   std::vector<std::string> task_tokens = Tokens(task);
-  std::string best;
-  int best_score = 0;
-  size_t best_pos = SIZE_MAX;
-  for (const std::string& name : DistinctNames(metadata->objects, 256)) {
-    std::vector<std::string> tokens = Tokens(name);
-    int score = 0;
-    size_t first = SIZE_MAX;
-    for (const std::string& t : tokens) {
-      for (size_t i = 0; i < task_tokens.size(); ++i) {
-        if (SameNoun(t, task_tokens[i])) {
-          ++score;
-          first = std::min(first, i);
-          break;
+  // The best match among `names`: more matching words wins ("red cube" over "cube" for "the red
+  // cube"), then the name the task mentions first, which is usually the one manipulated.
+  auto best_of = [&](const std::vector<std::string>& names) {
+    std::string best;
+    int best_score = 0;
+    size_t best_pos = SIZE_MAX;
+    for (const std::string& name : names) {
+      int score = 0;
+      size_t first = SIZE_MAX;
+      for (const std::string& t : Tokens(name)) {
+        for (size_t i = 0; i < task_tokens.size(); ++i) {
+          if (SameNoun(t, task_tokens[i])) {
+            ++score;
+            first = std::min(first, i);
+            break;
+          }
         }
       }
+      if (score > best_score || (score == best_score && score > 0 && first < best_pos)) {
+        best = name;
+        best_score = score;
+        best_pos = first;
+      }
     }
-    // More matching words wins ("red cube" over "cube" for "the red cube"); then the object the
-    // task mentions first, which is usually the one manipulated.
-    if (score > best_score || (score == best_score && score > 0 && first < best_pos)) {
-      best = name;
-      best_score = score;
-      best_pos = first;
+    return best;
+  };
+  std::string best = best_of(DistinctNames(metadata->objects, 256));
+  if (best.empty()) {
+    // "open the drawer": the thing handled is a fixture. Support surfaces are never it.
+    std::vector<std::string> fixtures;
+    for (const std::string& f : DistinctNames(metadata->fixtures, 256)) {
+      auto tokens = Tokens(f);
+      if (std::none_of(tokens.begin(), tokens.end(), [](const std::string& t) { return SurfaceWords().count(t) > 0; })) {
+        fixtures.push_back(f);
+      }
     }
+    best = best_of(fixtures);
   }
-  if (best_score == 0) return "the object";
-  return "the " + best;
+  return best.empty() ? "the object" : "the " + best;
 }
 
 std::string PickSurface(const dataset::EpisodeMeta* metadata) {
@@ -326,6 +339,15 @@ std::optional<std::string> DescribeScene(const dataset::EpisodeMeta* metadata, i
   std::vector<std::string> fixtures = DistinctNames(metadata->fixtures, 64);
   std::vector<std::string> objects = DistinctNames(metadata->objects, 64);
   std::string scene = CleanPhrase(metadata->scene, 80);
+  {
+    // Identifiers such as RoboCasa's "layout 0, style 0" say nothing a caption can use.
+    static const std::set<std::string> kIdWords{"layout", "style", "id", "scene", "no", "number", "index", "seed"};
+    auto words = Tokens(scene);
+    bool informative = std::any_of(words.begin(), words.end(), [](const std::string& w) {
+      return !kIdWords.count(w) && !std::all_of(w.begin(), w.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); });
+    });
+    if (!informative) scene.clear();
+  }
 
   std::string surface;
   std::vector<std::string> others;
@@ -380,7 +402,8 @@ std::optional<std::string> DescribeScene(const dataset::EpisodeMeta* metadata, i
 }
 
 std::string DescribeReasoning(const segment::Segment& segment, const std::vector<std::string>& episode_labels,
-                              const std::vector<GripperEvent>* events, int max_sentences) {
+                              const std::vector<GripperEvent>* events, int max_sentences, const std::string& object) {
+  const std::string thing = object.empty() ? std::string("the object") : object;
   std::string task = CleanPhrase(segment.task, 120);
   if (task.empty()) task = CleanPhrase(segment.label, 120);
   std::string quoted = task.empty() ? std::string("the task") : "'" + task + "'";
@@ -406,9 +429,9 @@ std::string DescribeReasoning(const segment::Segment& segment, const std::vector
   if (count == 1) {
     lead = "The whole of " + quoted + " in one clip";
     if (closes && opens) {
-      lead += ": the gripper takes hold of the object and later lets go";
+      lead += ": the gripper takes hold of " + thing + " and later lets go";
     } else if (closes) {
-      lead += ": the gripper takes hold of the object";
+      lead += ": the gripper takes hold of " + thing;
     } else if (opens) {
       lead += ": the gripper lets go of what it holds";
     }
