@@ -257,8 +257,12 @@ TEST_F(SampleDataset, ScriptMatchesTheRecordedState) {
       }
       // The action's gripper command during the phase matches the script's gripper events.
       auto [a, na] = t.DoubleList(1, to - 1);
-      if (ph["gripper"] == "close") EXPECT_EQ(a[3], 0.0);
-      if (ph["gripper"] == "open") EXPECT_EQ(a[3], 1.0);
+      if (ph["gripper"] == "close") {
+        EXPECT_EQ(a[3], 0.0);
+      }
+      if (ph["gripper"] == "open") {
+        EXPECT_EQ(a[3], 1.0);
+      }
     }
     EXPECT_EQ(expect_from, ep["length"].get<int>());
   }
