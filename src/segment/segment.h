@@ -7,6 +7,21 @@
 //   gripper  split at gripper release events (from the embodiment preset), so each clip holds
 //            one grasp-manipulate-release primitive
 //
+// The gripper strategy in detail (segment.cc):
+//   * Per frame, the normalised opening (Embodiment::GripperOpenings) passes through hysteresis:
+//     "closed" once below close_below, "open" once above open_above, unchanged in between.
+//   * A primitive is a grasp (open -> closed) and the release that follows (closed -> open), or
+//     the episode's end if none does. A release with no grasp before it (a gripper that starts
+//     closed and opens to approach) is preparation, not a primitive.
+//   * With two or more primitives, the cut between primitive k and k+1 is midway between k's
+//     release and k+1's grasp: each clip keeps its whole release and retreat, the next its whole
+//     approach. Clips shorter than min_segment_seconds are merged, shortest first, into their
+//     shorter neighbour.
+//   * One primitive, none, or no usable gripper data: the whole episode, labelled with the task.
+//     Several: "<task> (part k of n)" (gripper events count primitives; they do not name them).
+// The labels strategy makes each span run from its start to the next span's start (the first
+// from frame 0, the last to the episode's end), so segments always cover the episode.
+//
 // A segment id is deterministic: a hash of (dataset id, episode index, from, to), printed as 16
 // hex digits, so reruns and shards agree on it.
 //
@@ -43,7 +58,8 @@ struct Segment {
 
 std::string SegmentId(const std::string& dataset_id, int64_t episode, int64_t from, int64_t to);
 
-// Segments of one episode, in order, contiguous and covering [0, length).
+// Segments of one episode, in order, contiguous and covering [0, length) (none when the episode
+// is empty). Errors are those of Dataset::ReadFrames (gripper) or Dataset::Labels (labels).
 Result<std::vector<Segment>> SegmentEpisode(const dataset::Dataset& ds, const dataset::Episode& ep,
                                             Strategy strategy, const dataset::Embodiment& embodiment);
 
