@@ -15,6 +15,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "common/log.h"
 #include "serve/fake_policy_server.h"
 #include "serve/instructor.h"
 #include "serve/openpi_client.h"
@@ -85,6 +86,7 @@ int main(int argc, char** argv) {
   app.add_option("--warmup", warmup)->capture_default_str();
   app.add_option("--threads", threads, "proxy network threads")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  demian::InitLogging();  // logs to stderr; stdout carries only the results
   if (int rc = Run(requests, warmup, threads, InjectionMode::kOff)) return rc;
   return Run(requests, warmup, threads, InjectionMode::kAsync);
 }

@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "common/log.h"
 #include "serve/fake_policy_server.h"
 
 int main(int argc, char** argv) {
@@ -27,6 +28,7 @@ int main(int argc, char** argv) {
   bool no_echo = false;
   app.add_flag("--no-echo", no_echo, "do not echo the received prompt in replies (\"demian_fake/prompt\")");
   CLI11_PARSE(app, argc, argv);
+  demian::InitLogging();
   o.port = static_cast<uint16_t>(port);
   o.latency = std::chrono::microseconds(static_cast<int64_t>(latency_ms * 1000));
   o.echo_prompt = !no_echo;

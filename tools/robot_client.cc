@@ -7,6 +7,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "common/log.h"
 #include "serve/openpi_client.h"
 
 int main(int argc, char** argv) {
@@ -26,6 +27,7 @@ int main(int argc, char** argv) {
   app.add_option("--reset-requests", o.reset_requests, "requests that carry demian/reset: true");
   app.add_option("--api-key-env", api_key_env, "send the key in this environment variable (Authorization: Api-Key)");
   CLI11_PARSE(app, argc, argv);
+  demian::InitLogging();
   if (!api_key_env.empty()) {
     const char* v = std::getenv(api_key_env.c_str());
     o.api_key = v ? v : "";
