@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <map>
 #include <set>
+#include <random>
 #include <sstream>
 
 #include <signal.h>
@@ -146,7 +147,8 @@ TEST(Annotate, ExportsJsonlParquetAndLeRobot) {
       EXPECT_TRUE(rec.contains(key)) << key;
     auto pm = rec["annotations"]["physical_motion"];
     ASSERT_TRUE(pm.is_object());
-    EXPECT_EQ(pm["status"], rows.ann[{rec["segment_id"].get<std::string>(), "physical_motion"}].first);
+    auto key = std::make_pair(rec["segment_id"].get<std::string>(), std::string("physical_motion"));
+    EXPECT_EQ(pm["status"].get<std::string>(), rows.ann[key].first);
   }
   EXPECT_EQ(records, rows.segments);
 
@@ -272,14 +274,16 @@ TEST(AnnotateOpenAi, FullRunAgainstFakeServerIsValidAndGrounded) {
   auto rows = ReadStore(store);
   EXPECT_EQ(rows.annotation_rows, rows.segments * 4);
   for (const auto& [k, v] : rows.ann) EXPECT_EQ(v.first, "ok") << k.first << " " << k.second;
-  auto con = sql::Connection::Open(":memory:");
-  ASSERT_TRUE(con->Execute("ATTACH " + sql::Quote(store) + " AS s (READ_ONLY)").ok());
-  auto g = con->Query("SELECT count(*) FILTER (WHERE grounding IS NOT NULL), count(*) FILTER (WHERE tokens_in > 0), "
-                      "count(*) FILTER (WHERE tokens_cached IS NOT NULL) FROM s.annotations");
-  ASSERT_TRUE(g.ok());
-  EXPECT_EQ(g->Int(0, 0), rows.segments * 2);  // physical_motion and arm_pose are checked
-  EXPECT_EQ(g->Int(1, 0), rows.segments * 4);
-  EXPECT_EQ(g->Int(2, 0), rows.segments * 4);  // the server reported cached tokens
+  {
+    auto con = sql::Connection::Open(":memory:");
+    ASSERT_TRUE(con->Execute("ATTACH " + sql::Quote(store) + " AS s (READ_ONLY)").ok());
+    auto g = con->Query("SELECT count(*) FILTER (WHERE grounding IS NOT NULL), count(*) FILTER (WHERE tokens_in > 0), "
+                        "count(*) FILTER (WHERE tokens_cached IS NOT NULL) FROM s.annotations");
+    ASSERT_TRUE(g.ok());
+    EXPECT_EQ(g->Int(0, 0), rows.segments * 2);  // physical_motion and arm_pose are checked
+    EXPECT_EQ(g->Int(1, 0), rows.segments * 4);
+    EXPECT_EQ(g->Int(2, 0), rows.segments * 4);  // the server reported cached tokens
+  }
   // The summary's measured cost is what `demian cost --store` reads back.
   auto cost = RunDemian({"cost", "--store", store, "--json"});
   ASSERT_EQ(cost.exit_code, 0) << cost.err;
@@ -300,11 +304,13 @@ TEST(AnnotateOpenAi, BadRepliesAreStoredAsFailedNeverAsOk) {
   auto rows = ReadStore(store);
   ASSERT_GT(rows.annotation_rows, 0);
   for (const auto& [k, v] : rows.ann) EXPECT_EQ(v.first, "failed") << v.second;
-  auto con = sql::Connection::Open(":memory:");
-  ASSERT_TRUE(con->Execute("ATTACH " + sql::Quote(store) + " AS s (READ_ONLY)").ok());
-  auto e = con->Query("SELECT min(error), min(attempts) FROM s.annotations");
-  ASSERT_TRUE(e.ok());
-  EXPECT_NE(e->String(0, 0).find("sentence"), std::string::npos) << e->String(0, 0);
+  {
+    auto con = sql::Connection::Open(":memory:");
+    ASSERT_TRUE(con->Execute("ATTACH " + sql::Quote(store) + " AS s (READ_ONLY)").ok());
+    auto e = con->Query("SELECT min(error), min(attempts) FROM s.annotations");
+    ASSERT_TRUE(e.ok());
+    EXPECT_NE(e->String(0, 0).find("sentence"), std::string::npos) << e->String(0, 0);
+  }
   EXPECT_GE(vlm.Stats()["corrections"].get<int64_t>(), rows.annotation_rows);  // one corrective retry each
 
   // --retry-failed against a healthy server turns every failure into ok; a plain rerun does not.
@@ -334,18 +340,22 @@ TEST(AnnotateOpenAi, KillDashNineThenRerunLosesNothing) {
   {
     testing::Background job(args);
     ASSERT_TRUE(job.running());
-    // Kill once some, but not all, replies have been served.
+    // Kill once some, but not all, replies have been served, at an arbitrary moment after that.
     for (int i = 0; i < 400; ++i) {
       usleep(10000);
       auto st = vlm.Stats();
       if (st.contains("ok") && st["ok"].get<int64_t>() >= 6) break;
     }
+    usleep(static_cast<useconds_t>(1000 * (std::random_device{}() % 100)));
     job.Stop(SIGKILL);
   }
   int64_t served = vlm.Stats()["ok"].get<int64_t>();
   auto after_kill = ReadStore(store);
-  // Every reply the server sent is in the store, except those still in flight at the kill.
-  EXPECT_GE(after_kill.annotation_rows, served - concurrency) << "served " << served;
+  // Every request the server took is in the store, except those in flight at the kill: at most
+  // `concurrency` HTTP requests, plus the replies waiting for or inside the writer's current
+  // group commit (each at most `concurrency`, as no more can arrive meanwhile). See job.h.
+  EXPECT_GT(after_kill.annotation_rows + 3 * concurrency, served) << "served " << served;
+  EXPECT_LE(after_kill.annotation_rows, served);
   auto r = RunDemian(std::vector<std::string>(args.begin() + 1, args.end()));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   auto final_rows = ReadStore(store);

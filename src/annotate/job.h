@@ -6,7 +6,9 @@
 // episode: per episode it reads the numeric columns once and, if the backend looks at pixels,
 // samples every segment's frames in one forward decoding pass. Completed annotations go to a
 // single writer thread that commits whatever has arrived in one transaction (group commit), so
-// a SIGKILL loses at most the annotations that were still in flight or not yet handed over.
+// a SIGKILL loses at most the annotations still in flight: the `concurrency` HTTP requests, and
+// the replies queued for or inside the current group commit (each at most `concurrency`, since
+// no more can arrive meanwhile). A rerun redoes exactly those.
 //
 // Memory: at most `max_episodes_in_flight` episodes' columns and frames are alive at once, so
 // peak RSS does not grow with the corpus.

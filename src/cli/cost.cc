@@ -2,6 +2,7 @@
 #include <CLI/CLI.hpp>
 
 #include <cstdio>
+#include <filesystem>
 
 #include <nlohmann/json.hpp>
 
@@ -70,9 +71,15 @@ int RunCost(int argc, char** argv) {
   if (!table.ok()) return demian::cli::Fail("cost", table.status());
 
   if (!store.empty()) {
-    auto st = demian::store::Store::Open(store);
-    if (!st.ok()) return demian::cli::Fail("cost", st.status());
-    auto t = st->connection().Query(
+    // Read-only, so it works beside a viewer or a second reader.
+    auto con = demian::sql::Connection::Open(":memory:");
+    if (!con.ok()) return demian::cli::Fail("cost", con.status());
+    if (!std::filesystem::exists(store))
+      return demian::cli::Fail("cost", demian::Status::NotFound("store not found: " + store));
+    if (auto s = con->Execute("ATTACH " + demian::sql::Quote(store) + " AS st (READ_ONLY)"); !s.ok())
+      return demian::cli::Fail("cost", demian::Status::Corrupt("cannot read store " + store + ": " + s.message()));
+    if (auto s = con->Execute("USE st"); !s.ok()) return demian::cli::Fail("cost", s);
+    auto t = con->Query(
         "SELECT backend, model, count(*) AS annotations, count(DISTINCT segment_id) AS segments, "
         "sum(CASE WHEN attempts > 0 AND tokens_in + tokens_out > 0 THEN 1 ELSE 0 END) AS calls, "
         "COALESCE(sum(tokens_in), 0), COALESCE(sum(tokens_out), 0), sum(tokens_cached), "

@@ -32,22 +32,22 @@ std::string AspectStructSql() {
   std::string fields;
   for (const auto& a : backend::AllAspects()) {
     if (!fields.empty()) fields += ", ";
-    fields += a + " := (SELECT struct_pack(text := c.text, status := c.status, grounding := c.grounding, "
-                  "backend := c.backend, model := c.model) FROM chosen c WHERE c.segment_id = s.segment_id AND "
-                  "c.aspect = '" + a + "')";
+    fields += "'" + a + "': (SELECT {'text': c.text, 'status': c.status, 'grounding': c.grounding, "
+              "'backend': c.backend, 'model': c.model} FROM chosen c WHERE c.segment_id = s.segment_id AND "
+              "c.aspect = '" + a + "')";
   }
-  return "struct_pack(" + fields + ")";
+  return "{" + fields + "}";
 }
 
 Result<sql::Connection> OpenStore(const std::string& path) {
   std::error_code ec;
   if (!fs::exists(path, ec)) return Status::NotFound("store not found: " + path);
-  {
-    auto probe = store::Store::Open(path);  // validates the schema
-    if (!probe.ok()) return probe.status();
-  }
   DEMIAN_ASSIGN_OR_RETURN(auto con, sql::Connection::Open(":memory:"));
-  DEMIAN_RETURN_IF_ERROR(con.Execute("ATTACH " + Quote(path) + " AS st (READ_ONLY)"));
+  Status s = con.Execute("ATTACH " + Quote(path) + " AS st (READ_ONLY)");
+  if (!s.ok()) return Status::Corrupt("cannot read store " + path + ": " + s.message());
+  auto tables = con.Query("SELECT count(*) FROM duckdb_tables() WHERE database_name = 'st' AND "
+                          "table_name IN ('segments', 'annotations')");
+  if (!tables.ok() || tables->Int(0, 0) != 2) return Status::Corrupt(path + ": not a DeMiAn annotation store");
   return con;
 }
 
@@ -117,9 +117,9 @@ Result<ExportSummary> ExportLeRobot(const ExportOptions& o) {
   double fps = info.fps > 0 ? info.fps : 1.0;
   DEMIAN_RETURN_IF_ERROR(con.Execute(
       "CREATE TEMP TABLE seg_lang AS SELECT s.episode_index, s.from_frame, s.to_frame, "
-      "list(struct_pack(role := 'assistant', content := c.text, style := c.aspect, "
-      "timestamp := CAST(s.from_frame / " + std::to_string(fps) + " AS FLOAT), camera := NULL::VARCHAR, "
-      "tool_calls := NULL::VARCHAR) ORDER BY c.aspect) AS items "
+      "list({'role': 'assistant', 'content': c.text, 'style': c.aspect, "
+      "'timestamp': CAST(s.from_frame / " + std::to_string(fps) + " AS FLOAT), 'camera': NULL::VARCHAR, "
+      "'tool_calls': NULL::VARCHAR} ORDER BY c.aspect) AS items "
       "FROM st.segments s JOIN chosen c ON c.segment_id = s.segment_id "
       "WHERE c.status = 'ok' AND s.dataset_id = " + Quote(ds->id()) +
       " GROUP BY s.episode_index, s.from_frame, s.to_frame"));

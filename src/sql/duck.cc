@@ -49,7 +49,7 @@ bool IsIntegerType(duckdb_type id) {
   switch (id) {
     case DUCKDB_TYPE_TINYINT: case DUCKDB_TYPE_SMALLINT: case DUCKDB_TYPE_INTEGER:
     case DUCKDB_TYPE_BIGINT: case DUCKDB_TYPE_UTINYINT: case DUCKDB_TYPE_USMALLINT:
-    case DUCKDB_TYPE_UINTEGER: case DUCKDB_TYPE_UBIGINT:
+    case DUCKDB_TYPE_UINTEGER: case DUCKDB_TYPE_UBIGINT: case DUCKDB_TYPE_HUGEINT:
       return true;
     default:
       return false;
@@ -69,6 +69,10 @@ double NumberAt(const void* data, duckdb_type id, idx_t i) {
     case DUCKDB_TYPE_USMALLINT: return static_cast<const uint16_t*>(data)[i];
     case DUCKDB_TYPE_UINTEGER: return static_cast<const uint32_t*>(data)[i];
     case DUCKDB_TYPE_UBIGINT: return static_cast<double>(static_cast<const uint64_t*>(data)[i]);
+    case DUCKDB_TYPE_HUGEINT: {
+      const duckdb_hugeint h = static_cast<const duckdb_hugeint*>(data)[i];
+      return static_cast<double>(h.upper) * 18446744073709551616.0 + static_cast<double>(h.lower);
+    }
     case DUCKDB_TYPE_FLOAT: return static_cast<const float*>(data)[i];
     case DUCKDB_TYPE_DOUBLE: return static_cast<const double*>(data)[i];
     case DUCKDB_TYPE_BOOLEAN: return static_cast<const bool*>(data)[i] ? 1.0 : 0.0;
@@ -86,6 +90,11 @@ int64_t IntAt(const void* data, duckdb_type id, idx_t i) {
     case DUCKDB_TYPE_USMALLINT: return static_cast<const uint16_t*>(data)[i];
     case DUCKDB_TYPE_UINTEGER: return static_cast<const uint32_t*>(data)[i];
     case DUCKDB_TYPE_UBIGINT: return static_cast<int64_t>(static_cast<const uint64_t*>(data)[i]);
+    case DUCKDB_TYPE_HUGEINT: {
+      // SUM() of BIGINT yields HUGEINT; values DeMiAn sums fit in 64 bits.
+      const duckdb_hugeint h = static_cast<const duckdb_hugeint*>(data)[i];
+      return static_cast<int64_t>(h.lower);
+    }
     default: return 0;
   }
 }

@@ -22,7 +22,8 @@
 
 namespace demian::sql {
 
-// Logical kind of a materialised column. Integer types of every width become kInt64,
+// Logical kind of a materialised column. Integer types of every width (HUGEINT, as SUM()
+// returns, read modulo 2^64) become kInt64,
 // FLOAT/DOUBLE/DECIMAL become kDouble, LIST/ARRAY of numbers become kDoubleList,
 // LIST of VARCHAR becomes kStringList. Anything else (STRUCT, TIMESTAMP, ...) must be
 // cast in the SQL; Query reports the column name and type otherwise.
