@@ -13,6 +13,11 @@
 #include <thread>
 
 #include <nlohmann/json.hpp>
+#include <random>
+#include <spdlog/spdlog.h>
+
+#include "eval/rewards.h"
+#include "instruct/instructor.h"
 
 namespace demian::serve {
 
@@ -289,6 +294,73 @@ class OpenAiSource : public InstructionSource {
   Worker worker_;  // last: joined first
 };
 
+// --- embedded, fixed:ASPECT, random: the instruct module's retrieval instructor ----------------
+
+class StoreSource : public InstructionSource {
+ public:
+  enum class Kind { kEmbedded, kFixed, kRandom };
+  StoreSource(Kind kind, std::string aspect, uint64_t seed, std::string store,
+              std::shared_ptr<const instruct::EmbeddedInstructor> instructor)
+      : kind_(kind), aspect_(std::move(aspect)), rng_(seed), store_(std::move(store)),
+        instructor_(std::move(instructor)), worker_(1, 4096) {}
+
+  void Ask(InstructorInput input, InstructorCallback done) override {
+    // The proxy asks once per episode (or phase), so the random aspect is drawn here, in the
+    // order questions arrive, and logged so a run can be audited.
+    std::string aspect = aspect_;
+    if (kind_ == Kind::kRandom) {
+      std::lock_guard lock(mu_);
+      aspect = std::string(eval::kAspects[((rng_() >> 32) * 4) >> 32]);
+      spdlog::info("random instructor: question {} ('{}') -> {}", asked_++, input.task, aspect);
+    }
+    auto shared = std::make_shared<InstructorCallback>(std::move(done));
+    auto in = std::make_shared<InstructorInput>(std::move(input));
+    if (!worker_.Schedule(std::chrono::steady_clock::now(), [this, shared, in, aspect] {
+          auto a = kind_ == Kind::kEmbedded ? instructor_->Ask(in->task, in->images)
+                                            : instructor_->AskFixed(in->task, in->images, aspect);
+          if (!a.ok()) return (*shared)(a.status());
+          if (!a->text) return (*shared)(std::optional<std::string>());
+          (*shared)(ValidateAnnotation(*a->text));
+        })) {
+      (*shared)(Status::Unavailable(Describe() + ": too many pending questions"));
+    }
+  }
+  std::string Describe() const override {
+    const char* k = kind_ == Kind::kEmbedded ? "embedded" : kind_ == Kind::kFixed ? "fixed" : "random";
+    return std::string(k) + (kind_ == Kind::kFixed ? ":" + aspect_ : "") + "(" + store_ + ", " +
+           std::to_string(instructor_->entries().size()) + " segments)";
+  }
+
+ private:
+  Kind kind_;
+  std::string aspect_;
+  std::mutex mu_;
+  std::mt19937_64 rng_;
+  uint64_t asked_ = 0;
+  std::string store_;
+  std::shared_ptr<const instruct::EmbeddedInstructor> instructor_;
+  Worker worker_;  // last: joined first
+};
+
+Result<std::unique_ptr<InstructionSource>> MakeStoreSource(const std::string& name, const std::string& arg,
+                                                           const InstructionSourceOptions& options) {
+  if (options.store_path.empty())
+    return Status::InvalidArgument("--instructor " + name + " needs --store (an annotation store)");
+  eval::RewardTable table;  // fixed and random need captions only
+  if (name == "embedded") {
+    if (options.rewards_path.empty())
+      return Status::InvalidArgument("--instructor embedded needs --rewards (rewards.json or RESULTS)");
+    DEMIAN_ASSIGN_OR_RETURN(table, eval::LoadRewards(options.rewards_path));
+  }
+  DEMIAN_ASSIGN_OR_RETURN(auto ins, instruct::EmbeddedInstructor::Build(options.store_path, "", std::move(table), {}));
+  auto shared = std::make_shared<const instruct::EmbeddedInstructor>(std::move(ins));
+  auto kind = name == "embedded" ? StoreSource::Kind::kEmbedded
+              : name == "fixed"  ? StoreSource::Kind::kFixed
+                                 : StoreSource::Kind::kRandom;
+  return std::unique_ptr<InstructionSource>(
+      std::make_unique<StoreSource>(kind, arg, options.seed, options.store_path, std::move(shared)));
+}
+
 std::mutex& RegistryMutex() {
   static std::mutex mu;
   return mu;
@@ -342,19 +414,13 @@ Result<std::unique_ptr<InstructionSource>> MakeInstructionSource(const std::stri
     }
     return std::unique_ptr<InstructionSource>(std::make_unique<OpenAiSource>(options));
   }
-  // EXTENSION POINT: the store-backed sources arrive with the instruct module, which registers
-  // them through RegisterInstructionSourceFactory (or adds a branch here).
   if (name == "fixed") {
     if (!IsKnownAspect(arg)) {
       return Status::InvalidArgument("--instructor fixed:ASPECT needs one of physical_motion, scene_composition, "
                                      "arm_pose, reasoning (got '" + arg + "'); for a constant text use text:TEXT");
     }
   }
-  if (name == "embedded" || name == "fixed" || name == "random") {
-    return Status::Unavailable("instructor '" + spec +
-                               "' is not available in this build: it needs --store/--rewards support from the "
-                               "instruct module; use --instructor openai, text:TEXT or --mode off");
-  }
+  if (name == "embedded" || name == "fixed" || name == "random") return MakeStoreSource(name, arg, options);
   return Status::InvalidArgument("unknown instructor '" + spec +
                                  "': expected embedded, openai, fixed:ASPECT, random or text:TEXT");
 }

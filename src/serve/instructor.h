@@ -11,11 +11,11 @@
 //   text:TEXT    constant TEXT after `delay` (tests and demos; "text:" abstains)
 //   openai       a served, fine-tuned instructor behind an OpenAI-compatible chat-completions
 //                endpoint (vLLM, SGLang, llama.cpp server, a hosted API)
-// Sources the instruct module will provide (MakeInstructionSource reports them as not available
-// in this build until it does; see RegisterInstructionSourceFactory):
-//   embedded     the retrieval instructor over an annotation store and reward table
-//   fixed:ASPECT the pipeline caption of ASPECT for the task, from the store
-//   random       a random aspect per episode (seeded, logged)
+// Store-backed sources (instruct/instructor.h; the index is built when the source is made):
+//   embedded     the retrieval instructor over an annotation store (options.store_path) and reward
+//                table (options.rewards_path): reward-weighted aspect, nearest segment's caption
+//   fixed:ASPECT the store's caption of ASPECT for the task ("fixed-aspect GT injection")
+//   random       a uniformly random aspect per question (per episode), from options.seed, logged
 //
 // Ownership: the caller owns the source and must keep it alive until every Ask has called back or
 // the source is destroyed; destroying a source drops answers not yet delivered (their `done` is

@@ -1,0 +1,409 @@
+#include "instruct/instructor.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cctype>
+#include <cmath>
+#include <cstdio>
+#include <set>
+
+#include "common/hash.h"
+#include "dataset/dataset.h"
+#include "instruct/corpus.h"
+
+namespace demian::instruct {
+
+namespace {
+
+std::vector<std::string> Words(const std::string& text) {
+  std::vector<std::string> words;
+  std::string cur;
+  for (unsigned char c : text) {
+    if (std::isalnum(c)) {
+      cur.push_back(static_cast<char>(std::tolower(c)));
+    } else if (!cur.empty()) {
+      words.push_back(std::move(cur));
+      cur.clear();
+    }
+  }
+  if (!cur.empty()) words.push_back(std::move(cur));
+  return words;
+}
+
+// Term counts: unigrams and bigrams ("a b").
+std::map<std::string, double> Terms(const std::string& text) {
+  auto w = Words(text);
+  std::map<std::string, double> tf;
+  for (size_t i = 0; i < w.size(); ++i) {
+    tf[w[i]] += 1;
+    if (i + 1 < w.size()) tf[w[i] + " " + w[i + 1]] += 1;
+  }
+  return tf;
+}
+
+bool ValidImage(const Image& im) {
+  return im.width > 0 && im.height > 0 && im.rgb.size() == static_cast<size_t>(im.width) * im.height * 3;
+}
+
+}  // namespace
+
+std::vector<float> EmbedFrames(const std::vector<Image>& frames) {
+  std::vector<float> v;
+  if (frames.empty()) return v;
+  v.reserve(kEmbeddingDim);
+  for (int f = 0; f < 3; ++f) {
+    const Image& im = frames[std::min<size_t>(f, frames.size() - 1)];
+    for (int cy = 0; cy < kThumbSide; ++cy) {
+      int y0 = cy * im.height / kThumbSide, y1 = std::max(y0 + 1, (cy + 1) * im.height / kThumbSide);
+      for (int cx = 0; cx < kThumbSide; ++cx) {
+        int x0 = cx * im.width / kThumbSide, x1 = std::max(x0 + 1, (cx + 1) * im.width / kThumbSide);
+        double sum[3] = {0, 0, 0};
+        for (int y = y0; y < std::min(y1, im.height); ++y) {
+          const uint8_t* p = im.pixel(x0, y);
+          for (int x = x0; x < std::min(x1, im.width); ++x, p += 3) {
+            sum[0] += p[0];
+            sum[1] += p[1];
+            sum[2] += p[2];
+          }
+        }
+        double n = static_cast<double>(std::min(y1, im.height) - y0) * (std::min(x1, im.width) - x0);
+        for (double s : sum) v.push_back(static_cast<float>(s / (255.0 * std::max(1.0, n))));
+      }
+    }
+  }
+  // Mean removal makes the cosine compare layout and colour contrast, not overall brightness.
+  double mean = 0;
+  for (float x : v) mean += x;
+  mean /= v.size();
+  double norm = 0;
+  for (float& x : v) {
+    x = static_cast<float>(x - mean);
+    norm += static_cast<double>(x) * x;
+  }
+  if (norm > 0) {
+    float inv = static_cast<float>(1.0 / std::sqrt(norm));
+    for (float& x : v) x *= inv;
+  }
+  return v;
+}
+
+struct EmbeddedInstructor::Impl {
+  eval::RewardTable table;
+  TaskMatcher matcher;  // points at `table`; Impl never moves
+  InstructorOptions options;
+  std::vector<IndexEntry> entries;
+  std::map<std::string, std::vector<size_t>> by_text;    // folded dataset task -> entries
+  std::map<std::string, std::vector<size_t>> by_reward;  // reward task key -> entries
+  struct Doc {
+    std::string reward_task;
+    std::map<std::string, double> vec;  // L2-normalised tf-idf
+  };
+  std::vector<Doc> docs;
+  std::map<std::string, double> idf;
+
+  std::map<std::string, double> Vectorise(const std::string& text) const {
+    auto tf = Terms(text);
+    std::map<std::string, double> v;
+    double norm = 0;
+    for (const auto& [t, n] : tf) {
+      auto it = idf.find(t);
+      if (it == idf.end()) continue;
+      double w = n * it->second;
+      v[t] = w;
+      norm += w * w;
+    }
+    if (norm > 0)
+      for (auto& [t, w] : v) w /= std::sqrt(norm);
+    return v;
+  }
+
+  // Nearest known task by text, skipping `hidden`; nullptr when nothing shares a term.
+  const eval::TaskRewards* NearestTask(const std::string& task, const std::string& hidden, double* sim) const {
+    auto q = Vectorise(task);
+    const Doc* best = nullptr;
+    double best_sim = 0;
+    for (const auto& d : docs) {
+      if (d.reward_task == hidden) continue;
+      double s = 0;
+      for (const auto& [t, w] : q)
+        if (auto it = d.vec.find(t); it != d.vec.end()) s += w * it->second;
+      if (s > best_sim) {
+        best_sim = s;
+        best = &d;
+      }
+    }
+    *sim = best_sim;
+    return best ? table.Find(best->reward_task) : nullptr;
+  }
+
+  // Nearest entry of `pool` with a caption of `aspect`, skipping `skip_episode`; -1 if none.
+  long Nearest(const std::vector<size_t>& pool, const std::string& aspect, const std::vector<float>& q,
+               int64_t skip_episode, double* sim) const {
+    long best = -1;
+    double best_sim = -2;
+    for (size_t i : pool) {
+      const auto& e = entries[i];
+      if (e.episode == skip_episode || !e.captions.count(aspect)) continue;
+      double s = 0;
+      if (!q.empty() && e.embedding.size() == q.size()) {
+        for (size_t k = 0; k < q.size(); ++k) s += static_cast<double>(q[k]) * e.embedding[k];
+      }
+      if (s > best_sim) {
+        best_sim = s;
+        best = static_cast<long>(i);
+      }
+    }
+    *sim = best < 0 ? 0 : best_sim;
+    return best;
+  }
+};
+
+EmbeddedInstructor::EmbeddedInstructor(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+EmbeddedInstructor::EmbeddedInstructor(EmbeddedInstructor&&) noexcept = default;
+EmbeddedInstructor& EmbeddedInstructor::operator=(EmbeddedInstructor&&) noexcept = default;
+EmbeddedInstructor::~EmbeddedInstructor() = default;
+
+const std::vector<IndexEntry>& EmbeddedInstructor::entries() const { return impl_->entries; }
+const eval::RewardTable& EmbeddedInstructor::rewards() const { return impl_->table; }
+const eval::TaskRewards* EmbeddedInstructor::MatchedRewards(const std::string& task) const {
+  return impl_->matcher.Match(task);
+}
+
+Result<EmbeddedInstructor> EmbeddedInstructor::FromEntries(std::vector<IndexEntry> entries, eval::RewardTable rewards,
+                                                           const InstructorOptions& options) {
+  auto impl = std::make_unique<Impl>();
+  impl->table = std::move(rewards);
+  impl->options = options;
+  DEMIAN_ASSIGN_OR_RETURN(impl->matcher, TaskMatcher::Make(impl->table, options.task_map));
+  impl->entries = std::move(entries);
+  // Each known task's description: the dataset texts that map to it, else its results key.
+  std::map<std::string, std::string> description;
+  for (size_t i = 0; i < impl->entries.size(); ++i) {
+    const auto& e = impl->entries[i];
+    impl->by_text[FoldTask(e.task)].push_back(i);
+    if (const auto* tr = impl->matcher.Match(e.task)) {
+      impl->by_reward[tr->task].push_back(i);
+      auto& d = description[tr->task];
+      if (d.find(e.task) == std::string::npos) d += (d.empty() ? "" : " ") + e.task;
+    }
+  }
+  std::vector<std::pair<std::string, std::map<std::string, double>>> tfs;
+  std::map<std::string, int> df;
+  for (const auto& t : impl->table.tasks) {
+    const std::string text = description.count(t.task) ? description[t.task] : t.task;
+    auto tf = Terms(text);
+    for (const auto& [term, n] : tf) df[term]++;
+    tfs.emplace_back(t.task, std::move(tf));
+  }
+  const double n_docs = static_cast<double>(tfs.size());
+  for (const auto& [term, n] : df) impl->idf[term] = std::log(1.0 + n_docs / n);
+  for (const auto& [task, tf] : tfs) {
+    Impl::Doc d{task, {}};
+    double norm = 0;
+    for (const auto& [term, n] : tf) {
+      double w = n * impl->idf[term];
+      d.vec[term] = w;
+      norm += w * w;
+    }
+    if (norm > 0)
+      for (auto& [term, w] : d.vec) w /= std::sqrt(norm);
+    impl->docs.push_back(std::move(d));
+  }
+  return EmbeddedInstructor(std::move(impl));
+}
+
+Result<EmbeddedInstructor> EmbeddedInstructor::Build(const std::string& store_path, const std::string& dataset_root,
+                                                     eval::RewardTable rewards, const InstructorOptions& options) {
+  std::string root = dataset_root;
+  if (root.empty()) {
+    DEMIAN_ASSIGN_OR_RETURN(root, StoreDatasetRoot(store_path));
+  }
+  DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(root));
+  DEMIAN_ASSIGN_OR_RETURN(auto corpus, LoadCorpus(store_path, *ds));
+  std::vector<IndexEntry> entries;
+  for (const auto& ep : corpus) {
+    if (ep.segments.empty()) continue;
+    const auto& seg = ep.segments.front();
+    if (seg.captions.empty()) continue;
+    DEMIAN_ASSIGN_OR_RETURN(auto frames, InitialFrames(*ds, ep.episode, seg.from, seg.to, 0, 0, nullptr));
+    entries.push_back({ep.task, ep.episode, seg.segment_id, seg.captions, EmbedFrames(frames)});
+  }
+  if (entries.empty()) return Status::InvalidArgument(store_path + ": no annotated segment with an ok caption");
+  return FromEntries(std::move(entries), std::move(rewards), options);
+}
+
+Result<Answer> EmbeddedInstructor::Ask(const std::string& task, const std::vector<Image>& images,
+                                       const Exclusion& ex) const {
+  for (const auto& im : images)
+    if (!ValidImage(im)) return Status::InvalidArgument("instructor image is empty or its size does not match width x height");
+  return AskEmbedded(task, EmbedFrames(images), ex);
+}
+
+Result<Answer> EmbeddedInstructor::AskEmbedded(const std::string& task, const std::vector<float>& q,
+                                               const Exclusion& ex) const {
+  const Impl& m = *impl_;
+  if (FoldTask(task).empty()) return Status::InvalidArgument("the task description is empty");
+  if (m.table.tasks.empty()) return Status::NotFound("the reward table holds no task");
+  Answer a;
+  const eval::TaskRewards* row = m.matcher.Match(task);
+  std::string hidden;
+  if (row && ex.task_rewards) {
+    hidden = row->task;
+    row = nullptr;
+  }
+  std::string how;
+  if (row) {
+    how = "task '" + row->task + "' is in the reward table";
+  } else {
+    row = m.NearestTask(task, hidden, &a.task_similarity);
+    if (!row) {
+      a.task_similarity = 0;
+      a.reason = "abstain: no known task shares a word with '" + task + "'";
+      return a;
+    }
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%.3f", a.task_similarity);
+    how = "unseen task; nearest known task '" + row->task + "' (TF-IDF cosine " + buf + ")";
+  }
+  a.reward_task = row->task;
+  if (row->abstain) {
+    a.reason = how + "; every aspect is below the baseline there: abstain";
+    return a;
+  }
+  // Candidate aspects in preference order: the chosen one first, then the rest by w.
+  std::vector<std::pair<eval::Ratio, std::string>> by_w;
+  for (const auto& asp : eval::kAspects)
+    if (auto it = row->aspects.find(std::string(asp)); it != row->aspects.end()) by_w.emplace_back(it->second, asp);
+  std::stable_sort(by_w.begin(), by_w.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
+  if (by_w.empty()) {
+    a.reason = how + "; it has no aspect rewards: abstain";
+    return a;
+  }
+  std::vector<std::string> order;
+  std::string choice_how = "argmax w";
+  if (m.options.sample) {
+    DEMIAN_ASSIGN_OR_RETURN(auto d, Distribution(*row, m.options.target));
+    std::mt19937_64 rng(Fnv1a64(FoldTask(task), m.options.seed));
+    order.push_back(SampleAspect(d, rng));
+    choice_how = "sampled from the softmax";
+  }
+  for (const auto& [w, asp] : by_w)
+    if (std::find(order.begin(), order.end(), asp) == order.end()) order.push_back(asp);
+
+  // Caption pool: segments of this very task text when it has any (and is not being treated as
+  // unseen), else the segments of the reward row's task.
+  std::vector<size_t> pool;
+  const std::string folded = FoldTask(task);
+  if (!ex.task_rewards) {
+    if (auto it = m.by_text.find(folded); it != m.by_text.end()) pool = it->second;
+  }
+  std::vector<size_t> row_pool;
+  if (auto it = m.by_reward.find(row->task); it != m.by_reward.end()) {
+    for (size_t i : it->second)
+      if (!ex.task_rewards || FoldTask(m.entries[i].task) != folded) row_pool.push_back(i);
+  }
+  for (size_t k = 0; k < order.size(); ++k) {
+    const std::string& asp = order[k];
+    double sim = 0;
+    long best = m.Nearest(pool, asp, q, ex.episode, &sim);
+    if (best < 0) best = m.Nearest(row_pool, asp, q, ex.episode, &sim);
+    if (best < 0) continue;
+    const auto& e = m.entries[best];
+    a.aspect = asp;
+    a.text = e.captions.at(asp);
+    a.segment_id = e.segment_id;
+    a.episode = e.episode;
+    a.image_similarity = sim;
+    char buf[200];
+    std::snprintf(buf, sizeof buf, "; aspect %s (%s, w = %.3f%s); caption of episode %lld (frame cosine %.3f%s)",
+                  asp.c_str(), choice_how.c_str(), row->aspects.at(asp).ToDouble(),
+                  k == 0 ? "" : ", preferred aspects have no caption", static_cast<long long>(e.episode), sim,
+                  q.empty() ? ", no query frames" : "");
+    a.reason = how + buf;
+    return a;
+  }
+  a.reason = how + "; no indexed segment of the task has a caption of any rewarded aspect: abstain";
+  return a;
+}
+
+Result<Answer> EmbeddedInstructor::AskFixed(const std::string& task, const std::vector<Image>& images,
+                                            const std::string& aspect) const {
+  const Impl& m = *impl_;
+  if (!eval::IsAspect(aspect)) return Status::InvalidArgument("unknown aspect '" + aspect + "'");
+  for (const auto& im : images)
+    if (!ValidImage(im)) return Status::InvalidArgument("instructor image is empty or its size does not match width x height");
+  if (FoldTask(task).empty()) return Status::InvalidArgument("the task description is empty");
+  auto q = EmbedFrames(images);
+  Answer a;
+  a.aspect = aspect;
+  std::vector<size_t> pool;
+  std::string how;
+  if (auto it = m.by_text.find(FoldTask(task)); it != m.by_text.end()) {
+    pool = it->second;
+    how = "task found in the store";
+  } else {
+    const eval::TaskRewards* row = m.matcher.Match(task);
+    if (!row) row = m.NearestTask(task, "", &a.task_similarity);
+    if (row && m.by_reward.count(row->task)) pool = m.by_reward.at(row->task);
+    how = row ? "task resolved to '" + row->task + "'" : "no similar task";
+    if (row) a.reward_task = row->task;
+  }
+  double sim = 0;
+  long best = m.Nearest(pool, aspect, q, -1, &sim);
+  if (best < 0) {
+    a.aspect.clear();
+    a.reason = how + "; no segment has a caption of " + aspect + ": nothing to inject";
+    return a;
+  }
+  const auto& e = m.entries[best];
+  a.text = e.captions.at(aspect);
+  a.segment_id = e.segment_id;
+  a.episode = e.episode;
+  a.image_similarity = sim;
+  a.reason = how + "; fixed aspect " + aspect + " from episode " + std::to_string(e.episode);
+  return a;
+}
+
+nlohmann::json EvaluationReport::ToJson() const {
+  auto frac = [](int64_t a, int64_t b) { return b > 0 ? nlohmann::json(static_cast<double>(a) / b) : nlohmann::json(); };
+  return {{"queries", queries},
+          {"oracle_agreement", frac(oracle_agree, queries)},
+          {"oracle_agree", oracle_agree},
+          {"abstained", abstained},
+          {"abstain_precision", frac(abstained_correctly, abstained)},
+          {"abstain_recall", frac(abstained_correctly, should_abstain)},
+          {"unseen_task_oracle_agreement", frac(unseen_oracle_agree, queries)},
+          {"latency_ms", {{"p50", latency_p50_ms}, {"p99", latency_p99_ms}}}};
+}
+
+Result<EvaluationReport> Evaluate(const EmbeddedInstructor& instructor) {
+  EvaluationReport r;
+  std::vector<double> lat;
+  auto condition = [](const Answer& a) { return a.text ? a.aspect : std::string("baseline"); };
+  for (const auto& e : instructor.entries()) {
+    const auto* row = instructor.MatchedRewards(e.task);
+    if (!row) continue;
+    r.queries++;
+    auto t0 = std::chrono::steady_clock::now();
+    DEMIAN_ASSIGN_OR_RETURN(auto a, instructor.AskEmbedded(e.task, e.embedding, {e.episode, false}));
+    lat.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    const auto& oracle = row->oracle;
+    if (std::find(oracle.begin(), oracle.end(), condition(a)) != oracle.end()) r.oracle_agree++;
+    if (!a.text) {
+      r.abstained++;
+      if (row->abstain) r.abstained_correctly++;
+    } else {
+      r.caption_same_task++;
+    }
+    if (row->abstain) r.should_abstain++;
+    DEMIAN_ASSIGN_OR_RETURN(auto u, instructor.AskEmbedded(e.task, e.embedding, {e.episode, true}));
+    if (std::find(oracle.begin(), oracle.end(), condition(u)) != oracle.end()) r.unseen_oracle_agree++;
+  }
+  if (r.queries == 0) return Status::InvalidArgument("no indexed episode has a task in the reward table");
+  std::sort(lat.begin(), lat.end());
+  r.latency_p50_ms = lat[lat.size() / 2];
+  r.latency_p99_ms = lat[std::min(lat.size() - 1, static_cast<size_t>(std::ceil(lat.size() * 0.99)) - 1)];
+  return r;
+}
+
+}  // namespace demian::instruct
