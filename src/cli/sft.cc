@@ -59,8 +59,6 @@ int RunSft(int argc, char** argv) {
   std::fprintf(stdout, "%lld %s (%lld abstain) written to %s; inputs: %s\n", static_cast<long long>(s->examples),
                o.recipe == instruct::Recipe::kDpo ? "pairs" : "examples", static_cast<long long>(s->abstains),
                o.out.c_str(), s->stats.value("frames", std::string()).c_str());
-  for (const auto& t : s->stats["unmatched_tasks"])
-    std::fprintf(stderr, "demian sft: task '%s' has no rewards: skipped (use --task-map)\n", t.get<std::string>().c_str());
   return 0;
 }
 

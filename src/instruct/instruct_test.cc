@@ -507,5 +507,36 @@ TEST_F(Pipeline, InstructAnswersFromTheStore) {
   EXPECT_EQ(RunDemian({"instruct", "--task", "x"}).exit_code, 2);  // needs --store/--rewards
 }
 
+int PortOf(const std::string& line) {
+  auto j = nlohmann::json::parse(line, nullptr, false);
+  if (j.is_object() && j.contains("port") && j["port"].is_number_integer()) return j["port"].get<int>();
+  return 0;
+}
+
+// Through the proxy: fixed:reasoning splices the store's reasoning caption after the task.
+TEST_F(Pipeline, ServeFixedAspectThroughTheProxy) {
+  testing::Background policy({testing::ToolBin("fake_policy_server"), "--port", "0"});
+  int upstream = PortOf(policy.ReadLine());
+  ASSERT_GT(upstream, 0);
+  testing::Background proxy({testing::DemianBin(), "serve", "--upstream", "ws://127.0.0.1:" + std::to_string(upstream),
+                             "--listen", "127.0.0.1:0", "--instructor", "fixed:reasoning", "--store",
+                             *dir_ / "st.duckdb"});
+  int port = PortOf(proxy.ReadLine(60000));
+  ASSERT_GT(port, 0);
+  auto c = testing::Run({testing::ToolBin("robot_client"), "--url", "ws://127.0.0.1:" + std::to_string(port),
+                         "--steps", "30", "--prompt", (*tasks_)[0], "--cameras", "2", "--image-size", "48"});
+  ASSERT_EQ(c.exit_code, 0) << c.err;
+  auto j = nlohmann::json::parse(c.out.substr(c.out.find('{')));
+  auto src = dataset::Dataset::Open(*dir_ / "ds");
+  ASSERT_TRUE(src.ok());
+  auto corpus = LoadCorpus(*dir_ / "st.duckdb", **src);
+  ASSERT_TRUE(corpus.ok());
+  std::set<std::string> expected;
+  for (const auto& ep : *corpus)
+    if (ep.task == (*tasks_)[0]) expected.insert(ep.task + " " + ep.segments[0].captions.at("reasoning"));
+  ASSERT_FALSE(j["prompts"].empty());
+  EXPECT_TRUE(expected.count(j["prompts"].back().get<std::string>())) << j["prompts"].back();
+}
+
 }  // namespace
 }  // namespace demian::instruct

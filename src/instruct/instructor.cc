@@ -136,25 +136,48 @@ struct EmbeddedInstructor::Impl {
     return best ? table.Find(best->reward_task) : nullptr;
   }
 
-  // Nearest entry of `pool` with a caption of `aspect`, skipping `skip_episode`; -1 if none.
-  long Nearest(const std::vector<size_t>& pool, const std::string& aspect, const std::vector<float>& q,
-               int64_t skip_episode, double* sim) const {
+  // Embeddings row-major, one kEmbeddingDim row per entry (zeros when it has none), so the scan
+  // is a contiguous float loop; per (task, aspect) lists of the entries that have that caption,
+  // so no per-entry map lookup happens while scanning.
+  std::vector<float> matrix;
+  std::vector<std::string> folded;  // FoldTask(entries[i].task)
+  std::map<std::string, std::vector<uint32_t>> text_aspect;    // folded text + '\x1f' + aspect
+  std::map<std::string, std::vector<uint32_t>> reward_aspect;  // reward task + '\x1f' + aspect
+
+  static float Dot(const float* a, const float* b) {
+    // Eight partial sums: independent chains the compiler can pipeline (no -ffast-math needed).
+    float s[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    for (int k = 0; k < kEmbeddingDim; k += 8)
+      for (int j = 0; j < 8; ++j) s[j] += a[k + j] * b[k + j];
+    return ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
+  }
+
+  // Nearest entry of `pool` (entries having the aspect) by frames, skipping `skip_episode` and,
+  // when `skip_text` is non-empty, entries of that folded task text; -1 if none.
+  long Nearest(const std::vector<uint32_t>* pool, const std::vector<float>& q, int64_t skip_episode,
+               const std::string& skip_text, double* sim) const {
     long best = -1;
-    double best_sim = -2;
-    for (size_t i : pool) {
-      const auto& e = entries[i];
-      if (e.episode == skip_episode || !e.captions.count(aspect)) continue;
-      double s = 0;
-      if (!q.empty() && e.embedding.size() == q.size()) {
-        for (size_t k = 0; k < q.size(); ++k) s += static_cast<double>(q[k]) * e.embedding[k];
-      }
-      if (s > best_sim) {
-        best_sim = s;
-        best = static_cast<long>(i);
+    float best_sim = -2;
+    if (pool) {
+      const bool embed = q.size() == static_cast<size_t>(kEmbeddingDim);
+      for (uint32_t i : *pool) {
+        if (entries[i].episode == skip_episode) continue;
+        if (!skip_text.empty() && folded[i] == skip_text) continue;
+        float s = embed ? Dot(q.data(), matrix.data() + static_cast<size_t>(i) * kEmbeddingDim) : 0.f;
+        if (s > best_sim) {
+          best_sim = s;
+          best = static_cast<long>(i);
+        }
       }
     }
     *sim = best < 0 ? 0 : best_sim;
     return best;
+  }
+
+  const std::vector<uint32_t>* Pool(const std::map<std::string, std::vector<uint32_t>>& m, const std::string& key,
+                                    const std::string& aspect) const {
+    auto it = m.find(key + '\x1f' + aspect);
+    return it == m.end() ? nullptr : &it->second;
   }
 };
 
@@ -178,11 +201,20 @@ Result<EmbeddedInstructor> EmbeddedInstructor::FromEntries(std::vector<IndexEntr
   impl->entries = std::move(entries);
   // Each known task's description: the dataset texts that map to it, else its results key.
   std::map<std::string, std::string> description;
+  if (impl->entries.size() > (1u << 31)) return Status::InvalidArgument("index larger than 2^31 segments");
+  impl->matrix.assign(impl->entries.size() * kEmbeddingDim, 0.f);
   for (size_t i = 0; i < impl->entries.size(); ++i) {
     const auto& e = impl->entries[i];
-    impl->by_text[FoldTask(e.task)].push_back(i);
+    if (e.embedding.size() == static_cast<size_t>(kEmbeddingDim))
+      std::copy(e.embedding.begin(), e.embedding.end(), impl->matrix.begin() + i * kEmbeddingDim);
+    impl->folded.push_back(FoldTask(e.task));
+    impl->by_text[impl->folded.back()].push_back(i);
+    for (const auto& [aspect, text] : e.captions)
+      impl->text_aspect[impl->folded.back() + '\x1f' + aspect].push_back(static_cast<uint32_t>(i));
     if (const auto* tr = impl->matcher.Match(e.task)) {
       impl->by_reward[tr->task].push_back(i);
+      for (const auto& [aspect, text] : e.captions)
+        impl->reward_aspect[tr->task + '\x1f' + aspect].push_back(static_cast<uint32_t>(i));
       auto& d = description[tr->task];
       if (d.find(e.task) == std::string::npos) d += (d.empty() ? "" : " ") + e.task;
     }
@@ -291,22 +323,15 @@ Result<Answer> EmbeddedInstructor::AskEmbedded(const std::string& task, const st
     if (std::find(order.begin(), order.end(), asp) == order.end()) order.push_back(asp);
 
   // Caption pool: segments of this very task text when it has any (and is not being treated as
-  // unseen), else the segments of the reward row's task.
-  std::vector<size_t> pool;
+  // unseen), else the segments of the reward row's task (minus this text when it is unseen).
   const std::string folded = FoldTask(task);
-  if (!ex.task_rewards) {
-    if (auto it = m.by_text.find(folded); it != m.by_text.end()) pool = it->second;
-  }
-  std::vector<size_t> row_pool;
-  if (auto it = m.by_reward.find(row->task); it != m.by_reward.end()) {
-    for (size_t i : it->second)
-      if (!ex.task_rewards || FoldTask(m.entries[i].task) != folded) row_pool.push_back(i);
-  }
   for (size_t k = 0; k < order.size(); ++k) {
     const std::string& asp = order[k];
     double sim = 0;
-    long best = m.Nearest(pool, asp, q, ex.episode, &sim);
-    if (best < 0) best = m.Nearest(row_pool, asp, q, ex.episode, &sim);
+    long best = -1;
+    if (!ex.task_rewards) best = m.Nearest(m.Pool(m.text_aspect, folded, asp), q, ex.episode, "", &sim);
+    if (best < 0)
+      best = m.Nearest(m.Pool(m.reward_aspect, row->task, asp), q, ex.episode, ex.task_rewards ? folded : "", &sim);
     if (best < 0) continue;
     const auto& e = m.entries[best];
     a.aspect = asp;
@@ -336,20 +361,20 @@ Result<Answer> EmbeddedInstructor::AskFixed(const std::string& task, const std::
   auto q = EmbedFrames(images);
   Answer a;
   a.aspect = aspect;
-  std::vector<size_t> pool;
+  const std::vector<uint32_t>* pool = nullptr;
   std::string how;
-  if (auto it = m.by_text.find(FoldTask(task)); it != m.by_text.end()) {
-    pool = it->second;
+  if (m.by_text.count(FoldTask(task))) {
+    pool = m.Pool(m.text_aspect, FoldTask(task), aspect);
     how = "task found in the store";
   } else {
     const eval::TaskRewards* row = m.matcher.Match(task);
     if (!row) row = m.NearestTask(task, "", &a.task_similarity);
-    if (row && m.by_reward.count(row->task)) pool = m.by_reward.at(row->task);
+    if (row) pool = m.Pool(m.reward_aspect, row->task, aspect);
     how = row ? "task resolved to '" + row->task + "'" : "no similar task";
     if (row) a.reward_task = row->task;
   }
   double sim = 0;
-  long best = m.Nearest(pool, aspect, q, -1, &sim);
+  long best = m.Nearest(pool, q, -1, "", &sim);
   if (best < 0) {
     a.aspect.clear();
     a.reason = how + "; no segment has a caption of " + aspect + ": nothing to inject";
