@@ -61,6 +61,8 @@ int RunInstruct(int argc, char** argv) {
   DEMIAN_PARSE(app, argc, argv);
   if (!evaluate && task.empty()) return Fail("instruct", Status::InvalidArgument("--task is required (or --evaluate)"));
 
+  if (image_paths.size() > 3)
+    return Fail("instruct", Status::InvalidArgument("at most three --image frames (got " + std::to_string(image_paths.size()) + ")"));
   std::vector<Image> images;
   for (const auto& p : image_paths) {
     auto img = ReadImage(p);

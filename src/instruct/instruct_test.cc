@@ -178,6 +178,8 @@ TEST(Embedding, CosineOfThumbnails) {
   EXPECT_NEAR(dot(a, a2), 1.0, 1e-3);
   EXPECT_LT(dot(a, b), 0.9);
   EXPECT_TRUE(EmbedFrames({}).empty());
+  Image lying{64, 64, std::vector<uint8_t>(10)};  // claims more pixels than it has
+  EXPECT_EQ(EmbedFrames({lying}).size(), static_cast<size_t>(kEmbeddingDim));
   auto tiny = EmbedFrames({Solid(3, 2, 1, 2, 3)});  // smaller than the thumbnail: no crash
   EXPECT_EQ(tiny.size(), static_cast<size_t>(kEmbeddingDim));
 }

@@ -53,6 +53,10 @@ std::vector<float> EmbedFrames(const std::vector<Image>& frames) {
   v.reserve(kEmbeddingDim);
   for (int f = 0; f < 3; ++f) {
     const Image& im = frames[std::min<size_t>(f, frames.size() - 1)];
+    if (!ValidImage(im)) {  // a malformed frame contributes nothing rather than reading past its bytes
+      v.insert(v.end(), kThumbSide * kThumbSide * 3, 0.f);
+      continue;
+    }
     for (int cy = 0; cy < kThumbSide; ++cy) {
       int y0 = cy * im.height / kThumbSide, y1 = std::max(y0 + 1, (cy + 1) * im.height / kThumbSide);
       for (int cx = 0; cx < kThumbSide; ++cx) {
