@@ -31,8 +31,8 @@ TEST(ServeCli, UsageErrors) {
   EXPECT_EQ(RunDemian({"serve", "--upstream", "ws://x:1", "--mode", "fast"}).exit_code, 2);
   EXPECT_EQ(RunDemian({"serve", "--upstream", "ws://x:1", "--mode", "off", "--composite", "dynamic"}).exit_code, 2);
   auto embedded = RunDemian({"serve", "--upstream", "ws://127.0.0.1:1", "--instructor", "embedded"});
-  EXPECT_EQ(embedded.exit_code, 1);
-  EXPECT_NE(embedded.err.find("not available in this build"), std::string::npos) << embedded.err;
+  EXPECT_EQ(embedded.exit_code, 2);  // the embedded instructor is built from a store
+  EXPECT_NE(embedded.err.find("--instructor embedded needs --store"), std::string::npos) << embedded.err;
 }
 
 // Runs `demian serve` in the background; reads its stdout line by line.
