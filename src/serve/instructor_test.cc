@@ -82,11 +82,12 @@ TEST(Instructor, FactoryErrors) {
   InstructionSourceOptions o;
   auto embedded = MakeInstructionSource("embedded", o);
   ASSERT_FALSE(embedded.ok());
-  EXPECT_EQ(embedded.status().code(), StatusCode::kUnavailable);
-  EXPECT_NE(embedded.status().message().find("not available in this build"), std::string::npos);
-  EXPECT_EQ(MakeInstructionSource("fixed:reasoning", o).status().code(), StatusCode::kUnavailable);
+  // The store-backed sources need --store (and --rewards for embedded).
+  EXPECT_EQ(embedded.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(embedded.status().message().find("--store"), std::string::npos) << embedded.status().message();
+  EXPECT_EQ(MakeInstructionSource("fixed:reasoning", o).status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(MakeInstructionSource("fixed:colour", o).status().code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(MakeInstructionSource("random", o).status().code(), StatusCode::kUnavailable);
+  EXPECT_EQ(MakeInstructionSource("random", o).status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(MakeInstructionSource("openai", o).status().code(), StatusCode::kInvalidArgument);  // no endpoint
   EXPECT_EQ(MakeInstructionSource("bogus", o).status().code(), StatusCode::kInvalidArgument);
 }

@@ -32,7 +32,8 @@ TEST(OpenpiCodec, PacksFloat32ArrayExactlyLikeOpenpi) {
 }
 
 TEST(OpenpiCodec, DecodesHandWrittenArrayWithBinKeys) {
-  auto a = DecodeNdArray(HandFloat32_1x2());
+  const std::string bytes = HandFloat32_1x2();  // the view returned below points into it
+  auto a = DecodeNdArray(bytes);
   ASSERT_TRUE(a.ok()) << a.status().ToString();
   EXPECT_EQ(a->dtype, "<f4");
   EXPECT_EQ(a->shape, (std::vector<int64_t>{1, 2}));

@@ -392,6 +392,9 @@ class Session : public std::enable_shared_from_this<Session> {
     t_decided_ = Clock::now();
     if (episode_->MustWait()) {
       waiting_ = true;  // resumed by OnAnswer or the timeout
+      // No read or write is pending while we wait, and the instructor and timer callbacks hold
+      // only weak references: keep the session alive until Resume().
+      hold_ = shared_from_this();
       return;
     }
     Forward();
@@ -559,6 +562,7 @@ class Session : public std::enable_shared_from_this<Session> {
   void Resume() {
     if (waiting_ && episode_ && !episode_->MustWait()) {
       waiting_ = false;
+      auto keep = std::move(hold_);  // Forward() starts I/O that owns the session from here on
       Forward();
     }
   }
@@ -689,6 +693,7 @@ class Session : public std::enable_shared_from_this<Session> {
   bool upstream_open_ = false;
   bool finished_ = false;
   bool waiting_ = false;
+  std::shared_ptr<Session> hold_;  // set only while a sync request waits for the instructor
   bool warned_no_prompt_ = false;
   std::set<std::string> warned_;
 

@@ -144,7 +144,8 @@ TEST(Proxy, ApiKeyIsRequiredWhenConfigured) {
   auto proxy = StartProxy(po, nullptr);
   auto none = OpenpiClient::Connect(Url(*proxy));
   ASSERT_FALSE(none.ok());
-  EXPECT_NE(none.status().message().find("401"), std::string::npos) << none.status().message();
+  // The proxy answers 401; Beast 1.74's client reports it only as a declined handshake.
+  EXPECT_NE(none.status().message().find("declined"), std::string::npos) << none.status().message();
   OpenpiClient::Options co;
   co.api_key = "wrong";
   EXPECT_FALSE(OpenpiClient::Connect(Url(*proxy), co).ok());
