@@ -11,6 +11,7 @@
 #include <system_error>
 #include <utility>
 
+#include "common/hash.h"
 #include "common/log.h"
 #include "sql/duck.h"
 
@@ -903,15 +904,6 @@ std::string StandardChunkTemplate(std::string_view tmpl) {
   return out;
 }
 
-std::string Fnv1aHex(std::string_view data) {
-  uint64_t h = 0xcbf29ce484222325ULL;  // FNV-1a 64 offset basis
-  for (unsigned char c : data) {
-    h ^= c;
-    h *= 0x100000001b3ULL;  // FNV 64 prime
-  }
-  char buf[17];
-  std::snprintf(buf, sizeof buf, "%016" PRIx64, h);
-  return buf;
-}
+std::string Fnv1aHex(std::string_view data) { return Hex64(Fnv1a64(data)); }
 
 }  // namespace demian::dataset
