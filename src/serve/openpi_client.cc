@@ -43,11 +43,22 @@ Result<std::unique_ptr<OpenpiClient>> OpenpiClient::Connect(const std::string& u
   impl->ws.set_option(websocket::stream_base::decorator([key](websocket::request_type& req) {
     if (!key.empty()) req.set(beast::http::field::authorization, "Api-Key " + key);
   }));
+  // The asynchronous handshake, run to completion here: Beast 1.74's synchronous handshake
+  // leaves the response empty when the server declines the upgrade, so a 401 would be lost.
   websocket::response_type res;
-  impl->ws.handshake(res, u.host + ":" + u.port, u.path, ec);
+  impl->ws.async_handshake(res, u.host + ":" + u.port, u.path, [&ec](beast::error_code e) { ec = e; });
+  impl->ioc.run();
+  impl->ioc.restart();
   if (ec) {
-    return Status::Unavailable("websocket handshake with " + url + " failed: " + ec.message() + " (HTTP " +
-                               std::to_string(res.result_int()) + ")");
+    std::string why = "websocket handshake with " + url + " failed: " + ec.message();
+    if (ec == websocket::error::upgrade_declined) {
+      why += " (HTTP " + std::to_string(res.result_int()) + " " + std::string(res.reason());
+      std::string body = res.body().substr(0, 200);
+      while (!body.empty() && (body.back() == '\n' || body.back() == '\r')) body.pop_back();
+      if (!body.empty()) why += ": " + body;
+      why += ")";
+    }
+    return Status::Unavailable(why);
   }
   impl->ws.read(impl->buf, ec);
   if (ec) return Status::Unavailable("no metadata frame from " + url + ": " + ec.message());

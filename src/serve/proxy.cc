@@ -271,7 +271,12 @@ class Session : public std::enable_shared_from_this<Session> {
       if (!key.empty()) req.set(http::field::authorization, "Api-Key " + key);
     }));
     std::string host = shared_->upstream.host + ":" + shared_->upstream.port;
-    upstream_.async_handshake(host, shared_->upstream.path, [self = shared_from_this()](beast::error_code ec) {
+    upstream_.async_handshake(up_res_, host, shared_->upstream.path, [self = shared_from_this()](beast::error_code ec) {
+      if (ec == websocket::error::upgrade_declined) {
+        // Say what the upstream answered (a 401 from a policy server that wants an API key).
+        self->declined_ = "it declined the upgrade (HTTP " + std::to_string(self->up_res_.result_int()) + " " +
+                          std::string(self->up_res_.reason()) + ")";
+      }
       if (ec) return self->UpstreamFailed("websocket handshake failed with", ec);
       self->upstream_open_ = true;
       self->up_buf_.clear();
@@ -295,6 +300,7 @@ class Session : public std::enable_shared_from_this<Session> {
       ++shared_->upstream_failures;
     }
     std::string detail = ec.message();
+    if (!declined_.empty()) detail = declined_;
     if (ec == websocket::error::closed) {
       detail = "it closed the connection (code " + std::to_string(upstream_.reason().code) + ")";
     }
@@ -691,6 +697,8 @@ class Session : public std::enable_shared_from_this<Session> {
   http::request<http::string_body> req_;
   std::optional<websocket::stream<beast::tcp_stream>> client_ws_;
   bool upstream_open_ = false;
+  websocket::response_type up_res_;  // the upstream's handshake answer (kept for error messages)
+  std::string declined_;              // why the upstream declined the upgrade, if it did
   bool finished_ = false;
   bool waiting_ = false;
   std::shared_ptr<Session> hold_;  // set only while a sync request waits for the instructor

@@ -144,8 +144,9 @@ TEST(Proxy, ApiKeyIsRequiredWhenConfigured) {
   auto proxy = StartProxy(po, nullptr);
   auto none = OpenpiClient::Connect(Url(*proxy));
   ASSERT_FALSE(none.ok());
-  // The proxy answers 401; Beast 1.74's client reports it only as a declined handshake.
-  EXPECT_NE(none.status().message().find("declined"), std::string::npos) << none.status().message();
+  // The proxy answers 401 with a reason; the client passes both on.
+  EXPECT_NE(none.status().message().find("HTTP 401"), std::string::npos) << none.status().message();
+  EXPECT_NE(none.status().message().find("API key"), std::string::npos) << none.status().message();
   OpenpiClient::Options co;
   co.api_key = "wrong";
   EXPECT_FALSE(OpenpiClient::Connect(Url(*proxy), co).ok());
@@ -407,6 +408,29 @@ TEST(Proxy, UpstreamDownGivesTheErrorForm) {
   ASSERT_FALSE(client.ok());
   EXPECT_NE(client.status().message().find("close code 1011"), std::string::npos) << client.status().message();
   EXPECT_NE(client.status().message().find("cannot connect to upstream"), std::string::npos) << client.status().message();
+}
+
+TEST(Proxy, AnUpstreamThatWantsAKeySaysSo) {
+  auto fake = StartFake();
+  ProxyOptions guarded;
+  guarded.upstream = fake->url();
+  guarded.episode.mode = InjectionMode::kOff;
+  guarded.api_key = "upstream-key";
+  auto upstream = StartProxy(guarded, nullptr);
+  ProxyOptions po;
+  po.upstream = Url(*upstream);
+  po.episode.mode = InjectionMode::kOff;
+  auto proxy = StartProxy(po, nullptr);
+  auto client = OpenpiClient::Connect(Url(*proxy));
+  ASSERT_FALSE(client.ok());
+  EXPECT_NE(client.status().message().find("close code 1011"), std::string::npos) << client.status().message();
+  EXPECT_NE(client.status().message().find("HTTP 401"), std::string::npos) << client.status().message();
+  // With the key configured, the same chain works.
+  po.upstream_api_key = "upstream-key";
+  auto keyed = StartProxy(po, nullptr);
+  auto ok = OpenpiClient::Connect(Url(*keyed));
+  ASSERT_TRUE(ok.ok()) << ok.status().ToString();
+  EXPECT_TRUE((*ok)->Infer(MakeObservation("t", 1, 8, 8, 0)).ok());
 }
 
 TEST(Proxy, UpstreamDropAffectsOnlyThatClientAndNewClientsReconnect) {
