@@ -15,7 +15,8 @@
 //   * with --require-key-env VAR: "Authorization: Bearer $VAR" (otherwise HTTP 401).
 // GET /stats returns counters as JSON: requests, ok, max_in_flight, in_flight, violations,
 // violation_messages (last 50), faults, corrections (requests carrying an assistant turn),
-// no_thinking (requests with chat_template_kwargs.enable_thinking=false), with_auth, aspects.
+// no_thinking (requests with chat_template_kwargs.enable_thinking=false), with_auth, aspects,
+// instructor (requests answered in instructor mode: --instructor-answer, no response_format).
 //
 // Faults, selected for every request with --fault SPEC, or per request by a marker
 // "[[fault:SPEC]]" anywhere in the first user message's text (e.g. in the context block), or
@@ -85,6 +86,7 @@ struct Config {
   int retry_after_s = 1;
   bool report_cached = false;
   std::string require_key_env;
+  std::optional<std::string> instructor_answer;  // answer for requests without response_format
   size_t max_body = 64u << 20;
 };
 
@@ -112,7 +114,7 @@ std::optional<FaultSpec> ParseFault(std::string spec) {
 struct Stats {
   std::mutex mu;
   int64_t requests = 0, chat_requests = 0, ok = 0, violations = 0, faults = 0, corrections = 0;
-  int64_t no_thinking = 0, with_auth = 0;
+  int64_t no_thinking = 0, with_auth = 0, instructor = 0;
   int in_flight = 0, max_in_flight = 0;
   std::deque<std::string> violation_messages;
   std::map<std::string, int64_t> aspects;
@@ -130,7 +132,7 @@ struct Stats {
             {"max_in_flight", max_in_flight}, {"in_flight", in_flight}, {"violations", violations},
             {"violation_messages", violation_messages}, {"faults", faults},
             {"corrections", corrections}, {"no_thinking", no_thinking}, {"with_auth", with_auth},
-            {"aspects", aspects}};
+            {"aspects", aspects}, {"instructor", instructor}};
   }
 };
 
@@ -247,19 +249,25 @@ class Server {
     }
     // response_format
     const json* rf = j.contains("response_format") ? &j["response_format"] : nullptr;
-    if (!rf || !rf->is_object() || rf->value("type", "") != "json_schema" || !rf->contains("json_schema") ||
-        !(*rf)["json_schema"].is_object()) {
-      return Violation("response_format json_schema missing");
-    }
-    const json& js = (*rf)["json_schema"];
-    if (!js.contains("strict") || js["strict"] != true) return Violation("json_schema.strict is not true");
-    if (!js.contains("schema") || !js["schema"].is_object() || !js["schema"].contains("properties") ||
-        !js["schema"]["properties"].is_object() || js["schema"]["properties"].empty()) {
-      return Violation("json_schema.schema.properties missing");
-    }
     std::vector<std::string> fields;
-    for (auto& [k, v] : js["schema"]["properties"].items()) fields.push_back(k);
-    std::string schema_name = js.value("name", "");
+    std::string schema_name;
+    // Instructor mode: a request without response_format is a fine-tuned instructor's free-text
+    // question (frames + task); it gets --instructor-answer as plain text.
+    const bool instructor = !rf && cfg_.instructor_answer.has_value();
+    if (!instructor) {
+      if (!rf || !rf->is_object() || rf->value("type", "") != "json_schema" || !rf->contains("json_schema") ||
+          !(*rf)["json_schema"].is_object()) {
+        return Violation("response_format json_schema missing");
+      }
+      const json& js = (*rf)["json_schema"];
+      if (!js.contains("strict") || js["strict"] != true) return Violation("json_schema.strict is not true");
+      if (!js.contains("schema") || !js["schema"].is_object() || !js["schema"].contains("properties") ||
+          !js["schema"]["properties"].is_object() || js["schema"]["properties"].empty()) {
+        return Violation("json_schema.schema.properties missing");
+      }
+      for (auto& [k, v] : js["schema"]["properties"].items()) fields.push_back(k);
+      schema_name = js.value("name", "");
+    }
     // messages
     if (!j.contains("messages") || !j["messages"].is_array()) return Violation("messages missing");
     const json& messages = j["messages"];
@@ -277,6 +285,7 @@ class Server {
     const json& parts = (*user)["content"];
     std::string text;  // all text of the first user message
     std::string prefix_key;
+    std::string last_text;  // the last part's text (the instructor's task)
     int images = 0;
     for (size_t i = 0; i < parts.size(); ++i) {
       const json& p = parts[i];
@@ -288,6 +297,7 @@ class Server {
         text += t;
         text += '\n';
         if (!last) prefix_key += t;
+        if (last) last_text = t;
         if (last) {
           for (const auto& f : fields) {
             if (t.find(f) == std::string::npos) return Violation("last part does not name field '" + f + "'");
@@ -374,6 +384,15 @@ class Server {
       stats_.aspects[f]++;
     }
     std::string content_text = content.dump();
+    if (instructor) {
+      // "{task}" in the answer is replaced by the request's last text part (the task).
+      content_text = *cfg_.instructor_answer;
+      std::string task = last_text;
+      while (!task.empty() && task.back() == '\n') task.pop_back();
+      if (auto at = content_text.find("{task}"); at != std::string::npos) content_text.replace(at, 6, task);
+      if (kind == "sentences3") content_text = "Reach for it. Grasp it. Lift it.";
+      stats_.instructor++;
+    }
     std::string finish = "stop";
     if (kind == "empty") {
       content_text = "";
@@ -538,6 +557,9 @@ int main(int argc, char** argv) {
   app.add_option("--retry-after", cfg.retry_after_s, "Retry-After seconds for the 429 fault");
   app.add_flag("--report-cached", cfg.report_cached, "report usage.prompt_tokens_details.cached_tokens");
   app.add_option("--require-key-env", cfg.require_key_env, "require 'Authorization: Bearer $VAR'");
+  app.add_option("--instructor-answer", cfg.instructor_answer,
+                 "answer requests without response_format (a served instructor) with this text; "
+                 "{task} = the request's task; \"\" = abstain");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -509,6 +509,67 @@ TEST_F(Pipeline, InstructAnswersFromTheStore) {
   EXPECT_EQ(RunDemian({"instruct", "--task", "x"}).exit_code, 2);  // needs --store/--rewards
 }
 
+// `--backend openai`: the same inputs (three frames + task) to a served instructor, here the fake
+// VLM server in instructor mode; its answer is validated like an annotation reply.
+TEST_F(Pipeline, InstructAsksAServedInstructor) {
+  ASSERT_EQ(RunDemian({"sft", "--store", *dir_ / "st.duckdb", "--rewards", *dir_ / "results.csv", "--out",
+                       *dir_ / "q2", "--reward-units", "percent"}).exit_code, 0);
+  auto rows = ReadJsonl(*dir_ / "q2/messages.jsonl");
+  ASSERT_FALSE(rows.empty());
+  std::vector<std::string> images;
+  for (int i = 0; i < 3; ++i)
+    images.push_back(*dir_ / ("q2/" + rows[0]["messages"][0]["content"][i]["image_url"]["url"].get<std::string>()));
+  ::setenv("DEMIAN_TEST_INSTRUCTOR_KEY", "sk-instructor", 1);
+  auto serve = [](std::vector<std::string> extra) {
+    std::vector<std::string> argv = {testing::ToolBin("fake_vlm_server"), "--port", "0", "--model", "ins-2b",
+                                     "--require-key-env", "DEMIAN_TEST_INSTRUCTOR_KEY"};
+    argv.insert(argv.end(), extra.begin(), extra.end());
+    auto bg = std::make_unique<testing::Background>(argv);
+    int port = testing::StartServerPort(*bg);
+    return std::make_pair(std::move(bg), port);
+  };
+  auto ask = [&](int port, const std::string& task) {
+    std::vector<std::string> argv = {"instruct", "--backend", "openai", "--endpoint",
+                                     "http://127.0.0.1:" + std::to_string(port) + "/v1", "--model", "ins-2b",
+                                     "--api-key-env", "DEMIAN_TEST_INSTRUCTOR_KEY", "--task", task, "--explain"};
+    for (const auto& img : images) argv.insert(argv.end(), {"--image", img});
+    return RunDemian(argv);
+  };
+  {
+    auto [server, port] = serve({"--instructor-answer", "Grasp the {task} handle first."});
+    ASSERT_GT(port, 0);
+    auto a = ask(port, "open the drawer");
+    ASSERT_EQ(a.exit_code, 0) << a.err;
+    EXPECT_EQ(a.out, "Grasp the open the drawer handle first.\n");
+    auto stats = nlohmann::json::parse(testing::HttpGet(port, "/stats"));
+    EXPECT_EQ(stats["instructor"], 1);
+    EXPECT_EQ(stats["violations"], 0) << stats.dump();  // three JPEG frames, the task last, the key
+    EXPECT_EQ(a.err.find("sk-instructor"), std::string::npos);  // the key never reaches the log
+  }
+  {
+    auto [server, port] = serve({"--instructor-answer", ""});
+    auto a = ask(port, "open the drawer");
+    ASSERT_EQ(a.exit_code, 0) << a.err;
+    EXPECT_EQ(a.out, "");  // abstain prints nothing
+    EXPECT_NE(a.err.find("abstained"), std::string::npos) << a.err;
+  }
+  {
+    auto [server, port] = serve({"--instructor-answer", "x", "--fault", "sentences3"});
+    auto a = ask(port, "open the drawer");
+    EXPECT_EQ(a.exit_code, 1);
+    EXPECT_NE(a.err.find("sentences"), std::string::npos) << a.err;
+  }
+  {
+    auto [server, port] = serve({"--instructor-answer", "x"});
+    auto a = RunDemian({"instruct", "--backend", "openai", "--endpoint",
+                        "http://127.0.0.1:" + std::to_string(port) + "/v1", "--api-key-env", "NO_SUCH_KEY_VAR",
+                        "--task", "t"});
+    EXPECT_EQ(a.exit_code, 2);  // a configuration error: the key is missing or wrong
+    EXPECT_NE(a.err.find("HTTP 401"), std::string::npos) << a.err;
+  }
+  ::unsetenv("DEMIAN_TEST_INSTRUCTOR_KEY");
+}
+
 int PortOf(const std::string& line) {
   auto j = nlohmann::json::parse(line, nullptr, false);
   if (j.is_object() && j.contains("port") && j["port"].is_number_integer()) return j["port"].get<int>();
