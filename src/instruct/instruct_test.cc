@@ -13,6 +13,7 @@
 #include "dataset/dataset.h"
 #include "eval/rewards.h"
 #include "instruct/corpus.h"
+#include "instruct/embedding_cache.h"
 #include "instruct/instructor.h"
 #include "instruct/mix.h"
 #include "instruct/sft.h"
@@ -249,6 +250,27 @@ TEST(EmbeddedInstructor, KnownUnseenAbstainAndImages) {
   EXPECT_FALSE(ins->AskFixed("open the drawer", {}, "nonsense").ok());
 }
 
+// fixed:ASPECT and random run without a reward table: a reworded task still finds the store's
+// nearest task by text, and a task sharing no word finds nothing (no injection, no error).
+TEST(EmbeddedInstructor, FixedWithoutRewardsResolvesRewordedTasks) {
+  auto ins = EmbeddedInstructor::FromEntries(ToyEntries(), eval::RewardTable{}, {});
+  ASSERT_TRUE(ins.ok()) << ins.status().ToString();
+  auto exact = ins->AskFixed("Press the red  button", {}, "physical_motion");
+  ASSERT_TRUE(exact.ok() && exact->text);
+  EXPECT_EQ(*exact->text, "physical_motion of button.");
+  auto reworded = ins->AskFixed("please press the button", {}, "physical_motion");
+  ASSERT_TRUE(reworded.ok() && reworded->text) << (reworded.ok() ? reworded->reason : reworded.status().ToString());
+  EXPECT_EQ(*reworded->text, "physical_motion of button.");
+  EXPECT_NE(reworded->reason.find("press the red button"), std::string::npos) << reworded->reason;
+  EXPECT_GT(reworded->task_similarity, 0.2);
+  auto drawer = ins->AskFixed("open drawer", {Solid(40, 40, 10, 200, 30)}, "reasoning");
+  ASSERT_TRUE(drawer.ok() && drawer->text);
+  EXPECT_EQ(*drawer->text, "reasoning of green drawer.");  // then the nearest frames
+  auto none = ins->AskFixed("juggle", {}, "reasoning");
+  ASSERT_TRUE(none.ok());
+  EXPECT_FALSE(none->text);
+}
+
 TEST(EmbeddedInstructor, SampledChoiceIsSeededPerTask) {
   InstructorOptions o;
   o.sample = true;
@@ -278,6 +300,28 @@ TEST(EmbeddedInstructor, EvaluateLeaveOneEpisodeOut) {
   EXPECT_GE(r->latency_p99_ms, r->latency_p50_ms);
   auto j = r->ToJson();
   EXPECT_EQ(j["abstain_precision"], 1.0);
+}
+
+TEST(EmbeddingCache, RoundTripAndRejectsWhatItCannotTrust) {
+  testing::TempDir dir("embcache");
+  const std::string path = dir / "c.embeddings";
+  EXPECT_TRUE(LoadEmbeddingCache(path, 4)->empty());  // absent: empty, not an error
+  EmbeddingMap m = {{"seg-a", {1, 2, 3, 4}}, {"seg-b", {-1, 0.5f, 0, 9}}, {"wrong-size", {1}}};
+  ASSERT_TRUE(SaveEmbeddingCache(path, 4, m).ok());
+  auto back = LoadEmbeddingCache(path, 4);
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_EQ(back->size(), 2u);
+  EXPECT_EQ(back->at("seg-b"), (std::vector<float>{-1, 0.5f, 0, 9}));
+  EXPECT_EQ(LoadEmbeddingCache(path, 8).status().code(), StatusCode::kCorrupt);  // another width
+  std::string bytes = testing::ReadFile(path);
+  testing::WriteFile(path, bytes.substr(0, bytes.size() - 3));
+  EXPECT_EQ(LoadEmbeddingCache(path, 4).status().code(), StatusCode::kCorrupt);  // truncated
+  std::string huge = bytes;
+  huge[16] = '\xff';  // count byte: more entries than the file can hold
+  testing::WriteFile(path, huge);
+  EXPECT_EQ(LoadEmbeddingCache(path, 4).status().code(), StatusCode::kCorrupt);
+  testing::WriteFile(path, "not a cache at all");
+  EXPECT_EQ(LoadEmbeddingCache(path, 4).status().code(), StatusCode::kCorrupt);
 }
 
 // --- black-box: a sample dataset annotated with the kinematic backend ------------------------
@@ -568,6 +612,35 @@ TEST_F(Pipeline, InstructAsksAServedInstructor) {
     EXPECT_NE(a.err.find("HTTP 401"), std::string::npos) << a.err;
   }
   ::unsetenv("DEMIAN_TEST_INSTRUCTOR_KEY");
+}
+
+// The second Build reads the embeddings from the cache: it works even where the frames cannot be
+// decoded any more, and gives the same index. A corrupt cache is rebuilt, not trusted.
+TEST_F(Pipeline, IndexEmbeddingsAreCachedBesideTheStore) {
+  auto table = eval::LoadRewards(*dir_ / "results.csv");
+  ASSERT_TRUE(table.ok());
+  testing::TempDir tmp("embcache");
+  InstructorOptions o;
+  o.embedding_cache = tmp / "index.embeddings";
+  auto first = EmbeddedInstructor::Build(*dir_ / "st.duckdb", *dir_ / "ds", *table, o);
+  ASSERT_TRUE(first.ok()) << first.status().ToString();
+  ASSERT_TRUE(std::filesystem::exists(o.embedding_cache));
+  // A copy of the dataset without its videos: decoding is impossible, the cache suffices.
+  std::filesystem::copy(*dir_ / "ds", tmp / "ds", std::filesystem::copy_options::recursive);
+  std::filesystem::remove_all(tmp / "ds/videos");
+  auto second = EmbeddedInstructor::Build(*dir_ / "st.duckdb", tmp / "ds", *table, o);
+  ASSERT_TRUE(second.ok()) << second.status().ToString();
+  ASSERT_EQ(second->entries().size(), first->entries().size());
+  for (size_t i = 0; i < first->entries().size(); ++i)
+    EXPECT_EQ(second->entries()[i].embedding, first->entries()[i].embedding);
+  o.embedding_cache = "none";
+  EXPECT_FALSE(EmbeddedInstructor::Build(*dir_ / "st.duckdb", tmp / "ds", *table, o).ok());  // no cache: needs frames
+  o.embedding_cache = tmp / "index.embeddings";
+  testing::WriteFile(o.embedding_cache, "garbage");
+  auto rebuilt = EmbeddedInstructor::Build(*dir_ / "st.duckdb", *dir_ / "ds", *table, o);
+  ASSERT_TRUE(rebuilt.ok()) << rebuilt.status().ToString();
+  EXPECT_EQ(rebuilt->entries()[0].embedding, first->entries()[0].embedding);
+  EXPECT_TRUE(LoadEmbeddingCache(o.embedding_cache, kEmbeddingDim).ok());  // rewritten
 }
 
 int PortOf(const std::string& line) {

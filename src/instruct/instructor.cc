@@ -10,6 +10,8 @@
 #include "common/hash.h"
 #include "dataset/dataset.h"
 #include "instruct/corpus.h"
+#include "instruct/embedding_cache.h"
+#include "common/log.h"
 
 namespace demian::instruct {
 
@@ -91,43 +93,31 @@ std::vector<float> EmbedFrames(const std::vector<Image>& frames) {
   return v;
 }
 
-struct EmbeddedInstructor::Impl {
-  eval::RewardTable table;
-  TaskMatcher matcher;  // points at `table`; Impl never moves
-  InstructorOptions options;
-  std::vector<IndexEntry> entries;
-  std::map<std::string, std::vector<size_t>> by_text;    // folded dataset task -> entries
-  std::map<std::string, std::vector<size_t>> by_reward;  // reward task key -> entries
-  struct Doc {
-    std::string reward_task;
-    std::map<std::string, double> vec;  // L2-normalised tf-idf
-  };
-  std::vector<Doc> docs;
-  std::map<std::string, double> idf;
-
-  std::map<std::string, double> Vectorise(const std::string& text) const {
-    auto tf = Terms(text);
-    std::map<std::string, double> v;
-    double norm = 0;
-    for (const auto& [t, n] : tf) {
-      auto it = idf.find(t);
-      if (it == idf.end()) continue;
-      double w = n * it->second;
-      v[t] = w;
-      norm += w * w;
+// Tf-idf over a few task descriptions, for "the nearest known task by text". Each document has
+// a key (what a match returns) and a text.
+class TextIndex {
+ public:
+  void Build(const std::vector<std::pair<std::string, std::string>>& docs) {
+    std::vector<std::pair<std::string, std::map<std::string, double>>> tfs;
+    std::map<std::string, int> df;
+    for (const auto& [key, text] : docs) {
+      auto tf = Terms(text);
+      for (const auto& [term, n] : tf) df[term]++;
+      tfs.emplace_back(key, std::move(tf));
     }
-    if (norm > 0)
-      for (auto& [t, w] : v) w /= std::sqrt(norm);
-    return v;
+    const double n_docs = static_cast<double>(tfs.size());
+    for (const auto& [term, n] : df) idf_[term] = std::log(1.0 + n_docs / n);
+    for (auto& [key, tf] : tfs) docs_.push_back({key, Normalised(tf)});
   }
 
-  // Nearest known task by text, skipping `hidden`; nullptr when nothing shares a term.
-  const eval::TaskRewards* NearestTask(const std::string& task, const std::string& hidden, double* sim) const {
-    auto q = Vectorise(task);
+  // The key of the most similar document (cosine of tf-idf), skipping `hidden`; nullptr when no
+  // document shares a term with `text`.
+  const std::string* Nearest(const std::string& text, const std::string& hidden, double* sim) const {
+    auto q = Normalised(Terms(text));
     const Doc* best = nullptr;
     double best_sim = 0;
-    for (const auto& d : docs) {
-      if (d.reward_task == hidden) continue;
+    for (const auto& d : docs_) {
+      if (d.key == hidden) continue;
       double s = 0;
       for (const auto& [t, w] : q)
         if (auto it = d.vec.find(t); it != d.vec.end()) s += w * it->second;
@@ -137,7 +127,46 @@ struct EmbeddedInstructor::Impl {
       }
     }
     *sim = best_sim;
-    return best ? table.Find(best->reward_task) : nullptr;
+    return best ? &best->key : nullptr;
+  }
+
+ private:
+  struct Doc {
+    std::string key;
+    std::map<std::string, double> vec;  // L2-normalised tf-idf
+  };
+  std::map<std::string, double> Normalised(const std::map<std::string, double>& tf) const {
+    std::map<std::string, double> v;
+    double norm = 0;
+    for (const auto& [t, n] : tf) {
+      auto it = idf_.find(t);
+      if (it == idf_.end()) continue;
+      double w = n * it->second;
+      v[t] = w;
+      norm += w * w;
+    }
+    if (norm > 0)
+      for (auto& [t, w] : v) w /= std::sqrt(norm);
+    return v;
+  }
+  std::vector<Doc> docs_;
+  std::map<std::string, double> idf_;
+};
+
+struct EmbeddedInstructor::Impl {
+  eval::RewardTable table;
+  TaskMatcher matcher;  // points at `table`; Impl never moves
+  InstructorOptions options;
+  std::vector<IndexEntry> entries;
+  std::map<std::string, std::vector<size_t>> by_text;    // folded dataset task -> entries
+  std::map<std::string, std::vector<size_t>> by_reward;  // reward task key -> entries
+  TextIndex reward_docs;  // key: results task; text: the dataset texts that map to it
+  TextIndex store_docs;   // key: folded dataset task; for tasks no reward row covers
+
+  // Nearest known task by text, skipping `hidden`; nullptr when nothing shares a term.
+  const eval::TaskRewards* NearestTask(const std::string& task, const std::string& hidden, double* sim) const {
+    const std::string* key = reward_docs.Nearest(task, hidden, sim);
+    return key ? table.Find(*key) : nullptr;
   }
 
   // Embeddings row-major, one kEmbeddingDim row per entry (zeros when it has none), so the scan
@@ -223,28 +252,13 @@ Result<EmbeddedInstructor> EmbeddedInstructor::FromEntries(std::vector<IndexEntr
       if (d.find(e.task) == std::string::npos) d += (d.empty() ? "" : " ") + e.task;
     }
   }
-  std::vector<std::pair<std::string, std::map<std::string, double>>> tfs;
-  std::map<std::string, int> df;
-  for (const auto& t : impl->table.tasks) {
-    const std::string text = description.count(t.task) ? description[t.task] : t.task;
-    auto tf = Terms(text);
-    for (const auto& [term, n] : tf) df[term]++;
-    tfs.emplace_back(t.task, std::move(tf));
-  }
-  const double n_docs = static_cast<double>(tfs.size());
-  for (const auto& [term, n] : df) impl->idf[term] = std::log(1.0 + n_docs / n);
-  for (const auto& [task, tf] : tfs) {
-    Impl::Doc d{task, {}};
-    double norm = 0;
-    for (const auto& [term, n] : tf) {
-      double w = n * impl->idf[term];
-      d.vec[term] = w;
-      norm += w * w;
-    }
-    if (norm > 0)
-      for (auto& [term, w] : d.vec) w /= std::sqrt(norm);
-    impl->docs.push_back(std::move(d));
-  }
+  std::vector<std::pair<std::string, std::string>> reward_docs;
+  for (const auto& t : impl->table.tasks)
+    reward_docs.emplace_back(t.task, description.count(t.task) ? description[t.task] : t.task);
+  impl->reward_docs.Build(reward_docs);
+  std::vector<std::pair<std::string, std::string>> store_docs;
+  for (const auto& [folded, idx] : impl->by_text) store_docs.emplace_back(folded, impl->entries[idx.front()].task);
+  impl->store_docs.Build(store_docs);
   return EmbeddedInstructor(std::move(impl));
 }
 
@@ -256,15 +270,42 @@ Result<EmbeddedInstructor> EmbeddedInstructor::Build(const std::string& store_pa
   }
   DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(root));
   DEMIAN_ASSIGN_OR_RETURN(auto corpus, LoadCorpus(store_path, *ds));
+  const std::string cache_path = options.embedding_cache.empty() ? store_path + ".embeddings" : options.embedding_cache;
+  const bool use_cache = options.embedding_cache != "none";
+  EmbeddingMap cache;
+  if (use_cache) {
+    auto loaded = LoadEmbeddingCache(cache_path, kEmbeddingDim);
+    if (loaded.ok()) {
+      cache = std::move(*loaded);
+    } else {
+      spdlog::warn("instructor: ignoring the embedding cache ({}); rebuilding it", loaded.status().message());
+    }
+  }
   std::vector<IndexEntry> entries;
+  EmbeddingMap fresh;  // what the cache should hold now: exactly this index's segments
+  size_t computed = 0;
   for (const auto& ep : corpus) {
     if (ep.segments.empty()) continue;
     const auto& seg = ep.segments.front();
     if (seg.captions.empty()) continue;
-    DEMIAN_ASSIGN_OR_RETURN(auto frames, InitialFrames(*ds, ep.episode, seg.from, seg.to, 0, 0, nullptr));
-    entries.push_back({ep.task, ep.episode, seg.segment_id, seg.captions, EmbedFrames(frames)});
+    std::vector<float> embedding;
+    if (auto it = cache.find(seg.segment_id); it != cache.end()) {
+      embedding = it->second;
+    } else {
+      DEMIAN_ASSIGN_OR_RETURN(auto frames, InitialFrames(*ds, ep.episode, seg.from, seg.to, 0, 0, nullptr));
+      embedding = EmbedFrames(frames);
+      ++computed;
+    }
+    if (use_cache) fresh[seg.segment_id] = embedding;
+    entries.push_back({ep.task, ep.episode, seg.segment_id, seg.captions, std::move(embedding)});
   }
   if (entries.empty()) return Status::InvalidArgument(store_path + ": no annotated segment with an ok caption");
+  spdlog::info("instructor: {} segments indexed ({} embedded from frames, {} from {})", entries.size(), computed,
+               entries.size() - computed, use_cache ? cache_path : "no cache");
+  if (use_cache && (computed > 0 || fresh.size() != cache.size())) {
+    Status saved = SaveEmbeddingCache(cache_path, kEmbeddingDim, fresh);
+    if (!saved.ok()) spdlog::warn("instructor: cannot write the embedding cache: {}", saved.message());
+  }
   return FromEntries(std::move(entries), std::move(rewards), options);
 }
 
@@ -376,6 +417,14 @@ Result<Answer> EmbeddedInstructor::AskFixed(const std::string& task, const std::
     if (row) pool = m.Pool(m.reward_aspect, row->task, aspect);
     how = row ? "task resolved to '" + row->task + "'" : "no similar task";
     if (row) a.reward_task = row->task;
+    if (!pool) {
+      // No reward row covers it (fixed and random run without rewards): the store's nearest
+      // task by text.
+      if (const std::string* folded = m.store_docs.Nearest(task, "", &a.task_similarity)) {
+        pool = m.Pool(m.text_aspect, *folded, aspect);
+        how = "task resolved to the store's '" + m.entries[m.by_text.at(*folded).front()].task + "'";
+      }
+    }
   }
   double sim = 0;
   long best = m.Nearest(pool, q, -1, "", &sim);

@@ -18,9 +18,9 @@
 //      no segment of the task has the aspect, the next aspect by w that has one is used (said in
 //      `reason`).
 //
-// Index: built from a store and the dataset its segments came from (frames decoded once at
-// load time), or from entries given directly (tests, benchmarks). Ask is O(#segments of the
-// task * 192) plus O(#known tasks) for unseen tasks.
+// Index: built from a store and the dataset its segments came from (frames decoded once, their
+// embeddings cached beside the store: embedding_cache.h), or from entries given directly (tests,
+// benchmarks). Ask is O(#segments of the task * 192) plus O(#known tasks) for unseen tasks.
 //
 // Thread-safety: after construction all const methods may be called concurrently.
 #pragma once
@@ -60,6 +60,9 @@ struct InstructorOptions {
   bool sample = false;     // draw the aspect from the softmax instead of argmax
   TargetOptions target;    // used when sample
   uint64_t seed = 0;
+  // Build(): where the frame embeddings are cached (embedding_cache.h); "" = `<store>.embeddings`,
+  // "none" = always decode the frames.
+  std::string embedding_cache;
 };
 
 struct Answer {
