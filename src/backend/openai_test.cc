@@ -3,13 +3,11 @@
 // failover, and that the API key never leaks.
 #include "backend/openai.h"
 
-#include <curl/curl.h>
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <spdlog/sinks/ostream_sink.h>
 #include <spdlog/spdlog.h>
 #include <sys/socket.h>
-#include <sys/wait.h>
 #include <netinet/in.h>
 #include <turbojpeg.h>
 #include <unistd.h>
@@ -28,58 +26,21 @@ namespace {
 
 using nlohmann::json;
 
-// The fake server as a child process; killed (by its pid) when the object dies.
+// The fake server as a child process (testing::Background: killed and reaped when the object dies).
 class FakeServer {
  public:
   explicit FakeServer(std::vector<std::string> args = {}) {
-    int out[2];
-    if (pipe(out) != 0) return;
     std::vector<std::string> argv = {demian::testing::ToolBin("fake_vlm_server"), "--port", "0"};
     argv.insert(argv.end(), args.begin(), args.end());
-    pid_ = fork();
-    if (pid_ == 0) {
-      dup2(out[1], 1);
-      close(out[0]);
-      close(out[1]);
-      std::vector<char*> cargv;
-      for (auto& a : argv) cargv.push_back(a.data());
-      cargv.push_back(nullptr);
-      execv(cargv[0], cargv.data());
-      _exit(127);
-    }
-    close(out[1]);
-    std::string line;
-    char c;
-    while (read(out[0], &c, 1) == 1 && c != '\n') line += c;
-    close(out[0]);
-    port_ = std::atoi(line.c_str());
-  }
-  ~FakeServer() {
-    if (pid_ > 0) {
-      kill(pid_, SIGTERM);
-      waitpid(pid_, nullptr, 0);
-    }
+    server_ = std::make_unique<demian::testing::Background>(argv);
+    port_ = demian::testing::StartServerPort(*server_);
   }
   bool ok() const { return port_ > 0; }
   std::string base() const { return "http://127.0.0.1:" + std::to_string(port_) + "/v1"; }
-
-  json Stats() const {
-    std::string body;
-    CURL* c = curl_easy_init();
-    std::string url = "http://127.0.0.1:" + std::to_string(port_) + "/stats";
-    curl_easy_setopt(c, CURLOPT_URL, url.c_str());
-    curl_easy_setopt(c, CURLOPT_WRITEFUNCTION, +[](char* d, size_t s, size_t n, void* u) {
-      static_cast<std::string*>(u)->append(d, s * n);
-      return s * n;
-    });
-    curl_easy_setopt(c, CURLOPT_WRITEDATA, &body);
-    curl_easy_perform(c);
-    curl_easy_cleanup(c);
-    return json::parse(body, nullptr, false);
-  }
+  json Stats() const { return json::parse(demian::testing::HttpGet(port_, "/stats"), nullptr, false); }
 
  private:
-  pid_t pid_ = -1;
+  std::unique_ptr<demian::testing::Background> server_;
   int port_ = 0;
 };
 

@@ -1,10 +1,5 @@
 // Black-box tests of `demian serve`, run as a user runs it, against the fake policy server.
-#include <fcntl.h>
-#include <poll.h>
 #include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <gtest/gtest.h>
 
@@ -13,8 +8,6 @@
 #include "serve/fake_policy_server.h"
 #include "serve/openpi_client.h"
 #include "testing/testing.h"
-
-extern char** environ;
 
 namespace demian::serve {
 namespace {
@@ -35,65 +28,7 @@ TEST(ServeCli, UsageErrors) {
   EXPECT_NE(embedded.err.find("--instructor embedded needs --store"), std::string::npos) << embedded.err;
 }
 
-// Runs `demian serve` in the background; reads its stdout line by line.
-class Background {
- public:
-  explicit Background(const std::vector<std::string>& argv) {
-    int out[2];
-    EXPECT_EQ(pipe(out), 0);
-    posix_spawn_file_actions_t fa;
-    posix_spawn_file_actions_init(&fa);
-    posix_spawn_file_actions_adddup2(&fa, out[1], 1);
-    posix_spawn_file_actions_addclose(&fa, out[0]);
-    posix_spawn_file_actions_addclose(&fa, out[1]);
-    std::vector<char*> args;
-    for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-    args.push_back(nullptr);
-    EXPECT_EQ(posix_spawn(&pid_, args[0], &fa, nullptr, args.data(), environ), 0);
-    posix_spawn_file_actions_destroy(&fa);
-    close(out[1]);
-    fd_ = out[0];
-  }
-  ~Background() {
-    if (pid_ > 0) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-    if (fd_ >= 0) close(fd_);
-  }
-  // The next stdout line, or "" after `timeout_ms`.
-  std::string ReadLine(int timeout_ms) {
-    auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
-    while (true) {
-      auto nl = buf_.find('\n');
-      if (nl != std::string::npos) {
-        std::string line = buf_.substr(0, nl);
-        buf_.erase(0, nl + 1);
-        return line;
-      }
-      int left = static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count());
-      if (left <= 0) return "";
-      pollfd p{fd_, POLLIN, 0};
-      if (poll(&p, 1, left) <= 0) return "";
-      char chunk[4096];
-      ssize_t n = read(fd_, chunk, sizeof chunk);
-      if (n <= 0) return "";
-      buf_.append(chunk, n);
-    }
-  }
-  int Terminate() {
-    kill(pid_, SIGTERM);
-    int status = 0;
-    waitpid(pid_, &status, 0);
-    pid_ = -1;
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  }
-
- private:
-  pid_t pid_ = -1;
-  int fd_ = -1;
-  std::string buf_;
-};
+using testing::Background;
 
 TEST(ServeCli, ServesARobotClientAndPrintsTheSummaryOnSigterm) {
   auto fake = FakePolicyServer::Start({});
@@ -117,7 +52,7 @@ TEST(ServeCli, ServesARobotClientAndPrintsTheSummaryOnSigterm) {
   ASSERT_TRUE(report.ok()) << report.status().ToString();
   EXPECT_EQ(report->prompts.front(), ro.prompt);
   EXPECT_EQ(report->prompts.back(), ro.prompt + " Reach for the cube.");
-  EXPECT_EQ(serve.Terminate(), 0);
+  EXPECT_EQ(serve.Stop(SIGTERM), 0);
   std::string summary_line = serve.ReadLine(5000);
   ASSERT_FALSE(summary_line.empty());
   auto summary = nlohmann::json::parse(summary_line);
