@@ -5,6 +5,7 @@
 #include <string>
 
 #include "cli/command.h"
+#include "sample/molmobot.h"
 #include "sample/sample.h"
 
 namespace {
@@ -22,12 +23,34 @@ int RunSample(int argc, char** argv) {
   app.add_option("--size", size, "Camera image size WxH (even numbers)");
   app.add_option("--fps", o.fps, "Frames per second")->check(CLI::Range(5, 60));
   app.add_flag("--force", o.force, "Replace a dataset already in --out");
+  std::string format = "lerobot";
+  app.add_option("--format", format,
+                 "lerobot (default) or molmobot: a MolmoBot trajectories .h5 + mp4s as the authors lay them out "
+                 "(--episodes trajectories, default 2; --size default 64x48; see docs/molmobot.md)")
+      ->check(CLI::IsMember({"lerobot", "molmobot"}));
   DEMIAN_PARSE(app, argc, argv);
 
   int w = 0, h = 0;
   char tail = 0;
   if (std::sscanf(size.c_str(), "%dx%d%c", &w, &h, &tail) != 2) {
     return demian::cli::Fail("sample", demian::Status::InvalidArgument("--size '" + size + "' is not WxH"));
+  }
+  if (format == "molmobot") {
+    demian::sample::MolmoBotSampleOptions m;
+    m.out = o.out;
+    m.force = o.force;
+    if (app.count("--episodes")) m.trajectories = o.episodes;
+    if (app.count("--size")) {
+      m.width = w;
+      m.height = h;
+    }
+    if (app.count("--fps")) m.policy_dt_ms = 1000.0 / o.fps;
+    auto written = demian::sample::WriteMolmoBotSample(m);
+    if (!written.ok()) return demian::cli::Fail("sample", written.status());
+    std::fprintf(stderr, "demian sample: %lld MolmoBot trajectories, %zu mp4 files\n",
+                 static_cast<long long>(written->trajectories), written->mp4s.size());
+    std::printf("%s\n", written->h5.c_str());
+    return 0;
   }
   o.width = w;
   o.height = h;

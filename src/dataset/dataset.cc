@@ -5,8 +5,10 @@
 #include <filesystem>
 #include <system_error>
 
+#include "dataset/egoverse.h"
 #include "dataset/hdf5.h"
 #include "dataset/lerobot.h"
+#include "dataset/molmobot.h"
 
 namespace demian::dataset {
 
@@ -58,16 +60,24 @@ Result<std::unique_ptr<Dataset>> Dataset::Open(const std::string& path) {
   if (ec || !fs::exists(st)) return Status::NotFound(p.string() + ": no such file or directory");
 
   // --- HDF5 (robomimic / RoboCasa, MolmoBot): a regular file ending .h5 / .hdf5 -------------
-  if (fs::is_regular_file(st) && HasExtension(p, {".h5", ".hdf5"})) return OpenHdf5(p.string());
+  // A file whose root holds traj_<i> groups is MolmoBot's; anything else robomimic's.
+  if (fs::is_regular_file(st) && HasExtension(p, {".h5", ".hdf5"})) {
+    if (IsMolmoBotFile(p.string())) return OpenMolmoBot(p.string());
+    return OpenHdf5(p.string());
+  }
 
   // --- LeRobot v2.x / v3.0: a directory with meta/info.json ----------------------------------
   if (fs::is_directory(st)) {
     if (fs::exists(p / "meta" / "info.json", ec)) return OpenLeRobot(p.string());
+    // --- MolmoBot: a directory of traj*.h5 files (house_<h>/trajectories_batch_k_of_n.h5) --
+    if (IsMolmoBotDirectory(p.string())) return OpenMolmoBot(p.string());
     // A directory that looks like a LeRobot dataset with its info.json gone is a broken
     // dataset (runtime failure), not a usage error.
     if (fs::is_directory(p / "meta", ec) || fs::is_directory(p / "data", ec))
       return Status::NotFound((p / "meta" / "info.json").string() +
                               ": missing (a LeRobot dataset needs meta/info.json)");
+    // --- EgoVerse: Zarr v3 episode groups (a directory with zarr.json, or of such) -----------
+    if (LooksLikeEgoVerse(p.string())) return OpenEgoVerse(p.string());
   }
   return Status::InvalidArgument(p.string() +
                                  ": not a dataset of any known format (expected a LeRobot "

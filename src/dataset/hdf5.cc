@@ -10,6 +10,7 @@
 #include "common/hash.h"
 #include "common/log.h"
 #include "dataset/hdf5_lzf.h"
+#include "dataset/hdf5_util.h"
 
 namespace demian::dataset {
 namespace {
@@ -22,7 +23,6 @@ constexpr hsize_t kMaxFrames = 10'000'000;
 constexpr hsize_t kMaxWidth = 4096;
 constexpr hsize_t kMaxImageSide = 4096;
 constexpr hsize_t kMaxReadElements = hsize_t{1} << 27;  // one ReadFrames call: 1 GiB of doubles
-constexpr size_t kMaxAttributeBytes = 64u << 20;
 constexpr double kDefaultFps = 20;  // RoboCasa's control frequency
 
 // The state vector's parts, in concatenation order.
@@ -35,112 +35,6 @@ const StatePart kStateParts[] = {
     {"robot0_eef_quat", {"x", "y", "z", "w"}},
     {"robot0_gripper_qpos", {}},
 };
-
-// Owns one HDF5 identifier of any kind (file, group, dataset, attribute, space, type).
-class Hid {
- public:
-  Hid() = default;
-  explicit Hid(hid_t id) : id_(id) {}
-  ~Hid() { Reset(); }
-  Hid(const Hid&) = delete;
-  Hid& operator=(const Hid&) = delete;
-  Hid(Hid&& o) noexcept : id_(o.id_) { o.id_ = H5I_INVALID_HID; }
-  Hid& operator=(Hid&& o) noexcept {
-    if (this != &o) {
-      Reset();
-      id_ = o.id_;
-      o.id_ = H5I_INVALID_HID;
-    }
-    return *this;
-  }
-  bool ok() const { return id_ >= 0; }
-  hid_t get() const { return id_; }
-
- private:
-  void Reset() {
-    if (id_ >= 0) H5Idec_ref(id_);
-    id_ = H5I_INVALID_HID;
-  }
-  hid_t id_ = H5I_INVALID_HID;
-};
-
-// libhdf5 prints its error stack to stderr by default; errors here become Status values. The
-// setting is per thread in thread-safe builds.
-void QuietHdf5() {
-  thread_local bool quiet = false;
-  if (!quiet) {
-    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-    quiet = true;
-  }
-}
-
-bool HasLink(hid_t loc, const std::string& name) { return H5Lexists(loc, name.c_str(), H5P_DEFAULT) > 0; }
-
-std::optional<std::string> StringAttribute(hid_t obj, const char* name) {
-  if (H5Aexists(obj, name) <= 0) return std::nullopt;
-  Hid attr(H5Aopen(obj, name, H5P_DEFAULT));
-  if (!attr.ok()) return std::nullopt;
-  Hid type(H5Aget_type(attr.get()));
-  Hid space(H5Aget_space(attr.get()));
-  if (!type.ok() || !space.ok() || H5Tget_class(type.get()) != H5T_STRING) return std::nullopt;
-  if (H5Sget_simple_extent_npoints(space.get()) != 1) return std::nullopt;
-  if (H5Tis_variable_str(type.get()) > 0) {
-    Hid mem(H5Tcopy(H5T_C_S1));
-    H5Tset_size(mem.get(), H5T_VARIABLE);
-    H5Tset_cset(mem.get(), H5Tget_cset(type.get()));
-    char* text = nullptr;
-    if (H5Aread(attr.get(), mem.get(), &text) < 0 || text == nullptr) return std::nullopt;
-    std::string out(text);
-    H5free_memory(text);
-    return out;
-  }
-  size_t size = H5Tget_size(type.get());
-  if (size == 0 || size > kMaxAttributeBytes) return std::nullopt;
-  std::string out(size, '\0');
-  Hid mem(H5Tcopy(type.get()));
-  if (H5Aread(attr.get(), mem.get(), out.data()) < 0) return std::nullopt;
-  out.resize(std::min(out.find('\0'), out.size()));
-  return out;
-}
-
-std::optional<int64_t> IntAttribute(hid_t obj, const char* name) {
-  if (H5Aexists(obj, name) <= 0) return std::nullopt;
-  Hid attr(H5Aopen(obj, name, H5P_DEFAULT));
-  Hid type(H5Aget_type(attr.get()));
-  Hid space(H5Aget_space(attr.get()));
-  if (!type.ok() || !space.ok() || H5Tget_class(type.get()) != H5T_INTEGER) return std::nullopt;
-  if (H5Sget_simple_extent_npoints(space.get()) != 1) return std::nullopt;
-  int64_t v = 0;
-  if (H5Aread(attr.get(), H5T_NATIVE_INT64, &v) < 0) return std::nullopt;
-  return v;
-}
-
-struct Shape {
-  std::vector<hsize_t> dims;
-  H5T_class_t type_class = H5T_NO_CLASS;
-  size_t type_size = 0;
-};
-
-Result<Shape> DatasetShape(hid_t loc, const std::string& name, const std::string& where) {
-  Hid d(H5Dopen2(loc, name.c_str(), H5P_DEFAULT));
-  if (!d.ok()) return Status::Corrupt(where + ": not a dataset");
-  Hid space(H5Dget_space(d.get()));
-  Hid type(H5Dget_type(d.get()));
-  int rank = space.ok() ? H5Sget_simple_extent_ndims(space.get()) : -1;
-  if (rank < 0 || rank > 8 || !type.ok()) return Status::Corrupt(where + ": unreadable dataspace");
-  Shape s;
-  s.dims.resize(static_cast<size_t>(rank));
-  H5Sget_simple_extent_dims(space.get(), s.dims.data(), nullptr);
-  s.type_class = H5Tget_class(type.get());
-  s.type_size = H5Tget_size(type.get());
-  return s;
-}
-
-std::string DimsText(const std::vector<hsize_t>& dims) {
-  std::string s = "[";
-  for (size_t i = 0; i < dims.size(); ++i) s += (i ? ", " : "") + std::to_string(dims[i]);
-  return s + "]";
-}
 
 // A numeric [rows, cols] dataset's width, checking its rank, type and length.
 Result<int> MatrixWidth(hid_t loc, const std::string& name, hsize_t rows, const std::string& where) {
