@@ -126,6 +126,7 @@ demian_module(export   DEPS common sql dataset store)
 demian_module(instruct DEPS common sql dataset video store backend eval)
 demian_module(serve    DEPS common instruct LIBS Boost::boost msgpackc-cxx PkgConfig::CURL PkgConfig::TURBOJPEG)
 demian_module(eval     DEPS common sql)
+demian_module(view     DEPS common sql dataset video segment store)
 
 add_library(demian_core INTERFACE)
 target_link_libraries(demian_core INTERFACE ${DEMIAN_MODULES})

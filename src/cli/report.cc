@@ -35,7 +35,7 @@ int RunReport(int argc, char** argv) {
                  "column rules: robocasa, molmospaces, molmospaces-detail, composite, or a suite file "
                  "(default: every task a column plus Avg.)");
   app.add_option("--format", format, "output format")->check(CLI::IsMember({"md", "latex", "csv", "json"}));
-  app.add_option("--svg", svg_dir, "write heatmap_<arch>.svg and averages.svg into this directory");
+  app.add_option("--svg", svg_dir, "write heatmap_<arch>.svg and averages.svg (composite suites: composite_<arch>.svg) into this directory");
   app.add_option("--units", units, "unit of rate values in RESULTS")->check(CLI::IsMember({"fraction", "percent"}));
   DEMIAN_PARSE(app, argc, argv);
 
@@ -67,7 +67,12 @@ int RunReport(int argc, char** argv) {
     auto report = eval::BuildCompositeReport(*results, suite);
     if (!report.ok()) return Fail("report", report.status().WithContext(results_path));
     for (const auto& w : report->warnings) std::fprintf(stderr, "demian report: warning: %s\n", w.c_str());
-    if (!svg_dir.empty()) std::fprintf(stderr, "demian report: note: no SVG plots for composite suites\n");
+    for (size_t b = 0; !svg_dir.empty() && b < report->blocks.size(); ++b) {
+      auto path = std::filesystem::path(svg_dir) / ("composite_" + FileSafe(report->blocks[b].architecture) + ".svg");
+      Status s = WriteText(path, eval::CompositeSvg(*report, b));
+      if (!s.ok()) return Fail("report", s);
+      std::fprintf(stderr, "demian report: wrote %s\n", path.string().c_str());
+    }
     std::string text = format == "md" ? eval::CompositeToMarkdown(*report)
                        : format == "latex" ? eval::CompositeToLatex(*report)
                        : format == "csv" ? eval::CompositeToCsv(*report)

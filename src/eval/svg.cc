@@ -214,6 +214,66 @@ std::string AveragesSvg(const Report& report) {
   return out.str();
 }
 
+std::string CompositeSvg(const CompositeReport& report, size_t block_index) {
+  const CompositeBlock& b = report.blocks.at(block_index);
+  const size_t nconf = b.configurations.size(), nmet = b.metrics.size();
+  double vmax = 0;
+  for (const auto& row : b.values)
+    for (const auto& v : row)
+      if (v) vmax = std::max(vmax, v->ToDouble());
+  vmax = std::max(0.05, std::ceil(vmax * 10.0 + 1e-9) / 10.0);
+  const double bar_w = 24, gap = 28, left = 60, top = 50, plot_h = 260, legend_w = 210;
+  const double group_w = bar_w * static_cast<double>(std::max<size_t>(nconf, 1)) + gap;
+  const double width = left + group_w * static_cast<double>(nmet) + legend_w;
+  const double height = top + plot_h + 60;
+  std::ostringstream out;
+  std::string title = "Phase-k and full-task success per configuration" +
+                      (b.architecture.empty() ? std::string() : " — " + b.architecture);
+  Header(out, width, height, title);
+  Text(out, 10, 22, title, 15, "start", "font-weight=\"bold\"");
+  const double y_base = top + plot_h, x_end = left + group_w * static_cast<double>(nmet);
+  for (int k = 0; k <= 5; ++k) {
+    double v = vmax * k / 5.0;
+    double y = y_base - plot_h * v / vmax;
+    out << "<line x1=\"" << Num(left) << "\" y1=\"" << Num(y) << "\" x2=\"" << Num(x_end) << "\" y2=\"" << Num(y)
+        << "\" stroke=\"#dddddd\"/>\n";
+    char buf[16];
+    std::snprintf(buf, sizeof buf, "%.2f", v);
+    Text(out, left - 6, y + 4, buf, 10, "end");
+  }
+  for (size_t m = 0; m < nmet; ++m) {
+    double gx = left + gap / 2 + group_w * static_cast<double>(m);
+    for (size_t c = 0; c < nconf; ++c) {
+      const auto& v = b.values[m][c];
+      if (!v) continue;
+      double x = gx + bar_w * static_cast<double>(c), h = plot_h * v->ToDouble() / vmax;
+      out << "<rect class=\"bar\" x=\"" << Num(x + 2) << "\" y=\"" << Num(y_base - h) << "\" width=\""
+          << Num(bar_w - 4) << "\" height=\"" << Num(h) << "\" fill=\"" << kPalette[c % (sizeof kPalette / sizeof *kPalette)]
+          << "\"><title>" << XmlEscape(b.metrics[m] + ", " + b.configurations[c]) << ": " << FormatFixed(*v)
+          << "</title></rect>\n";
+      Text(out, x + bar_w / 2, y_base - h - 4, FormatFixed(*v), 9, "middle");
+      if (b.bold[m][c])
+        out << "<path class=\"best\" d=\"M" << Num(x + bar_w / 2 - 5) << " " << Num(y_base - h - 22) << " l10 0 l-5 8 z\" "
+            << "fill=\"#000000\"/>\n";
+    }
+    Text(out, gx + bar_w * static_cast<double>(nconf) / 2, y_base + 20, b.metrics[m], 12, "middle",
+         "font-weight=\"bold\"");
+  }
+  out << "<line x1=\"" << Num(left) << "\" y1=\"" << Num(y_base) << "\" x2=\"" << Num(x_end) << "\" y2=\""
+      << Num(y_base) << "\" stroke=\"#333333\"/>\n";
+  for (size_t c = 0; c < nconf; ++c) {
+    double ly = top + 10 + 20 * static_cast<double>(c);
+    out << "<rect x=\"" << Num(x_end + 14) << "\" y=\"" << Num(ly - 10) << "\" width=\"12\" height=\"12\" fill=\""
+        << kPalette[c % (sizeof kPalette / sizeof *kPalette)] << "\"/>\n";
+    Text(out, x_end + 32, ly, b.configurations[c], 11);
+  }
+  double ly = top + 10 + 20 * static_cast<double>(nconf) + 10;
+  out << "<path d=\"M" << Num(x_end + 15) << " " << Num(ly - 9) << " l10 0 l-5 8 z\" fill=\"#000000\"/>\n";
+  Text(out, x_end + 32, ly, "best per metric", 11);
+  out << "</svg>\n";
+  return out.str();
+}
+
 std::string FrontierSvg(const FrontierResult& r) {
   const double width = 640, height = 420, left = 70, right = 30, top = 50, bottom = 60;
   double xmin = 1e300, xmax = 0, ymax = 0;

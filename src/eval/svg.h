@@ -9,6 +9,9 @@
 //                 the instructor a dashed orange frame; the oracle row is shown last, unframed.
 //   AveragesSvg   bar chart of every row's headline value (the suite's last summary column,
 //                 e.g. Avg.), one group of bars per architecture.
+//   CompositeSvg  grouped bars of one composite block: per metric (phase-1 .. phase-k,
+//                 full-task) one bar per configuration, mean over tasks; the per-metric best
+//                 (bold in the tables) carries a triangle; missing values are left out.
 //   FrontierSvg   success vs total FLOPs (log10 x axis) for the baseline and the charged
 //                 annotated curve, with the baseline's best as a dashed line and the match point.
 //
@@ -24,6 +27,7 @@ namespace demian::eval {
 
 std::string HeatmapSvg(const Report& report, size_t block_index);
 std::string AveragesSvg(const Report& report);
+std::string CompositeSvg(const CompositeReport& report, size_t block_index);
 std::string FrontierSvg(const FrontierResult& result);
 
 // Text with &, <, >, " and ' replaced by entities.

@@ -1,0 +1,634 @@
+#include "view/view.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <random>
+#include <set>
+#include <sstream>
+
+#include "dataset/dataset.h"
+#include "sql/duck.h"
+#include "video/frames.h"
+
+namespace demian::view {
+
+namespace fs = std::filesystem;
+using sql::Quote;
+
+namespace {
+
+// The paper's four aspects, in its order; the page lists any other aspect found after them.
+// (backend::AllAspects() names the same four; the viewer does not link the backends.)
+const std::vector<std::string>& KnownAspects() {
+  static const std::vector<std::string> k = {"physical_motion", "scene_composition", "arm_pose", "reasoning"};
+  return k;
+}
+
+const std::vector<std::string>& States() {
+  static const std::vector<std::string> k = {"ok", "contradicted", "failed", "abstained", "unavailable", "pending"};
+  return k;
+}
+
+bool IsProblem(const std::string& state) { return state == "failed" || state == "contradicted"; }
+
+Result<sql::Connection> OpenStoreReadOnly(const std::string& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return Status::NotFound("store not found: " + path);
+  if (fs::is_directory(path, ec)) return Status::InvalidArgument(path + ": is a directory, not a store file");
+  DEMIAN_ASSIGN_OR_RETURN(auto con, sql::Connection::Open(":memory:"));
+  Status s = con.Execute("ATTACH " + Quote(path) + " AS st (READ_ONLY)");
+  if (!s.ok()) return Status::Corrupt("cannot read store " + path + ": " + s.message());
+  auto tables = con.Query("SELECT count(*) FROM duckdb_tables() WHERE database_name = 'st' AND "
+                          "table_name IN ('segments', 'annotations')");
+  if (!tables.ok() || tables->Int(0, 0) != 2) return Status::Corrupt(path + ": not a DeMiAn annotation store");
+  return con;
+}
+
+std::string Fixed(double v, const char* fmt) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, fmt, v);
+  return buf;
+}
+
+// Length of the valid UTF-8 sequence starting at s[i], or 0.
+size_t Utf8Length(const std::string& s, size_t i) {
+  auto b = [&](size_t k) { return static_cast<unsigned char>(s[k]); };
+  unsigned char c = b(i);
+  size_t n = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xe ? 3 : (c >> 3) == 0x1e ? 4 : 0;
+  if (n == 0 || i + n > s.size()) return 0;
+  for (size_t k = 1; k < n; ++k)
+    if ((b(i + k) & 0xc0) != 0x80) return 0;
+  if (n == 2 && c < 0xc2) return 0;                                  // overlong
+  if (n == 3 && c == 0xe0 && b(i + 1) < 0xa0) return 0;              // overlong
+  if (n == 3 && c == 0xed && b(i + 1) >= 0xa0) return 0;             // surrogates
+  if (n == 4 && (c > 0xf4 || (c == 0xf0 && b(i + 1) < 0x90) || (c == 0xf4 && b(i + 1) >= 0x90))) return 0;
+  return n;
+}
+
+std::string FileSafe(const std::string& s) {
+  std::string out;
+  for (char c : s) out += std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' ? c : '_';
+  return out.empty() ? "_" : out;
+}
+
+Status WriteBytes(const fs::path& path, const std::string& bytes) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  out.close();
+  if (!out.good()) return Status::Io(path.string() + ": cannot write");
+  return Status::Ok();
+}
+
+std::string Nonce() {
+  static const char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789";
+  std::random_device rd;
+  std::string out;
+  for (int i = 0; i < 22; ++i) out += kAlphabet[rd() % (sizeof kAlphabet - 1)];
+  return out;
+}
+
+// Decodes the thumbnails of every listed segment, one forward pass per episode, and writes them
+// under out/thumbs. Never fails the page: problems become notes.
+void WriteThumbnails(const ViewOptions& o, const fs::path& out, ViewData& data, int64_t* written) {
+  if (o.thumbs <= 0) {
+    data.notes.push_back("Thumbnails were not requested (--thumbs 0).");
+    for (auto& s : data.segments) s.thumbs_note = "thumbnails not requested";
+    return;
+  }
+  // The --dataset override, opened once.
+  std::unique_ptr<dataset::Dataset> override_ds;
+  std::string override_error;
+  if (!o.dataset.empty()) {
+    auto ds = dataset::Dataset::Open(o.dataset);
+    if (ds.ok()) override_ds = std::move(ds).value();
+    else override_error = ds.status().ToString();
+  }
+  struct Opened {
+    std::unique_ptr<dataset::Dataset> ds;  // null when it could not be opened
+    std::string error;
+  };
+  std::map<std::string, Opened> by_root;
+  bool override_used = false;
+
+  // Group segments by (dataset to read, episode), keeping page order inside each group.
+  std::map<std::pair<const dataset::Dataset*, int64_t>, std::vector<SegmentView*>> groups;
+  std::set<std::string> page_notes;
+  for (auto& sv : data.segments) {
+    const auto& row = sv.segment;
+    const dataset::Dataset* ds = nullptr;
+    if (override_ds && override_ds->id() == row.dataset_id) {
+      ds = override_ds.get();
+      override_used = true;
+    } else {
+      const std::string& root = row.dataset_root;
+      auto it = by_root.find(root);
+      if (it == by_root.end()) {
+        Opened opened;
+        if (root.empty()) {
+          opened.error = "the store records no dataset path for it";
+        } else {
+          auto r = dataset::Dataset::Open(root);
+          if (!r.ok()) opened.error = r.status().ToString();
+          else if ((*r)->id() != row.dataset_id)
+            opened.error = root + " now holds a different dataset (id " + (*r)->id() + ", the store's is " +
+                           row.dataset_id + ")";
+          else opened.ds = std::move(r).value();
+        }
+        it = by_root.emplace(root, std::move(opened)).first;
+      }
+      ds = it->second.ds.get();
+      if (!ds) {
+        std::string why = it->second.error;
+        if (!o.dataset.empty())
+          why += override_error.empty() ? "; --dataset " + o.dataset + " is a different dataset (id " +
+                                              override_ds->id() + ")"
+                                        : "; --dataset: " + override_error;
+        sv.thumbs_note = "thumbnails unavailable: " + why;
+        page_notes.insert("Thumbnails unavailable for dataset " + row.dataset_id + ": " + why +
+                          (o.dataset.empty() ? " (pass --dataset DIR if it moved)" : ""));
+        continue;
+      }
+    }
+    groups[{ds, row.segment.episode}].push_back(&sv);
+  }
+  if (override_ds && !override_used)
+    page_notes.insert("--dataset " + o.dataset + " (id " + override_ds->id() + ") matches no listed segment");
+  if (!override_error.empty())
+    page_notes.insert("--dataset cannot be opened (" + override_error + "); the recorded dataset paths were used");
+
+  std::error_code ec;
+  fs::path dir = out / "thumbs";
+  fs::create_directories(dir, ec);
+  if (ec) {
+    page_notes.insert("Thumbnails unavailable: cannot create " + dir.string() + ": " + ec.message());
+    for (auto& s : data.segments) s.thumbs_note = "thumbnails unavailable: cannot create the thumbs directory";
+    groups.clear();
+  }
+
+  for (auto& [key, segs] : groups) {
+    const dataset::Dataset* ds = key.first;
+    const int64_t episode = key.second;
+    auto fail = [&](const std::string& why) {
+      for (auto* s : segs) s->thumbs_note = "thumbnails unavailable: " + why;
+      page_notes.insert("Some thumbnails are unavailable (see the cards): " + why);
+    };
+    std::string camera = o.camera;
+    if (camera.empty()) {
+      for (const auto& c : ds->info().cameras)
+        if (c.present) { camera = c.key; break; }
+      if (camera.empty()) { fail(ds->info().root + " has no camera files"); continue; }
+    }
+    auto src = ds->Video(episode, camera);
+    if (!src.ok()) { fail(src.status().ToString()); continue; }
+    std::vector<std::vector<int64_t>> wanted;
+    for (auto* s : segs) {
+      int64_t from = std::clamp<int64_t>(s->segment.segment.from, 0, src->frames);
+      int64_t to = std::clamp<int64_t>(s->segment.segment.to, from, src->frames);
+      wanted.push_back(video::UniformIndices(from, to, o.thumbs));
+    }
+    video::SampleOptions so;
+    so.width = o.thumb_width;
+    auto images = video::SampleEpisode(*src, wanted, so);
+    if (!images.ok()) { fail(images.status().ToString()); continue; }
+    for (size_t i = 0; i < segs.size(); ++i) {
+      SegmentView* s = segs[i];
+      if (wanted[i].empty()) { s->thumbs_note = "empty frame span"; continue; }
+      for (size_t k = 0; k < (*images)[i].size(); ++k) {
+        const Image& img = (*images)[i][k];
+        auto jpeg = video::EncodeJpeg(img, 80);
+        std::string name = FileSafe(s->segment.segment.id) + "_" + std::to_string(k) + ".jpg";
+        Status w = jpeg.ok() ? WriteBytes(dir / name, *jpeg) : jpeg.status();
+        if (!w.ok()) {
+          s->thumbs_note = "thumbnail " + std::to_string(k) + " unavailable: " + w.ToString();
+          page_notes.insert("Some thumbnails could not be written: " + w.ToString());
+          break;
+        }
+        s->thumbs.push_back({"thumbs/" + name, wanted[i][k], img.width, img.height});
+        ++*written;
+      }
+    }
+  }
+  for (const auto& n : page_notes) data.notes.push_back(n);
+}
+
+}  // namespace
+
+std::string HtmlEscape(const std::string& text) {
+  std::string out;
+  out.reserve(text.size());
+  for (size_t i = 0; i < text.size();) {
+    unsigned char c = static_cast<unsigned char>(text[i]);
+    if (c >= 0x80) {
+      size_t n = Utf8Length(text, i);
+      if (n == 0) {
+        out += "\xEF\xBF\xBD";  // U+FFFD
+        ++i;
+      } else {
+        out.append(text, i, n);
+        i += n;
+      }
+      continue;
+    }
+    switch (c) {
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '"': out += "&quot;"; break;
+      case '\'': out += "&#39;"; break;
+      default:
+        if ((c < 0x20 && c != '\t' && c != '\n') || c == 0x7f) out += ' ';
+        else out += static_cast<char>(c);
+    }
+    ++i;
+  }
+  return out;
+}
+
+Result<ViewData> LoadView(const ViewOptions& o) {
+  if (o.thumbs < 0 || o.thumbs > 16) return Status::InvalidArgument("--thumbs must be between 0 and 16");
+  if (o.thumb_width < 16 || o.thumb_width > 1024)
+    return Status::InvalidArgument("--thumb-width must be between 16 and 1024");
+  if (o.limit < -1) return Status::InvalidArgument("--limit must be at least 0");
+  DEMIAN_ASSIGN_OR_RETURN(auto con, OpenStoreReadOnly(o.store));
+
+  ViewData data;
+  data.store_path = o.store;
+  DEMIAN_ASSIGN_OR_RETURN(
+      auto segs, con.Query("SELECT segment_id, dataset_id, dataset_root, episode_index, from_frame, to_frame, task, "
+                           "label, prev_label, next_label, primitive_index, primitive_count, strategy "
+                           "FROM st.segments ORDER BY dataset_id, episode_index, from_frame, segment_id"));
+  data.segments_in_store = static_cast<int64_t>(segs.rows());
+
+  std::string where = "TRUE";
+  if (!o.backend.empty()) where += " AND backend = " + Quote(o.backend);
+  if (!o.model.empty()) where += " AND model = " + Quote(o.model);
+  DEMIAN_ASSIGN_OR_RETURN(
+      auto anns,
+      con.Query("SELECT segment_id, aspect, status, text, backend, model, prompt_hash, tokens_in, tokens_out, "
+                "tokens_cached, latency_ms, attempts, error, grounding, versions FROM (SELECT *, "
+                "count(*) OVER (PARTITION BY segment_id, aspect) AS versions, row_number() OVER (PARTITION BY "
+                "segment_id, aspect ORDER BY (status = 'ok') DESC, created_at DESC, backend, model, prompt_hash) "
+                "AS rn FROM st.annotations WHERE " + where + ") WHERE rn = 1 ORDER BY segment_id, aspect"));
+
+  std::map<std::string, std::map<std::string, AspectView>> by_segment;
+  std::set<std::string> extra_aspects;
+  const auto& known = KnownAspects();
+  for (size_t r = 0; r < anns.rows(); ++r) {
+    store::AnnotationRow a;
+    a.segment_id = anns.String(0, r);
+    a.aspect = anns.String(1, r);
+    a.status = anns.String(2, r);
+    a.text = anns.String(3, r);
+    a.backend = anns.String(4, r);
+    a.model = anns.String(5, r);
+    a.prompt_hash = anns.String(6, r);
+    a.tokens_in = anns.Int(7, r);
+    a.tokens_out = anns.Int(8, r);
+    if (!anns.IsNull(9, r)) a.tokens_cached = anns.Int(9, r);
+    a.latency_ms = anns.IsNull(10, r) ? 0 : anns.Double(10, r);
+    a.attempts = static_cast<int>(anns.Int(11, r));
+    a.error = anns.String(12, r);
+    a.grounding = anns.String(13, r);
+    AspectView v;
+    v.aspect = a.aspect;
+    v.state = a.status == "ok" && a.grounding == "contradicted" ? "contradicted" : a.status;
+    v.other_versions = static_cast<int>(anns.Int(14, r)) - 1;
+    if (std::find(known.begin(), known.end(), a.aspect) == known.end()) extra_aspects.insert(a.aspect);
+    v.row = std::move(a);
+    by_segment[v.row->segment_id][v.aspect] = std::move(v);
+  }
+  std::vector<std::string> aspects = known;
+  aspects.insert(aspects.end(), extra_aspects.begin(), extra_aspects.end());
+
+  int64_t skipped_ok = 0;
+  for (size_t r = 0; r < segs.rows(); ++r) {
+    SegmentView sv;
+    auto& row = sv.segment;
+    auto& s = row.segment;
+    s.id = segs.String(0, r);
+    row.dataset_id = segs.String(1, r);
+    row.dataset_root = segs.String(2, r);
+    s.episode = segs.Int(3, r);
+    s.from = segs.Int(4, r);
+    s.to = segs.Int(5, r);
+    s.task = segs.String(6, r);
+    s.label = segs.String(7, r);
+    s.prev_label = segs.String(8, r);
+    s.next_label = segs.String(9, r);
+    s.primitive_index = static_cast<int>(segs.Int(10, r));
+    s.primitive_count = static_cast<int>(segs.Int(11, r));
+    auto strategy = segment::ParseStrategy(segs.String(12, r));
+    s.strategy = strategy.ok() ? *strategy : segment::Strategy::kEpisode;
+    auto found = by_segment.find(s.id);
+    bool problem = false;
+    for (const auto& a : aspects) {
+      AspectView v;
+      if (found != by_segment.end() && found->second.count(a)) {
+        v = found->second[a];
+      } else {
+        v.aspect = a;
+        v.state = "pending";
+      }
+      problem = problem || IsProblem(v.state);
+      sv.aspects.push_back(std::move(v));
+    }
+    if (o.problems_only && !problem) {
+      ++skipped_ok;
+      continue;
+    }
+    if (o.limit >= 0 && static_cast<int64_t>(data.segments.size()) >= o.limit) continue;
+    data.segments.push_back(std::move(sv));
+  }
+  if (o.problems_only)
+    data.notes.push_back("Only segments with a failed or contradicted annotation are listed (--problems); " +
+                         std::to_string(skipped_ok) + " others left out.");
+  int64_t eligible = data.segments_in_store - (o.problems_only ? skipped_ok : 0);
+  if (o.limit >= 0 && eligible > o.limit)
+    data.notes.push_back("Listing the first " + std::to_string(o.limit) + " of " + std::to_string(eligible) +
+                         " segments (--limit).");
+  if (!o.backend.empty() || !o.model.empty())
+    data.notes.push_back("Annotations restricted to" + (o.backend.empty() ? "" : " backend " + o.backend) +
+                         (o.model.empty() ? "" : " model " + o.model) + ".");
+  return data;
+}
+
+std::string RenderHtml(const ViewData& data, const std::string& nonce) {
+  // Counts and option lists.
+  std::map<std::string, int64_t> state_counts;
+  std::set<std::string> tasks;
+  std::vector<std::string> aspects;
+  int64_t problem_segments = 0;
+  for (const auto& s : data.segments) {
+    tasks.insert(s.segment.segment.task);
+    bool problem = false;
+    for (const auto& a : s.aspects) {
+      state_counts[a.state]++;
+      problem = problem || IsProblem(a.state);
+      if (std::find(aspects.begin(), aspects.end(), a.aspect) == aspects.end()) aspects.push_back(a.aspect);
+    }
+    problem_segments += problem ? 1 : 0;
+  }
+  if (aspects.empty()) aspects = KnownAspects();
+  auto E = HtmlEscape;
+
+  std::ostringstream h;
+  h << "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+    << "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; img-src 'self' file: data:; "
+       "style-src 'unsafe-inline'; script-src 'nonce-" << nonce << "'; base-uri 'none'; form-action 'none'\">\n"
+    << "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
+    << "<title>DeMiAn annotations — " << E(fs::path(data.store_path).filename().string()) << "</title>\n";
+  h << R"css(<style>
+body { font: 14px/1.4 system-ui, "DejaVu Sans", Helvetica, Arial, sans-serif; margin: 0; color: #1d2430; background: #f3f5f8; }
+header { position: sticky; top: 0; z-index: 1; background: #ffffff; border-bottom: 1px solid #cfd6e0; padding: 10px 18px; }
+h1 { font-size: 18px; margin: 0 0 4px; }
+h1 code { font-size: 15px; }
+.summary { margin: 2px 0 6px; color: #4a5568; }
+.note { margin: 2px 0; padding: 4px 8px; background: #fff7e0; border-left: 4px solid #e0a800; }
+#filters { display: flex; flex-wrap: wrap; gap: 10px; align-items: center; }
+#filters select, #filters button { font: inherit; padding: 3px 6px; }
+#only-problems { background: #c53030; color: #ffffff; border: 1px solid #9b2c2c; border-radius: 4px; cursor: pointer; }
+#reset { border-radius: 4px; cursor: pointer; }
+#shown { color: #4a5568; }
+main { padding: 12px 18px; display: grid; gap: 12px; }
+article.seg { background: #ffffff; border: 1px solid #d5dbe3; border-left: 6px solid #4c72b0; border-radius: 6px; padding: 10px 14px; }
+article.seg.problem { border-left-color: #c53030; }
+article.seg h2 { font-size: 15px; margin: 0; }
+article.seg h2 .label { color: #2b6cb0; font-weight: normal; margin-left: 6px; }
+article.seg h2 .flag { color: #c53030; margin-left: 8px; font-size: 13px; }
+.meta { margin: 2px 0 8px; color: #4a5568; font-size: 12.5px; }
+.meta code { font-size: 11.5px; }
+.thumbs { display: flex; gap: 6px; overflow-x: auto; margin-bottom: 8px; }
+.thumbs figure { margin: 0; text-align: center; font-size: 11px; color: #4a5568; }
+.thumbs img { display: block; border-radius: 3px; background: #dde3ea; }
+.thumbs-note { color: #8a5a00; font-size: 12.5px; margin: 0 0 8px; }
+.aspects { display: grid; grid-template-columns: repeat(auto-fit, minmax(260px, 1fr)); gap: 8px; }
+section.asp { border: 1px solid #e2e8f0; border-radius: 5px; padding: 6px 9px; background: #fbfcfd; }
+section.asp h3 { font-size: 13px; margin: 0 0 3px; font-family: ui-monospace, "DejaVu Sans Mono", monospace; }
+.badge { display: inline-block; font: 11px/1.6 system-ui, sans-serif; padding: 0 6px; border-radius: 8px; margin-left: 4px; background: #e2e8f0; color: #2d3748; }
+.state-ok .badge { background: #c6f6d5; color: #22543d; }
+.state-failed { background: #fff5f5; border-color: #feb2b2; }
+.state-failed .badge { background: #c53030; color: #ffffff; }
+.state-contradicted { background: #fffaf0; border-color: #f6ad55; }
+.state-contradicted .badge { background: #dd6b20; color: #ffffff; }
+.state-pending .badge, .state-unavailable .badge { background: #edf2f7; color: #718096; }
+.state-abstained .badge { background: #e9d8fd; color: #44337a; }
+.grounding { font: 11px system-ui, sans-serif; color: #4a5568; margin-left: 6px; }
+.caption { margin: 2px 0; white-space: pre-wrap; }
+.error { margin: 2px 0; color: #9b2c2c; white-space: pre-wrap; font-size: 12.5px; }
+.empty { margin: 2px 0; color: #a0aec0; font-style: italic; }
+.stats { margin: 3px 0 0; color: #718096; font-size: 11.5px; }
+[hidden] { display: none !important; }
+</style>
+</head>
+<body>
+)css";
+
+  h << "<header>\n<h1>Annotations of <code>" << E(data.store_path) << "</code></h1>\n";
+  h << "<p class=\"summary\" id=\"summary\">" << data.segments.size() << " segments listed";
+  if (static_cast<int64_t>(data.segments.size()) != data.segments_in_store)
+    h << " (of " << data.segments_in_store << " in the store)";
+  h << "; annotations:";
+  for (const auto& st : States())
+    h << " <span class=\"count-" << st << "\">" << st << " " << state_counts[st] << "</span>";
+  h << "</p>\n";
+  for (const auto& n : data.notes) h << "<p class=\"note\">" << E(n) << "</p>\n";
+  h << "<form id=\"filters\" autocomplete=\"off\">\n<label>Task <select id=\"f-task\"><option value=\"\">all tasks</option>";
+  for (const auto& t : tasks) h << "<option value=\"" << E(t) << "\">" << E(t.empty() ? "(no task)" : t) << "</option>";
+  h << "</select></label>\n<label>Aspect <select id=\"f-aspect\"><option value=\"\">all aspects</option>";
+  for (const auto& a : aspects) h << "<option value=\"" << E(a) << "\">" << E(a) << "</option>";
+  h << "</select></label>\n<label>Status <select id=\"f-status\"><option value=\"\">any</option>"
+    << "<option value=\"problem\">failed or contradicted</option>";
+  for (const auto& st : States()) h << "<option value=\"" << st << "\">" << st << "</option>";
+  h << "</select></label>\n<button type=\"button\" id=\"only-problems\">Only failed / contradicted (" << problem_segments
+    << ")</button>\n<button type=\"button\" id=\"reset\">Show all</button>\n<span id=\"shown\"></span>\n</form>\n</header>\n";
+
+  h << "<main id=\"segments\">\n";
+  if (data.segments.empty()) h << "<p class=\"empty\" id=\"no-segments\">The store lists no segments.</p>\n";
+  for (const auto& sv : data.segments) {
+    const auto& row = sv.segment;
+    const auto& s = row.segment;
+    std::set<std::string> states;
+    bool problem = false;
+    for (const auto& a : sv.aspects) {
+      states.insert(a.state);
+      problem = problem || IsProblem(a.state);
+    }
+    std::string states_attr;
+    for (const auto& st : states) states_attr += (states_attr.empty() ? "" : " ") + st;
+    h << "<article class=\"seg" << (problem ? " problem" : "") << "\" id=\"seg-" << E(s.id) << "\" data-segment=\""
+      << E(s.id) << "\" data-task=\"" << E(s.task) << "\" data-states=\"" << E(states_attr)
+      << "\" data-visible=\"1\">\n";
+    h << "<h2>episode " << s.episode << " · frames " << s.from << "–" << s.to;
+    if (!s.label.empty()) h << "<span class=\"label\">" << E(s.label) << "</span>";
+    if (problem) {
+      int failed = 0, contradicted = 0;
+      for (const auto& a : sv.aspects) {
+        failed += a.state == "failed";
+        contradicted += a.state == "contradicted";
+      }
+      h << "<span class=\"flag\">⚠ ";
+      if (failed) h << failed << " failed";
+      if (failed && contradicted) h << ", ";
+      if (contradicted) h << contradicted << " contradicted";
+      h << "</span>";
+    }
+    h << "</h2>\n<p class=\"meta\">task: <span class=\"task\">" << E(s.task.empty() ? "(none)" : s.task)
+      << "</span> · dataset <code>" << E(row.dataset_id) << "</code> · primitive " << (s.primitive_index + 1) << "/"
+      << s.primitive_count << " (" << segment::StrategyName(s.strategy) << ")";
+    if (!s.prev_label.empty() || !s.next_label.empty())
+      h << " · between “" << E(s.prev_label) << "” and “" << E(s.next_label) << "”";
+    h << " · segment <code>" << E(s.id) << "</code></p>\n";
+    if (!sv.thumbs.empty()) {
+      h << "<div class=\"thumbs\">";
+      for (const auto& t : sv.thumbs)
+        h << "<figure><img src=\"" << E(t.path) << "\" width=\"" << t.width << "\" height=\"" << t.height
+          << "\" alt=\"frame " << t.frame << "\" loading=\"lazy\"><figcaption>frame " << t.frame
+          << "</figcaption></figure>";
+      h << "</div>\n";
+    }
+    if (!sv.thumbs_note.empty()) h << "<p class=\"thumbs-note\">" << E(sv.thumbs_note) << "</p>\n";
+    h << "<div class=\"aspects\">\n";
+    for (const auto& a : sv.aspects) {
+      h << "<section class=\"asp state-" << E(a.state) << "\" data-aspect=\"" << E(a.aspect) << "\" data-state=\""
+        << E(a.state) << "\" data-visible=\"1\">\n<h3>" << E(a.aspect) << " <span class=\"badge\">" << E(a.state)
+        << "</span>";
+      if (a.row && !a.row->grounding.empty())
+        h << "<span class=\"grounding\">grounding: " << E(a.row->grounding) << "</span>";
+      h << "</h3>\n";
+      if (!a.row) {
+        h << "<p class=\"empty\">not annotated yet</p>\n";
+      } else {
+        const auto& r = *a.row;
+        if (r.status == "ok" || r.status == "abstained") {
+          if (r.text.empty()) h << "<p class=\"empty\">(empty)</p>\n";
+          else h << "<p class=\"caption\">" << E(r.text) << "</p>\n";
+        }
+        if (!r.error.empty()) h << "<p class=\"error\">" << E(r.error) << "</p>\n";
+        else if (r.status != "ok" && r.status != "abstained") h << "<p class=\"error\">no error recorded</p>\n";
+        h << "<p class=\"stats\">tokens <span class=\"tokens-in\">" << r.tokens_in << "</span> in / <span "
+          << "class=\"tokens-out\">" << r.tokens_out << "</span> out / "
+          << (r.tokens_cached ? std::to_string(*r.tokens_cached) : std::string("?")) << " cached · " << r.attempts
+          << (r.attempts == 1 ? " attempt" : " attempts") << " · " << Fixed(r.latency_ms, "%.0f") << " ms · "
+          << E(r.backend) << (r.model.empty() ? "" : " / " + E(r.model));
+        if (a.other_versions > 0)
+          h << " · +" << a.other_versions << (a.other_versions == 1 ? " other version" : " other versions");
+        h << "</p>\n";
+      }
+      h << "</section>\n";
+    }
+    h << "</div>\n</article>\n";
+  }
+  h << "</main>\n";
+
+  // The page's only script; it reads nothing but the DOM and the URL fragment.
+  h << "<script nonce=\"" << nonce << "\">\n" << R"js((function () {
+  'use strict';
+  var sel = { task: document.getElementById('f-task'), aspect: document.getElementById('f-aspect'),
+              status: document.getElementById('f-status') };
+  var cards = Array.prototype.slice.call(document.querySelectorAll('article.seg'));
+  function stateMatches(state, want) {
+    if (!want) return true;
+    if (want === 'problem') return state === 'failed' || state === 'contradicted';
+    return state === want;
+  }
+  function choose(select, value) {
+    var found = false;
+    for (var i = 0; i < select.options.length; i++) found = found || select.options[i].value === value;
+    if (!found) {
+      var o = document.createElement('option');
+      o.value = value;
+      o.textContent = value + ' (from the link)';
+      select.appendChild(o);
+    }
+    select.value = value;
+  }
+  function apply() {
+    var f = { task: sel.task.value, aspect: sel.aspect.value, status: sel.status.value };
+    var shown = 0;
+    cards.forEach(function (card) {
+      var visible = !f.task || card.getAttribute('data-task') === f.task;
+      var stateHit = false;
+      card.querySelectorAll('section.asp').forEach(function (row) {
+        var rowVisible = !f.aspect || row.getAttribute('data-aspect') === f.aspect;
+        row.hidden = !rowVisible;
+        row.setAttribute('data-visible', rowVisible ? '1' : '0');
+        if (rowVisible && stateMatches(row.getAttribute('data-state'), f.status)) stateHit = true;
+      });
+      visible = visible && stateHit;
+      card.hidden = !visible;
+      card.setAttribute('data-visible', visible ? '1' : '0');
+      if (visible) shown++;
+    });
+    var text = shown + ' of ' + cards.length + ' segments shown';
+    document.getElementById('shown').textContent = text;
+    document.body.setAttribute('data-shown', String(shown));
+    document.body.setAttribute('data-filter', new URLSearchParams(current()).toString());
+  }
+  function current() {
+    var p = {};
+    ['task', 'aspect', 'status'].forEach(function (k) { if (sel[k].value) p[k] = sel[k].value; });
+    return p;
+  }
+  function fromHash() {
+    var p = new URLSearchParams(location.hash.replace(/^#/, ''));
+    ['task', 'aspect', 'status'].forEach(function (k) { choose(sel[k], p.get(k) || ''); });
+    apply();
+  }
+  function toHash() {
+    var q = new URLSearchParams(current()).toString();
+    if (q !== location.hash.replace(/^#/, '')) history.replaceState(null, '', q ? '#' + q : location.pathname);
+    apply();
+  }
+  ['task', 'aspect', 'status'].forEach(function (k) { sel[k].addEventListener('change', toHash); });
+  document.getElementById('only-problems').addEventListener('click', function () {
+    sel.aspect.value = '';
+    sel.status.value = 'problem';
+    toHash();
+  });
+  document.getElementById('reset').addEventListener('click', function () {
+    sel.task.value = ''; sel.aspect.value = ''; sel.status.value = '';
+    toHash();
+  });
+  window.addEventListener('hashchange', fromHash);
+  fromHash();
+})();
+)js" << "</script>\n</body>\n</html>\n";
+  return h.str();
+}
+
+Result<ViewSummary> WriteView(const ViewOptions& o) {
+  if (o.out.empty()) return Status::InvalidArgument("--out is required");
+  DEMIAN_ASSIGN_OR_RETURN(auto data, LoadView(o));
+  fs::path out = o.out;
+  std::error_code ec;
+  if (fs::exists(out, ec) && !fs::is_directory(out, ec))
+    return Status::InvalidArgument(out.string() + ": exists and is not a directory");
+  fs::create_directories(out, ec);
+  if (ec) return Status::Io("cannot create " + out.string() + ": " + ec.message());
+  // Thumbnails of an earlier view of this directory would otherwise linger; only our *.jpg go.
+  if (fs::is_directory(out / "thumbs", ec)) {
+    for (const auto& e : fs::directory_iterator(out / "thumbs", ec))
+      if (e.is_regular_file() && e.path().extension() == ".jpg") fs::remove(e.path(), ec);
+  }
+  ViewSummary sum;
+  WriteThumbnails(o, out, data, &sum.thumbnails);
+  fs::path index = out / "index.html";
+  DEMIAN_RETURN_IF_ERROR(WriteBytes(index, RenderHtml(data, Nonce())));
+  sum.index = index.string();
+  sum.segments = static_cast<int64_t>(data.segments.size());
+  for (const auto& s : data.segments)
+    for (const auto& a : s.aspects) {
+      sum.annotations += a.row ? 1 : 0;
+      sum.failed += a.state == "failed";
+      sum.contradicted += a.state == "contradicted";
+      sum.pending += a.state == "pending";
+    }
+  sum.notes = data.notes;
+  return sum;
+}
+
+}  // namespace demian::view
