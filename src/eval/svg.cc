@@ -232,8 +232,10 @@ std::string CompositeSvg(const CompositeReport& report, size_t block_index) {
   Header(out, width, height, title);
   Text(out, 10, 22, title, 15, "start", "font-weight=\"bold\"");
   const double y_base = top + plot_h, x_end = left + group_w * static_cast<double>(nmet);
-  for (int k = 0; k <= 5; ++k) {
-    double v = vmax * k / 5.0;
+  // Grid lines every 0.1 (every 0.01 below 0.1), so tick labels stay round.
+  const int ticks = static_cast<int>(std::lround(vmax * (vmax < 0.1 ? 100.0 : 10.0)));
+  for (int k = 0; k <= ticks; ++k) {
+    double v = vmax * k / ticks;
     double y = y_base - plot_h * v / vmax;
     out << "<line x1=\"" << Num(left) << "\" y1=\"" << Num(y) << "\" x2=\"" << Num(x_end) << "\" y2=\"" << Num(y)
         << "\" stroke=\"#dddddd\"/>\n";

@@ -107,6 +107,30 @@ TEST(Svg, EscapesLabels) {
   EXPECT_NE(svg.find("&lt;T&amp;1&gt;"), std::string::npos);
 }
 
+TEST(Svg, CompositeBars) {
+  auto results = LoadResults(Data("composite_aggregate.csv"), LoadOptions{Units::kPercent});
+  ASSERT_TRUE(results.ok()) << results.status().ToString();
+  auto suite = LoadSuite("composite");
+  ASSERT_TRUE(suite.ok()) << suite.status().ToString();
+  auto report = BuildCompositeReport(*results, *suite);
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  std::string svg = CompositeSvg(*report, 0);
+  EXPECT_TRUE(WellFormed(svg));
+  const CompositeBlock& b = report->blocks[0];
+  size_t bars = 0, best = 0, bold = 0;
+  for (size_t p = svg.find("class=\"bar\""); p != std::string::npos; p = svg.find("class=\"bar\"", p + 1)) ++bars;
+  for (size_t p = svg.find("class=\"best\""); p != std::string::npos; p = svg.find("class=\"best\"", p + 1)) ++best;
+  for (const auto& row : b.bold) bold += std::count(row.begin(), row.end(), true);
+  EXPECT_EQ(bars, b.metrics.size() * b.configurations.size());
+  EXPECT_EQ(best, bold);
+  EXPECT_NE(svg.find("phase-1, ours-dynamic: .65"), std::string::npos);
+  EXPECT_NE(svg.find("full-task, ours-dynamic-instructor: .18"), std::string::npos);
+  for (const auto& c : b.configurations) EXPECT_NE(svg.find(">" + c + "<"), std::string::npos) << c;
+  testing::TempDir dir;
+  testing::WriteFile(dir / "c.svg", svg);
+  ParsesWithPython(dir / "c.svg");
+}
+
 TEST(Svg, FrontierPlot) {
   auto curves = LoadCurves(Data("frontier_molmobot_like.csv"));
   ASSERT_TRUE(curves.ok());

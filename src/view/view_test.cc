@@ -58,6 +58,12 @@ Image Screenshot(const std::string& url, int width, int height) {
     return {};
   }
   std::string bytes = testing::ReadFile(png);
+  // DEMIAN_SCREENSHOT_DIR=DIR keeps every screenshot for a person to look at.
+  if (const char* keep = std::getenv("DEMIAN_SCREENSHOT_DIR")) {
+    static int n = 0;
+    std::string name = fs::path(url.substr(0, url.find('#'))).filename().string();
+    testing::WriteFile((fs::path(keep) / (std::to_string(n++) + "_" + name + ".png")).string(), bytes);
+  }
   auto img = video::DecodePng(bytes.data(), bytes.size());
   EXPECT_TRUE(img.ok()) << img.status().ToString();
   return img.ok() ? *img : Image{};
