@@ -41,6 +41,9 @@ Result<sql::Connection> OpenStoreReadOnly(const std::string& path) {
   if (fs::is_directory(path, ec)) return Status::InvalidArgument(path + ": is a directory, not a store file");
   DEMIAN_ASSIGN_OR_RETURN(auto con, sql::Connection::Open(":memory:"));
   Status s = con.Execute("ATTACH " + Quote(path) + " AS st (READ_ONLY)");
+  if (!s.ok() && s.message().find("lock") != std::string::npos)
+    return Status::Io(path + ": the store is locked by another process (a running demian annotate?); view it "
+                      "when that process ends (" + s.message() + ")");
   if (!s.ok()) return Status::Corrupt("cannot read store " + path + ": " + s.message());
   auto tables = con.Query("SELECT count(*) FROM duckdb_tables() WHERE database_name = 'st' AND "
                           "table_name IN ('segments', 'annotations')");

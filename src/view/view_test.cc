@@ -12,6 +12,7 @@
 #include <map>
 #include <regex>
 #include <set>
+#include <thread>
 
 #include "store/store.h"
 #include "testing/testing.h"
@@ -261,6 +262,72 @@ TEST_F(ViewStore, LoadViewStatesAndProblemsOnly) {
     for (const auto& a : s.aspects) EXPECT_EQ(a.state, "pending");
 }
 
+TEST(LoadView, VersionsOkFirstThenNewest) {
+  testing::TempDir dir("versions");
+  {
+    auto st = store::Store::Open(dir / "s.duckdb");
+    ASSERT_TRUE(st.ok());
+    store::SegmentRow seg;
+    seg.segment.id = "seg1";
+    seg.segment.task = "t";
+    seg.dataset_id = "d";
+    ASSERT_TRUE(st->PutSegments({seg}).ok());
+    auto row = [](const std::string& status, const std::string& text, const std::string& model) {
+      store::AnnotationRow r;
+      r.segment_id = "seg1";
+      r.aspect = "reasoning";
+      r.status = status;
+      r.text = text;
+      r.backend = "openai";
+      r.model = model;
+      r.prompt_hash = "h";
+      if (status == "failed") r.error = "timeout";
+      return r;
+    };
+    ASSERT_TRUE(st->PutAnnotations({row("ok", "the old good one", "m1")}).ok());
+    ASSERT_TRUE(st->PutAnnotations({row("failed", "", "m2")}).ok());  // newer, but not ok
+  }
+  ViewOptions o;
+  o.store = dir / "s.duckdb";
+  auto data = LoadView(o);
+  ASSERT_TRUE(data.ok()) << data.status().ToString();
+  ASSERT_EQ(data->segments.size(), 1u);
+  const AspectView& r = data->segments[0].aspects[3];
+  EXPECT_EQ(r.aspect, "reasoning");
+  EXPECT_EQ(r.state, "ok");
+  EXPECT_EQ(r.row->text, "the old good one");
+  EXPECT_EQ(r.other_versions, 1);
+  o.model = "m2";
+  auto m2 = LoadView(o);
+  ASSERT_TRUE(m2.ok());
+  EXPECT_EQ(m2->segments[0].aspects[3].state, "failed");
+  EXPECT_EQ(m2->segments[0].aspects[3].other_versions, 0);
+  std::string html = RenderHtml(*data, "abc");
+  EXPECT_NE(html.find("+1 other version"), std::string::npos);
+  EXPECT_NE(html.find("script-src 'nonce-abc'"), std::string::npos);
+  EXPECT_NE(html.find("<script nonce=\"abc\">"), std::string::npos);
+  // Among ok ones the newest wins (m9 sorts after m1, so only its time can choose it).
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  {
+    auto st = store::Store::Open(dir / "s.duckdb");
+    ASSERT_TRUE(st.ok());
+    store::AnnotationRow newer;
+    newer.segment_id = "seg1";
+    newer.aspect = "reasoning";
+    newer.status = "ok";
+    newer.text = "the new good one";
+    newer.backend = "openai";
+    newer.model = "m9";
+    newer.prompt_hash = "h";
+    ASSERT_TRUE(st->PutAnnotations({newer}).ok());
+  }
+  o.model.clear();
+  auto latest = LoadView(o);
+  ASSERT_TRUE(latest.ok());
+  EXPECT_EQ(latest->segments[0].aspects[3].row->text, "the new good one");
+  EXPECT_EQ(latest->segments[0].aspects[3].other_versions, 2);
+}
+
 TEST_F(ViewStore, PageFilesAndEscaping) {
   testing::TempDir out("page");
   auto r = RunDemian({"view", Store(), "--out", out / "v", "--thumbs", "3", "--thumb-width", "96"});
@@ -341,7 +408,14 @@ TEST(ViewCli, BadInput) {
   EXPECT_EQ(text.exit_code, 1);
   EXPECT_NE(text.err.find(dir / "text.duckdb"), std::string::npos) << text.err;
   testing::WriteFile(dir / "file", "x");
-  ASSERT_TRUE(store::Store::Open(dir / "empty.duckdb").ok());  // closed again: view needs no lock
+  {
+    // While another process writes the store, view says so.
+    auto writer = store::Store::Open(dir / "empty.duckdb");
+    ASSERT_TRUE(writer.ok());
+    auto locked = RunDemian({"view", dir / "empty.duckdb", "--out", dir / "o"});
+    EXPECT_EQ(locked.exit_code, 1);
+    EXPECT_NE(locked.err.find("locked by another process"), std::string::npos) << locked.err;
+  }
   auto not_dir = RunDemian({"view", dir / "empty.duckdb", "--out", dir / "file"});
   EXPECT_EQ(not_dir.exit_code, 2);  // invalid argument
   EXPECT_NE(not_dir.err.find("exists and is not a directory"), std::string::npos) << not_dir.err;
