@@ -3,8 +3,8 @@
 // must never crash, hang or leak. The input is used as one NUL-padded row (lenient JSON with
 // Infinity/NaN), as a dict row flattened against its own layout and against a fixed one, as an
 // obs_scene, and as a sequence of phase ids. Invariants: a layout's width equals the names it
-// gives, a row always flattens against its own layout, and phase spans are contiguous and cover
-// the frames asked for.
+// gives; a row always flattens against its own layout and against any layout it merged into;
+// phase spans are contiguous and cover the frames asked for.
 #include <algorithm>
 #include <cstddef>
 #include <cstdint>
@@ -25,6 +25,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       if (static_cast<size_t>(layout->width()) != layout->Names("x").size()) std::abort();
       std::vector<double> out(static_cast<size_t>(layout->width()) + 1);
       if (!molmobot::Flatten(*row, *layout, out.data()).ok()) std::abort();
+    }
+    molmobot::VectorLayout merged{{{"arm", 7}}};
+    if (molmobot::MergeLayout(*row, &merged).ok()) {
+      std::vector<double> out(static_cast<size_t>(merged.width()));
+      std::vector<bool> present;
+      // A row that merged into a layout always flattens against it.
+      if (!molmobot::FlattenPresent(*row, merged, out.data(), &present).ok()) std::abort();
+      if (present.size() != merged.groups.size()) std::abort();
     }
     static const molmobot::VectorLayout kFixed{{{"arm", 7}, {"gripper", 1}}};
     std::vector<double> fixed(8);

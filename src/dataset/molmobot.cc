@@ -348,13 +348,17 @@ Status MolmoBotDataset::CheckTrajectory(hid_t traj, const std::string& where, hs
     if (!layout.ok()) return layout.status().WithContext(qw + " row 0");
     layout_.qpos = std::move(layout).value();
 
+    // The action layout is the union of the keys of this trajectory's real action rows.
     const std::string aw = where + "/" + action_path;
-    DEMIAN_ASSIGN_OR_RETURN(std::string row1, ReadByteRow(traj, action_path, 1, aw));
-    auto a = molmobot::ParseLenientJson(molmobot::TrimNul(row1));
-    if (!a.ok()) return a.status().WithContext(aw + " row 1");
-    auto alayout = molmobot::LayoutOf(*a);
-    if (!alayout.ok()) return alayout.status().WithContext(aw + " row 1 (the first real action)");
-    layout_.action = std::move(alayout).value();
+    DEMIAN_ASSIGN_OR_RETURN(ByteRows arows, ReadByteRows(traj, action_path, steps, aw));
+    for (hsize_t r = 1; r < steps; ++r) {
+      auto a = molmobot::ParseLenientJson(molmobot::TrimNul(arows.Row(static_cast<size_t>(r))));
+      if (!a.ok()) return a.status().WithContext(aw + " row " + std::to_string(r));
+      if (a->is_object() && a->empty()) continue;  // the done sentinel; ReadFrames checks where
+      Status st = molmobot::MergeLayout(*a, &layout_.action);
+      if (!st.ok()) return st.WithContext(aw + " row " + std::to_string(r));
+    }
+    if (layout_.action.groups.empty()) return Status::Corrupt(aw + ": every action row is empty {}");
 
     if (layout_.tcp_pose) {
       for (const char* n : kTcpNames) info_.state_names.push_back(std::string("tcp_pose.") + n);
@@ -558,29 +562,53 @@ Result<FrameData> MolmoBotDataset::ReadFrames(int64_t episode_index) const {
     }
   }
   {
+    // Frame r's action is row r + 1. A group a row does not command keeps its previous value
+    // (before its first command: the first value commanded); `{}` in the last row is the done
+    // sentinel, read as every command still holding.
     const std::string p = "actions/" + layout_.action_field;
     const std::string w = o.where + "/" + p;
     if (!HasLink(o.group.get(), p)) return Status::Corrupt(w + ": missing");
     DEMIAN_ASSIGN_OR_RETURN(ByteRows rows, ReadByteRows(o.group.get(), p, steps, w));
+    const size_t groups = layout_.action.groups.size();
+    std::vector<int> group_offset;
+    for (int at = 0; const auto& g : layout_.action.groups) {
+      group_offset.push_back(at);
+      at += g.second;
+    }
+    std::vector<int64_t> first_seen(groups, -1);
+    std::vector<bool> present;
     for (hsize_t r = 1; r < steps; ++r) {  // row 0 is the dummy first action
       const std::string rw = w + " row " + std::to_string(r);
       auto j = molmobot::ParseLenientJson(molmobot::TrimNul(rows.Row(static_cast<size_t>(r))));
       if (!j.ok()) return j.status().WithContext(rw);
-      double* out = f.action.data() + (r - 1) * f.action_dim;
+      const int64_t frame = static_cast<int64_t>(r) - 1;
+      double* out = f.action.data() + frame * f.action_dim;
       if (j->is_object() && j->empty()) {
-        if (r + 1 != steps) {
-          return Status::Corrupt(rw + ": empty action {}; only the last row may be the done sentinel");
-        }
-        // The done sentinel: the previous command still holds.
-        if (r >= 2) {
-          std::copy_n(out - f.action_dim, f.action_dim, out);
-        } else {
-          std::fill_n(out, f.action_dim, std::numeric_limits<double>::quiet_NaN());
-        }
-        continue;
+        if (r + 1 != steps) return Status::Corrupt(rw + ": empty action {}; only the last row may be the done sentinel");
+        present.assign(groups, false);
+      } else {
+        Status s = molmobot::FlattenPresent(*j, layout_.action, out, &present);
+        if (!s.ok()) return s.WithContext(rw);
       }
-      Status s = molmobot::Flatten(*j, layout_.action, out);
-      if (!s.ok()) return s.WithContext(rw);
+      for (size_t g = 0; g < groups; ++g) {
+        const int at = group_offset[g], width = layout_.action.groups[g].second;
+        if (present[g]) {
+          if (first_seen[g] < 0) first_seen[g] = frame;
+        } else if (frame > 0) {
+          std::copy_n(out - f.action_dim + at, width, out + at);
+        }
+      }
+    }
+    for (size_t g = 0; g < groups; ++g) {
+      const int at = group_offset[g], width = layout_.action.groups[g].second;
+      for (int64_t r = 0; r < frames && (first_seen[g] < 0 || r < first_seen[g]); ++r) {
+        double* out = f.action.data() + r * f.action_dim + at;
+        if (first_seen[g] < 0) {
+          std::fill_n(out, width, std::numeric_limits<double>::quiet_NaN());
+        } else {
+          std::copy_n(f.action.data() + first_seen[g] * f.action_dim + at, width, out);
+        }
+      }
     }
   }
   f.timestamp.resize(static_cast<size_t>(frames));

@@ -37,10 +37,13 @@
 //     .qw, .qx, .qy, .qz) followed by the qpos dict flattened in key order
 //     (qpos.arm.0 ... qpos.gripper.1).
 //   * action = commanded_action (else joint_pos) flattened in key order (commanded_action.arm.0
-//     ... commanded_action.gripper.0). Only the last row of joint_pos, joint_pos_rel, ee_pose and
-//     ee_twist is the `{}` done sentinel; the last commanded_action row is a real action. A `{}`
-//     last row is read as "the previous action still holds" (frame T - 2 repeats frame T - 3's);
-//     `{}` anywhere else is an error.
+//     ... commanded_action.gripper.0); the keys are the union over the first trajectory's rows,
+//     because the planner commands only the arm during moves and every actuator in gripper
+//     actions. A group a row does not command keeps its previous value (before its first
+//     command, the first value commanded; never commanded in an episode: NaN). Only the last row
+//     of joint_pos, joint_pos_rel, ee_pose and ee_twist is the `{}` done sentinel; the last
+//     commanded_action row is a real action. A `{}` last row is read as "every command still
+//     holds" (frame T - 2 repeats frame T - 3's); `{}` anywhere else is an error.
 //   * fps = 1000 / obs_scene.policy_dt_ms (rounded when within 0.01 of an integer) of the first
 //     trajectory; 15 (the DROID rate the MolmoBot Franka setup uses) when absent, with a warning.
 //   * Episode::task = obs_scene.task_description.
@@ -56,9 +59,9 @@
 //   * id(): FNV-1a 64 of "molmobot\n<relative file names>\n<episodes>\n<frames>".
 //
 // Work done by Open: every file and trajectory group is opened, shapes of the arrays above are
-// checked against T, obs_scene is parsed; the first trajectory's qpos row 0 and action row 1
-// fix the vector layouts. Rows are parsed by ReadFrames (every row, so a bad row is reported
-// with its index).
+// checked against T, obs_scene is parsed; the first trajectory's qpos row 0 and action rows fix
+// the vector layouts. The other rows are parsed by ReadFrames (a bad row is reported with its
+// index).
 //
 // Bounds on untrusted files: at most 1,000,000 files, 10,000,000 trajectories, 10,000,000 steps
 // per trajectory, 16 MiB per JSON row or obs_scene, vectors of at most 4096 values.

@@ -178,6 +178,50 @@ Status Flatten(const json& row, const VectorLayout& layout, double* out) {
   return Status::Ok();
 }
 
+Status MergeLayout(const json& row, VectorLayout* layout) {
+  DEMIAN_ASSIGN_OR_RETURN(VectorLayout add, LayoutOf(row));
+  for (const auto& [key, width] : add.groups) {
+    auto it = std::lower_bound(layout->groups.begin(), layout->groups.end(), key,
+                               [](const std::pair<std::string, int>& g, const std::string& k) { return g.first < k; });
+    if (it != layout->groups.end() && it->first == key) {
+      if (it->second != width) {
+        return Status::Corrupt("key '" + key + "': " + std::to_string(width) + " values, earlier rows have " +
+                               std::to_string(it->second));
+      }
+      continue;
+    }
+    if (layout->width() + width > kMaxWidth) return Status::Corrupt("more than " + std::to_string(kMaxWidth) + " values");
+    layout->groups.insert(it, {key, width});
+  }
+  return Status::Ok();
+}
+
+Status FlattenPresent(const json& row, const VectorLayout& layout, double* out, std::vector<bool>* present) {
+  if (!row.is_object()) return Status::Corrupt(std::string("expected a JSON object, got ") + row.type_name());
+  present->assign(layout.groups.size(), false);
+  int at = 0;
+  for (size_t g = 0; g < layout.groups.size(); ++g) {
+    const auto& [key, width] = layout.groups[g];
+    auto it = row.find(key);
+    if (it != row.end()) {
+      if (it->is_number() && width == 1) {
+        out[at] = it->get<double>();
+      } else if (it->is_array() && it->size() == static_cast<size_t>(width)) {
+        int i = at;
+        for (const auto& e : *it) {
+          if (!e.is_number() && !e.is_null()) return Status::Corrupt("key '" + key + "': expected numbers");
+          out[i++] = e.is_number() ? e.get<double>() : std::numeric_limits<double>::quiet_NaN();
+        }
+      } else {
+        return Status::Corrupt("key '" + key + "': expected " + std::to_string(width) + " numbers as in the other rows");
+      }
+      (*present)[g] = true;
+    }
+    at += width;
+  }
+  return Status::Ok();
+}
+
 std::string ReadableObjectName(const std::string& name) {
   std::vector<std::string> words;
   std::string word;

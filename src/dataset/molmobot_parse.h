@@ -53,6 +53,17 @@ Result<VectorLayout> LayoutOf(const nlohmann::json& row);
 // differ from `layout` (the message names the key).
 Status Flatten(const nlohmann::json& row, const VectorLayout& layout, double* out);
 
+// Adds row's keys that `layout` lacks (kept in key order). kCorrupt when row is not a layout
+// (LayoutOf's errors) or gives a known key another width. Commands are dicts of move groups, and
+// a planner step need not command every group (a TCP move commands the arm, a gripper action
+// every actuator), so the action layout is the union over a trajectory's rows.
+Status MergeLayout(const nlohmann::json& row, VectorLayout* layout);
+
+// Like Flatten, but keys of `layout` the row lacks are left untouched and reported false in
+// `present` (one flag per layout group); keys the layout lacks are ignored. kCorrupt when a
+// present key has another width or non-numbers.
+Status FlattenPresent(const nlohmann::json& row, const VectorLayout& layout, double* out, std::vector<bool>* present);
+
 // What the reader takes from obs_scene (a JSON object; anything else gives an empty SceneInfo).
 struct SceneInfo {
   std::string task;        // task_description, else text

@@ -227,6 +227,19 @@ TEST(MolmoBot, ReadsEveryFieldOfTheAuthorsLayout) {
     auto cmd = RawRows(s.h5, traj + "/actions/commanded_action");
     EXPECT_EQ(cmd[0], json::object()) << "the first action is the dummy {}";
     EXPECT_FALSE(cmd[T - 1].empty()) << "the last commanded_action row is a real action";
+    // Moves command only the arm; the gripper command holds from the last row that has one.
+    ASSERT_TRUE(cmd[1].contains("gripper"));
+    int arm_only = 0;
+    double gripper = 0;
+    for (int64_t r = 0; r < ep.length; ++r) {
+      if (cmd[r + 1].contains("gripper")) {
+        gripper = cmd[r + 1]["gripper"][0].get<double>();
+      } else {
+        ++arm_only;
+      }
+      EXPECT_DOUBLE_EQ(frames->Action(r, 7), gripper) << r;
+    }
+    EXPECT_GT(arm_only, 10);
     for (int64_t r = 0; r < ep.length; ++r) {
       for (int i = 0; i < 7; ++i) EXPECT_DOUBLE_EQ(frames->State(r, i), tcp[r * 7 + i]) << r;
       for (int i = 0; i < 7; ++i) EXPECT_DOUBLE_EQ(frames->State(r, 7 + i), qpos[r]["arm"][i].get<double>()) << r;
@@ -234,7 +247,6 @@ TEST(MolmoBot, ReadsEveryFieldOfTheAuthorsLayout) {
       EXPECT_DOUBLE_EQ(frames->State(r, 15), qpos[r]["gripper"][1].get<double>());
       // Frame r's action is row r + 1 (state i pairs with action i + 1).
       for (int i = 0; i < 7; ++i) EXPECT_DOUBLE_EQ(frames->Action(r, i), cmd[r + 1]["arm"][i].get<double>()) << r;
-      EXPECT_DOUBLE_EQ(frames->Action(r, 7), cmd[r + 1]["gripper"][0].get<double>()) << r;
       EXPECT_NEAR(frames->timestamp[r], r / 15.0, 1e-12);
     }
 
@@ -417,42 +429,53 @@ TEST(MolmoBot, WrongShapeNamesFileAndPath) {
 TEST(MolmoBot, ActionsJsonGarbageNamesTheRow) {
   TempDir tmp("molmo");
   Sample s = MakeSample(tmp);
-  auto rows = RawRows(s.h5, "traj_0/actions/commanded_action");
+  // traj_1: Open reads only its shapes; the rows are parsed when its frames are read.
+  auto rows = RawRows(s.h5, "traj_1/actions/commanded_action");
   std::vector<std::string> text;
   for (const auto& r : rows) text.push_back(r.dump());
-  text[5] = "{\"arm\": [0.1, 0.2";  // truncated JSON
-  { Edit(s.h5).Rows("traj_0/actions/commanded_action", text); }
-  auto ds = Dataset::Open(s.h5);
-  ASSERT_TRUE(ds.ok()) << ds.status().ToString();  // row 1 fixes the layout; row 5 is read later
-  auto frames = (*ds)->ReadFrames(0);
-  ASSERT_EQ(frames.status().code(), StatusCode::kCorrupt);
-  const std::string m = frames.status().message();
-  EXPECT_EQ(m.rfind(s.h5 + ": /traj_0/actions/commanded_action row 5: not JSON", 0), 0u) << m;
-
-  // An action that is JSON but not the first row's shape.
-  text[5] = "{\"arm\":[1,2,3],\"gripper\":[0]}";
-  { Edit(s.h5).Rows("traj_0/actions/commanded_action", text); }
-  frames = (*Dataset::Open(s.h5))->ReadFrames(0);
-  ASSERT_EQ(frames.status().code(), StatusCode::kCorrupt);
-  EXPECT_NE(frames.status().message().find("row 5: key 'arm': expected 7 numbers"), std::string::npos)
-      << frames.status().message();
-
-  // {} is the done sentinel only in the last row.
-  text[5] = "{}";
-  { Edit(s.h5).Rows("traj_0/actions/commanded_action", text); }
-  frames = (*Dataset::Open(s.h5))->ReadFrames(0);
-  ASSERT_EQ(frames.status().code(), StatusCode::kCorrupt);
-  EXPECT_NE(frames.status().message().find("row 5: empty action {}; only the last row may be the done sentinel"),
-            std::string::npos)
-      << frames.status().message();
-
-  // Garbage in row 1 (the first real action) is caught by Open.
-  text[5] = rows[5].dump();
-  text[1] = "not json at all";
-  { Edit(s.h5).Rows("traj_0/actions/commanded_action", text); }
-  Status st = OpenError(s.h5);
+  auto frames_error = [&](const std::vector<std::string>& t) {
+    { Edit(s.h5).Rows("traj_1/actions/commanded_action", t); }
+    auto ds = Dataset::Open(s.h5);
+    EXPECT_TRUE(ds.ok()) << ds.status().ToString();
+    if (!ds.ok()) return ds.status();
+    EXPECT_TRUE((*ds)->ReadFrames(0).ok());
+    auto f = (*ds)->ReadFrames(1);
+    return f.ok() ? Status::Ok() : f.status();
+  };
+  auto bad = text;
+  bad[5] = "{\"arm\": [0.1, 0.2";  // truncated JSON
+  Status st = frames_error(bad);
   EXPECT_EQ(st.code(), StatusCode::kCorrupt);
-  EXPECT_EQ(st.message().rfind(s.h5 + ": /traj_0/actions/commanded_action row 1: not JSON", 0), 0u) << st.message();
+  EXPECT_EQ(st.message().rfind(s.h5 + ": /traj_1/actions/commanded_action row 5: not JSON", 0), 0u) << st.message();
+
+  bad[5] = "{\"arm\":[1,2,3],\"gripper\":[0]}";  // JSON, but not the layout
+  st = frames_error(bad);
+  EXPECT_NE(st.message().find("/traj_1/actions/commanded_action row 5: key 'arm': expected 7 numbers"), std::string::npos)
+      << st.message();
+
+  bad[5] = "{}";  // the done sentinel only in the last row
+  st = frames_error(bad);
+  EXPECT_NE(st.message().find("row 5: empty action {}; only the last row may be the done sentinel"), std::string::npos)
+      << st.message();
+
+  bad[5] = "[1, 2]";
+  st = frames_error(bad);
+  EXPECT_NE(st.message().find("row 5: expected a JSON object, got array"), std::string::npos) << st.message();
+
+  // traj_0 fixes the layout: Open parses its action rows.
+  { Edit(s.h5).Rows("traj_1/actions/commanded_action", text); }
+  auto rows0 = RawRows(s.h5, "traj_0/actions/commanded_action");
+  std::vector<std::string> text0;
+  for (const auto& r : rows0) text0.push_back(r.dump());
+  text0[3] = "not json at all";
+  { Edit(s.h5).Rows("traj_0/actions/commanded_action", text0); }
+  st = OpenError(s.h5);
+  EXPECT_EQ(st.code(), StatusCode::kCorrupt);
+  EXPECT_EQ(st.message().rfind(s.h5 + ": /traj_0/actions/commanded_action row 3: not JSON", 0), 0u) << st.message();
+  text0[3] = "{\"arm\":[1,2,3]}";
+  { Edit(s.h5).Rows("traj_0/actions/commanded_action", text0); }
+  st = OpenError(s.h5);
+  EXPECT_EQ(st.message(), s.h5 + ": /traj_0/actions/commanded_action row 3: key 'arm': 3 values, earlier rows have 7");
 }
 
 TEST(MolmoBot, JointPosFallbackHoldsThroughTheDoneSentinel) {
@@ -597,6 +620,22 @@ TEST(MolmoBotParse, LayoutAndFlatten) {
   EXPECT_FALSE(molmobot::LayoutOf(json::parse(R"({"arm": "x"})")).ok());
   EXPECT_EQ(molmobot::Flatten(json::parse(R"({"arm": [1, 2, 3], "base": 1, "grip": [1]})"), *layout, out).message(),
             "key 'gripper' missing (the first row has it)");
+}
+
+TEST(MolmoBotParse, UnionLayoutAndPartialRows) {
+  molmobot::VectorLayout layout;
+  ASSERT_TRUE(molmobot::MergeLayout(json::parse(R"({"arm": [1, 2]})"), &layout).ok());
+  ASSERT_TRUE(molmobot::MergeLayout(json::parse(R"({"gripper": [9], "arm": [3, 4], "base": [0, 0, 0]})"), &layout).ok());
+  EXPECT_EQ(layout.Names("c"), (std::vector<std::string>{"c.arm.0", "c.arm.1", "c.base.0", "c.base.1", "c.base.2",
+                                                         "c.gripper.0"}));
+  EXPECT_EQ(molmobot::MergeLayout(json::parse(R"({"arm": [1]})"), &layout).message(),
+            "key 'arm': 1 values, earlier rows have 2");
+  std::vector<double> out(6, -1);
+  std::vector<bool> present;
+  ASSERT_TRUE(molmobot::FlattenPresent(json::parse(R"({"arm": [5, 6], "other": 1})"), layout, out.data(), &present).ok());
+  EXPECT_EQ(present, (std::vector<bool>{true, false, false}));
+  EXPECT_EQ(out, (std::vector<double>{5, 6, -1, -1, -1, -1}));
+  EXPECT_FALSE(molmobot::FlattenPresent(json::parse(R"({"gripper": [1, 2]})"), layout, out.data(), &present).ok());
 }
 
 TEST(MolmoBotParse, SceneAndPhases) {

@@ -267,7 +267,10 @@ Status WriteTrajectory(H5Writer& w, const MolmoBotSampleOptions& o, const fs::pa
     const Step& s = steps[r];
     const Step& next = steps[r + 1];
     json cmd = {{"arm", Round(next.arm)}, {"gripper", std::vector<double>{gripper_cmd(s)}}};
-    commanded.push_back(Dumps(cmd));
+    // The planner's command: a gripper action commands every actuator, a TCP or joint move only
+    // the arm (the gripper keeps its last command).
+    const bool gripper_phase = s.phase == 1 || s.phase == 4;
+    commanded.push_back(Dumps(gripper_phase ? cmd : json{{"arm", Round(next.arm)}}));
     if (r + 2 == T) {  // the last row of these four is the done sentinel
       for (auto* v : {&joint_pos, &joint_pos_rel, &ee_pose, &ee_twist}) v->push_back("{}");
       continue;

@@ -11,8 +11,9 @@
 //   obs/agent/qpos, obs/agent/qvel, actions/{commanded_action, joint_pos, joint_pos_rel, ee_pose,
 //   ee_twist}, obs/extra/task_info: (T, K) uint8 NUL-padded sorted-key JSON rows (dummy first
 //   action: commanded_action row 0 is {}; the four other action fields end with the {} done
-//   sentinel; commanded_action's last row is a real action; task_info holds Infinity until the
-//   object is grasped);
+//   sentinel; commanded_action's last row is a real action and, as the planner's, commands only
+//   the arm during moves ({"arm"}) and every actuator in gripper phases ({"arm", "gripper"});
+//   task_info holds Infinity until the object is grasped);
 //   obs/extra/tcp_pose (T, 7) float32 x y z qw qx qy qz; obs/extra/policy_phase (T,) int64;
 //   obs/sensor_data/<camera> (100,) uint8 file names (as the repair script writes them);
 //   obs/sensor_param/<camera>/{cam2world_gl, extrinsic_cv, intrinsic_cv};
