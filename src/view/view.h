@@ -49,6 +49,7 @@
 
 #include "common/status.h"
 #include "store/store.h"
+#include "view/html.h"
 
 namespace demian::view {
 
@@ -112,10 +113,5 @@ struct ViewSummary {
 };
 
 Result<ViewSummary> WriteView(const ViewOptions& options);
-
-// Text with &, <, >, " and ' replaced by entities, other control characters (except tab and
-// newline) by spaces and invalid UTF-8 bytes by U+FFFD; safe in element text and in quoted
-// attribute values.
-std::string HtmlEscape(const std::string& text);
 
 }  // namespace demian::view

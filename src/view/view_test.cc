@@ -4,8 +4,9 @@
 #include "view/view.h"
 
 #include <gtest/gtest.h>
-
 #include <unistd.h>
+
+#include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <filesystem>
@@ -507,6 +508,35 @@ TEST_F(ViewStore, ChromiumRendersAndFilters) {
     EXPECT_EQ(VisibleCards(d), c.want) << c.hash;
     EXPECT_EQ(Tags(d, "article", "seg").size(), all.size()) << c.hash;
   }
+  // The controls: a harness page beside the view drives it in an iframe (file:// pages may read
+  // each other only with --allow-file-access-from-files) and reports what the page did.
+  testing::WriteFile(out / "v/harness.html", R"(<!DOCTYPE html><html><body>
+<iframe id="f" src="index.html" width="1200" height="800"></iframe><pre id="out">not run</pre>
+<script>
+document.getElementById('f').addEventListener('load', function () {
+  var w = this.contentWindow, d = this.contentDocument, out = [];
+  function note(step) { out.push(step + ' ' + d.body.getAttribute('data-shown') + ' [' + w.location.hash + ']'); }
+  d.getElementById('only-problems').click(); note('problems');
+  var t = d.getElementById('f-task'); t.value = )" + nlohmann::json(task).dump() + R"(;
+  t.dispatchEvent(new Event('change')); note('task');
+  d.getElementById('reset').click(); note('reset');
+  document.getElementById('out').textContent = out.join('|');
+});
+</script></body></html>
+)");
+  {
+    auto run = Chromium("file://" + fs::absolute(out / "v/harness.html").string(),
+                        {"--allow-file-access-from-files", "--dump-dom"});
+    ASSERT_EQ(run.exit_code, 0) << run.err;
+    std::smatch m;
+    ASSERT_TRUE(std::regex_search(run.out, m, std::regex("<pre id=\"out\">([^<]*)</pre>"))) << run.out;
+    std::string want_task = "#task=";
+    for (char c : task) want_task += c == ' ' ? '+' : c;
+    EXPECT_EQ(m[1].str(), "problems " + std::to_string(expect("", "problem", "").size()) + " [#status=problem]|task " +
+                              std::to_string(expect("", "problem", task).size()) + " [" + want_task +
+                              "&amp;status=problem]|reset " + std::to_string(all.size()) + " []");
+  }
+
   // With an aspect chosen, only that aspect's rows stay visible.
   std::string d = DumpDom(url + "#aspect=reasoning");
   size_t rows_visible = 0;

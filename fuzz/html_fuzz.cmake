@@ -1,0 +1,1 @@
+demian_fuzz(html_fuzz view/html.cc)
