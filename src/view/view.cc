@@ -347,6 +347,7 @@ h1 code { font-size: 15px; }
 .note { margin: 2px 0; padding: 4px 8px; background: #fff7e0; border-left: 4px solid #e0a800; }
 #filters { display: flex; flex-wrap: wrap; gap: 10px; align-items: center; }
 #filters select, #filters button { font: inherit; padding: 3px 6px; }
+#filters select { max-width: 26em; }
 #only-problems { background: #c53030; color: #ffffff; border: 1px solid #9b2c2c; border-radius: 4px; cursor: pointer; }
 #reset { border-radius: 4px; cursor: pointer; }
 #shown { color: #4a5568; }
@@ -376,6 +377,7 @@ section.asp h3 { font-size: 13px; margin: 0 0 3px; font-family: ui-monospace, "D
 .grounding { font: 11px system-ui, sans-serif; color: #4a5568; margin-left: 6px; }
 .caption { margin: 2px 0; white-space: pre-wrap; }
 .error { margin: 2px 0; color: #9b2c2c; white-space: pre-wrap; font-size: 12.5px; }
+.reason { margin: 2px 0; color: #718096; white-space: pre-wrap; font-size: 12.5px; }
 .empty { margin: 2px 0; color: #a0aec0; font-style: italic; }
 .stats { margin: 3px 0 0; color: #718096; font-size: 11.5px; }
 [hidden] { display: none !important; }
@@ -464,7 +466,9 @@ section.asp h3 { font-size: 13px; margin: 0 0 3px; font-family: ui-monospace, "D
           if (r.text.empty()) h << "<p class=\"empty\">(empty)</p>\n";
           else h << "<p class=\"caption\">" << E(r.text) << "</p>\n";
         }
-        if (!r.error.empty()) h << "<p class=\"error\">" << E(r.error) << "</p>\n";
+        // Only a failure's message is an error; an unavailable/abstained aspect's is a reason.
+        const char* cls = r.status == "failed" ? "error" : "reason";
+        if (!r.error.empty()) h << "<p class=\"" << cls << "\">" << E(r.error) << "</p>\n";
         else if (r.status != "ok" && r.status != "abstained") h << "<p class=\"error\">no error recorded</p>\n";
         h << "<p class=\"stats\">tokens <span class=\"tokens-in\">" << r.tokens_in << "</span> in / <span "
           << "class=\"tokens-out\">" << r.tokens_out << "</span> out / "
