@@ -13,6 +13,7 @@
 #include "dataset/hdf5_lzf.h"
 #include "dataset/hdf5_util.h"
 #include "dataset/molmobot_parse.h"
+#include "dataset/mp4_probe.h"
 
 namespace demian::dataset {
 namespace {
@@ -506,10 +507,22 @@ Result<std::unique_ptr<Dataset>> MolmoBotDataset::Open(const std::string& path) 
   info.raw_info["files"] = files;
   info.raw_info["action_field"] = ds->layout_.action_field;
   // A camera is present when the first episode's mp4 exists.
+  // Codec and size come from that mp4's boxes (the .h5 does not record them).
   for (auto& cam : info.cameras) {
     auto v = ds->Video(ds->episodes_.front().index, cam.key);
     cam.present = v.ok();
-    if (!v.ok()) spdlog::warn("{}", v.status().message());
+    if (!v.ok()) {
+      spdlog::warn("{}", v.status().message());
+      continue;
+    }
+    auto probe = ProbeMp4(v->path);
+    if (probe.ok()) {
+      cam.codec = probe->codec;
+      cam.width = probe->width;
+      cam.height = probe->height;
+    } else {
+      spdlog::warn("{}: codec and size unknown", probe.status().message());
+    }
   }
   std::string names;
   for (const auto& f : ds->files_) names += f.relative + "\n";

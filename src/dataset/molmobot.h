@@ -50,8 +50,8 @@
 //   * Cameras: the names under obs/sensor_param and obs/sensor_data of the first trajectory
 //     (depth streams "<cam>_depth" and non-name entries such as segmentation arrays are not
 //     cameras). Video(): the file named by obs/sensor_data/<cam>, else by the naming convention
-//     above, resolved beside the .h5 (symlinks followed); codec and size are left unknown
-//     ("", 0x0) because the .h5 does not record them.
+//     above, resolved beside the .h5 (symlinks followed). Codec and size are read from the
+//     first episode's mp4 boxes (mp4_probe.h); the .h5 does not record them.
 //   * Labels(): runs of obs/extra/policy_phase, named by obs_scene.policy_phases (else the
 //     planner's numbering, see molmobot_parse.h PhaseName); empty without policy_phase.
 //   * Metadata(): objects from obs_scene (referral expressions, object names); raw = obs_scene

@@ -16,6 +16,7 @@
 #include "dataset/embodiment.h"
 #include "dataset/hdf5_lzf.h"
 #include "dataset/molmobot_parse.h"
+#include "dataset/mp4_probe.h"
 #include "testing/testing.h"
 
 namespace demian::dataset {
@@ -205,6 +206,11 @@ TEST(MolmoBot, ReadsEveryFieldOfTheAuthorsLayout) {
   EXPECT_EQ(info.cameras[0].key, "exo_camera_1");
   EXPECT_EQ(info.cameras[1].key, "wrist_camera");
   EXPECT_TRUE(info.cameras[0].present);
+  for (const auto& cam : info.cameras) {  // from the mp4's boxes
+    EXPECT_TRUE(cam.codec == "h264" || cam.codec == "mpeg4") << cam.codec;
+    EXPECT_EQ(cam.width, 64);
+    EXPECT_EQ(cam.height, 48);
+  }
 
   int64_t total = 0;
   for (int t = 0; t < 2; ++t) {
@@ -579,6 +585,27 @@ TEST(MolmoBot, NotMolmoBot) {
   EXPECT_FALSE(IsMolmoBotFile(tmp / "trajectories_batch_1_of_1.h5"));
   EXPECT_EQ(OpenMolmoBot(tmp / "trajectories_batch_1_of_1.h5").status().message(),
             (tmp / "trajectories_batch_1_of_1.h5") + ": not an HDF5 file");
+}
+
+TEST(Mp4Probe, SizeAndCodecOrClearErrors) {
+  TempDir tmp("molmo");
+  Sample s = MakeSample(tmp);
+  const std::string mp4 = (fs::path(s.house) / "episode_00000001_wrist_camera_batch_1_of_1.mp4").string();
+  auto info = ProbeMp4(mp4);
+  ASSERT_TRUE(info.ok()) << info.status().ToString();
+  EXPECT_EQ(info->width, 64);
+  EXPECT_EQ(info->height, 48);
+  EXPECT_TRUE(info->codec == "h264" || info->codec == "mpeg4") << info->codec;
+  // Truncated: the moov box (written last by FFmpeg) is cut.
+  std::string bytes = demian::testing::ReadFile(mp4);
+  demian::testing::WriteFile(tmp / "cut.mp4", bytes.substr(0, bytes.size() - 100));
+  auto cut = ProbeMp4(tmp / "cut.mp4");
+  EXPECT_EQ(cut.status().code(), StatusCode::kCorrupt);
+  EXPECT_NE(cut.status().message().find(tmp / "cut.mp4"), std::string::npos) << cut.status().message();
+  demian::testing::WriteFile(tmp / "text.mp4", "hello, this is not a video at all");
+  EXPECT_EQ(ProbeMp4(tmp / "text.mp4").status().code(), StatusCode::kCorrupt);
+  EXPECT_EQ(ProbeMp4(tmp / "absent.mp4").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(ParseMoov(std::string_view("\0\0\0\x20trak", 8)).status().message(), "moov: truncated box");
 }
 
 // --- the parsing layer ------------------------------------------------------------------------
