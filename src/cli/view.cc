@@ -20,8 +20,8 @@ int RunView(int argc, char** argv) {
   app.add_option("--out", o.out, "Output directory (created if absent)")->required();
   app.add_option("--dataset", o.dataset, "Dataset to take thumbnails from (default: the path recorded in the store)");
   app.add_option("--camera", o.camera, "Camera key for thumbnails (default: the first camera with files)");
-  app.add_option("--thumbs", o.thumbs, "Thumbnails per segment (0 = none)")->check(CLI::Range(0, 16));
-  app.add_option("--thumb-width", o.thumb_width, "Thumbnail width in pixels")->check(CLI::Range(16, 1024));
+  app.add_option("--thumbs", o.thumbs, "Thumbnails per segment (0 = none)")->check(CLI::Range(0, 16))->capture_default_str();
+  app.add_option("--thumb-width", o.thumb_width, "Thumbnail width in pixels")->check(CLI::Range(16, 1024))->capture_default_str();
   app.add_option("--limit", o.limit, "List at most this many segments")->check(CLI::NonNegativeNumber);
   app.add_flag("--problems", o.problems_only, "List only segments with a failed or contradicted annotation");
   app.add_option("--backend", o.backend, "Only annotations of this backend");
