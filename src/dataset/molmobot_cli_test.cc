@@ -50,6 +50,14 @@ TEST(MolmoBotCli, InspectSegmentAnnotateExport) {
   EXPECT_EQ(table.exit_code, 0) << table.err;
   EXPECT_NE(table.out.find("molmobot"), std::string::npos) << table.out;
 
+  // The frames a VLM would see come from the camera mp4s.
+  auto frames = RunDemian({"frames", h5, "--episode", "1", "--count", "3", "--camera", "wrist_camera", "--out",
+                           tmp / "frames"});
+  EXPECT_EQ(frames.exit_code, 0) << frames.err;
+  int pngs = 0;
+  for (const auto& e : fs::directory_iterator(tmp / "frames")) pngs += e.path().extension() == ".png";
+  EXPECT_EQ(pngs, 3);
+
   // Labels: one segment per run of policy_phase, named by obs_scene's phase map.
   json labels = Json({"segment", h5, "--strategy", "labels", "--json"});
   ASSERT_EQ(labels.size(), 20u) << labels.dump();  // ten phase runs per trajectory
