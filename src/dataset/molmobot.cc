@@ -233,6 +233,16 @@ Result<std::vector<double>> ReadMatrix(hid_t loc, const std::string& name, hsize
   return out;
 }
 
+// Where a trajectory keeps its per-step phase ids: the writer puts every non-camera sensor under
+// obs/extra (PolicyPhaseSensor's uuid is "policy_phase"); a top-level policy_phase is accepted
+// too. "" when there is none.
+std::string PhasePath(hid_t traj) {
+  for (const char* p : {"obs/extra/policy_phase", "policy_phase"}) {
+    if (HasLink(traj, p)) return p;
+  }
+  return "";
+}
+
 // The mp4 base name the authors' writer and repair script give (traj i, camera, file name
 // "trajectories_batch_1_of_4.h5" -> "episode_0000000i_<camera>_batch_1_of_4.mp4").
 std::string ConventionalVideoName(int64_t traj, const std::string& camera, const std::string& h5_name) {
@@ -332,12 +342,12 @@ Status MolmoBotDataset::CheckTrajectory(hid_t traj, const std::string& where, hs
                              ", 7] array (x, y, z, qw, qx, qy, qz), got shape " + DimsText(s.dims));
     }
   }
-  if (HasLink(traj, "obs/extra/policy_phase")) {
-    DEMIAN_ASSIGN_OR_RETURN(Shape s, DatasetShape(traj, "obs/extra/policy_phase", where + "/obs/extra/policy_phase"));
+  if (std::string phase = PhasePath(traj); !phase.empty()) {
+    DEMIAN_ASSIGN_OR_RETURN(Shape s, DatasetShape(traj, phase, where + "/" + phase));
     bool ok = (s.dims.size() == 1 || (s.dims.size() == 2 && s.dims[1] == 1)) && s.dims[0] == steps;
     if (!ok) {
-      return Status::Corrupt(where + "/obs/extra/policy_phase: expected " + std::to_string(steps) +
-                             " phase ids, got shape " + DimsText(s.dims));
+      return Status::Corrupt(where + "/" + phase + ": expected " + std::to_string(steps) + " phase ids, got shape " +
+                             DimsText(s.dims));
     }
   }
   if (first) {
@@ -669,10 +679,10 @@ Result<VideoSource> MolmoBotDataset::Video(int64_t episode_index, const std::str
 Result<std::vector<LabelSpan>> MolmoBotDataset::Labels(int64_t episode_index) const {
   DEMIAN_ASSIGN_OR_RETURN(size_t at, Position(episode_index));
   DEMIAN_ASSIGN_OR_RETURN(OpenTraj o, OpenTrajectory(at));
-  if (!HasLink(o.group.get(), "obs/extra/policy_phase")) return std::vector<LabelSpan>{};
-  DEMIAN_ASSIGN_OR_RETURN(std::vector<int64_t> ids,
-                          ReadIds(o.group.get(), "obs/extra/policy_phase", static_cast<hsize_t>(trajs_[at].steps),
-                                  o.where + "/obs/extra/policy_phase"));
+  const std::string phase = PhasePath(o.group.get());
+  if (phase.empty()) return std::vector<LabelSpan>{};
+  DEMIAN_ASSIGN_OR_RETURN(std::vector<int64_t> ids, ReadIds(o.group.get(), phase, static_cast<hsize_t>(trajs_[at].steps),
+                                                            o.where + "/" + phase));
   DEMIAN_ASSIGN_OR_RETURN(json scene, ReadObsScene(o.group.get(), o.where));
   return molmobot::PhaseSpans(ids, episodes_[at].length, molmobot::ParseObsScene(scene).phases);
 }

@@ -557,6 +557,26 @@ TEST(MolmoBot, ObsSceneVariants) {
   EXPECT_EQ(info["success"], false);
 }
 
+TEST(MolmoBot, PhasesAtTheTrajectoryRootOrNone) {
+  TempDir tmp("molmo");
+  Sample s = MakeSample(tmp);
+  auto ids = RawInts(s.h5, "traj_0/obs/extra/policy_phase");
+  {
+    Edit e(s.h5);
+    e.Delete("traj_0/obs/extra/policy_phase");
+    e.Ints("traj_0/policy_phase", ids);
+    e.Delete("traj_1/obs/extra/policy_phase");
+  }
+  auto ds = Dataset::Open(s.h5);
+  ASSERT_TRUE(ds.ok()) << ds.status().ToString();
+  auto l0 = (*ds)->Labels(0);
+  ASSERT_TRUE(l0.ok());
+  EXPECT_EQ(l0->size(), 10u);
+  auto l1 = (*ds)->Labels(1);
+  ASSERT_TRUE(l1.ok());
+  EXPECT_TRUE(l1->empty()) << "no phase ids: no labels (the labels strategy falls back to the whole clip)";
+}
+
 TEST(MolmoBot, ValidTrajMaskSkipsInvalidTrajectories) {
   TempDir tmp("molmo");
   Sample s = MakeSample(tmp);
