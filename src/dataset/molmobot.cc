@@ -24,8 +24,8 @@ using nlohmann::json;
 constexpr size_t kMaxFiles = 1'000'000;
 constexpr size_t kMaxTrajectories = 10'000'000;
 constexpr hsize_t kMaxSteps = 10'000'000;
-constexpr hsize_t kMaxReadBytes = hsize_t{1} << 30;  // one array read at once
-constexpr double kDefaultFps = 15;                   // DROID's control rate
+constexpr hsize_t kMaxReadBytes = hsize_t{1} << 30;                     // one array read at once
+constexpr double kDefaultFps = 15;                                      // DROID's control rate
 const char* const kActionFields[] = {"commanded_action", "joint_pos"};  // preference order
 const char* const kSentinelFields[] = {"joint_pos", "joint_pos_rel", "ee_pose", "ee_twist"};
 const char* const kTcpNames[] = {"x", "y", "z", "qw", "qx", "qy", "qz"};
@@ -66,9 +66,7 @@ Result<Hid> OpenFile(const std::string& path) {
 struct ByteRows {
   size_t width = 0;
   std::vector<uint8_t> bytes;
-  std::string_view Row(size_t r) const {
-    return {reinterpret_cast<const char*>(bytes.data()) + r * width, width};
-  }
+  std::string_view Row(size_t r) const { return {reinterpret_cast<const char*>(bytes.data()) + r * width, width}; }
 };
 
 Status CheckByteRows(const Shape& s, hsize_t rows, const std::string& where) {
@@ -104,10 +102,12 @@ Result<ByteRows> ReadByteRows(hid_t loc, const std::string& name, hsize_t rows, 
 Result<std::string> ReadByteRow(hid_t loc, const std::string& name, hsize_t row, const std::string& where) {
   Hid d(H5Dopen2(loc, name.c_str(), H5P_DEFAULT));
   Hid space(d.ok() ? H5Dget_space(d.get()) : H5I_INVALID_HID);
-  if (!space.ok() || H5Sget_simple_extent_ndims(space.get()) != 2) return Status::Corrupt(where + ": not a (steps, K) array");
+  if (!space.ok() || H5Sget_simple_extent_ndims(space.get()) != 2)
+    return Status::Corrupt(where + ": not a (steps, K) array");
   hsize_t dims[2];
   H5Sget_simple_extent_dims(space.get(), dims, nullptr);
-  if (row >= dims[0] || dims[1] > molmobot::kMaxJsonBytes) return Status::Corrupt(where + ": no row " + std::to_string(row));
+  if (row >= dims[0] || dims[1] > molmobot::kMaxJsonBytes)
+    return Status::Corrupt(where + ": no row " + std::to_string(row));
   hsize_t start[2] = {row, 0}, count[2] = {1, dims[1]};
   if (H5Sselect_hyperslab(space.get(), H5S_SELECT_SET, start, nullptr, count, nullptr) < 0) {
     return Status::Corrupt(where + ": bad selection");
@@ -178,9 +178,11 @@ Result<json> ReadObsScene(hid_t traj, const std::string& where) {
 // Per-step integer ids, (rows,) or (rows, 1).
 Result<std::vector<int64_t>> ReadIds(hid_t loc, const std::string& name, hsize_t rows, const std::string& where) {
   DEMIAN_ASSIGN_OR_RETURN(Shape s, DatasetShape(loc, name, where));
-  bool shape_ok = (s.dims.size() == 1 || (s.dims.size() == 2 && s.dims[1] == 1)) && !s.dims.empty() && s.dims[0] == rows;
+  bool shape_ok =
+      (s.dims.size() == 1 || (s.dims.size() == 2 && s.dims[1] == 1)) && !s.dims.empty() && s.dims[0] == rows;
   if (!shape_ok || (s.type_class != H5T_INTEGER && s.type_class != H5T_FLOAT)) {
-    return Status::Corrupt(where + ": expected " + std::to_string(rows) + " integer phase ids, got shape " + DimsText(s.dims));
+    return Status::Corrupt(where + ": expected " + std::to_string(rows) + " integer phase ids, got shape " +
+                           DimsText(s.dims));
   }
   std::vector<int64_t> ids(static_cast<size_t>(rows));
   Hid d(H5Dopen2(loc, name.c_str(), H5P_DEFAULT));
@@ -319,10 +321,12 @@ Status MolmoBotDataset::CheckTrajectory(hid_t traj, const std::string& where, hs
         break;
       }
     }
-    if (layout_.action_field.empty()) return Status::Corrupt(where + "/actions/commanded_action: missing (and no actions/joint_pos)");
+    if (layout_.action_field.empty())
+      return Status::Corrupt(where + "/actions/commanded_action: missing (and no actions/joint_pos)");
   }
   const std::string action_path = "actions/" + layout_.action_field;
-  if (!HasLink(traj, action_path)) return Status::Corrupt(where + "/" + action_path + ": missing (the first trajectory has it)");
+  if (!HasLink(traj, action_path))
+    return Status::Corrupt(where + "/" + action_path + ": missing (the first trajectory has it)");
   DEMIAN_ASSIGN_OR_RETURN(Shape as, DatasetShape(traj, action_path, where + "/" + action_path));
   DEMIAN_RETURN_IF_ERROR(CheckByteRows(as, steps, where + "/" + action_path));
   for (const char* f : kSentinelFields) {
@@ -496,7 +500,9 @@ Result<std::unique_ptr<Dataset>> MolmoBotDataset::Open(const std::string& path) 
       rel.push_back(fs::relative(e.path(), root, ec).string());
     }
     std::sort(rel.begin(), rel.end());
-    if (rel.empty()) return Status::NotFound(root.string() + ": no traj*.h5 files (a MolmoBot directory holds trajectories_batch_<k>_of_<n>.h5)");
+    if (rel.empty())
+      return Status::NotFound(root.string() +
+                              ": no traj*.h5 files (a MolmoBot directory holds trajectories_batch_<k>_of_<n>.h5)");
     for (auto& r : rel) ds->files_.push_back({(root / r).string(), r});
   } else {
     ds->files_.push_back({root.string(), root.filename().string()});
@@ -505,7 +511,8 @@ Result<std::unique_ptr<Dataset>> MolmoBotDataset::Open(const std::string& path) 
   std::set<std::string> tasks;
   bool warned_fps = false;
   for (uint32_t i = 0; i < ds->files_.size(); ++i) DEMIAN_RETURN_IF_ERROR(ds->AddFile(i, &tasks, &warned_fps));
-  if (ds->episodes_.empty()) return Status::Corrupt(root.string() + ": every trajectory is marked invalid by valid_traj_mask");
+  if (ds->episodes_.empty())
+    return Status::Corrupt(root.string() + ": every trajectory is marked invalid by valid_traj_mask");
 
   Info& info = ds->info_;
   info.total_episodes = static_cast<int64_t>(ds->episodes_.size());
@@ -536,8 +543,8 @@ Result<std::unique_ptr<Dataset>> MolmoBotDataset::Open(const std::string& path) 
   }
   std::string names;
   for (const auto& f : ds->files_) names += f.relative + "\n";
-  ds->id_ = Hex64(Fnv1a64("molmobot\n" + names + std::to_string(info.total_episodes) + "\n" +
-                          std::to_string(info.total_frames)));
+  ds->id_ = Hex64(
+      Fnv1a64("molmobot\n" + names + std::to_string(info.total_episodes) + "\n" + std::to_string(info.total_frames)));
   return std::unique_ptr<Dataset>(std::move(ds));
 }
 
@@ -607,7 +614,8 @@ Result<FrameData> MolmoBotDataset::ReadFrames(int64_t episode_index) const {
       const int64_t frame = static_cast<int64_t>(r) - 1;
       double* out = f.action.data() + frame * f.action_dim;
       if (j->is_object() && j->empty()) {
-        if (r + 1 != steps) return Status::Corrupt(rw + ": empty action {}; only the last row may be the done sentinel");
+        if (r + 1 != steps)
+          return Status::Corrupt(rw + ": empty action {}; only the last row may be the done sentinel");
         present.assign(groups, false);
       } else {
         Status s = molmobot::FlattenPresent(*j, layout_.action, out, &present);
@@ -681,8 +689,8 @@ Result<std::vector<LabelSpan>> MolmoBotDataset::Labels(int64_t episode_index) co
   DEMIAN_ASSIGN_OR_RETURN(OpenTraj o, OpenTrajectory(at));
   const std::string phase = PhasePath(o.group.get());
   if (phase.empty()) return std::vector<LabelSpan>{};
-  DEMIAN_ASSIGN_OR_RETURN(std::vector<int64_t> ids, ReadIds(o.group.get(), phase, static_cast<hsize_t>(trajs_[at].steps),
-                                                            o.where + "/" + phase));
+  DEMIAN_ASSIGN_OR_RETURN(std::vector<int64_t> ids,
+                          ReadIds(o.group.get(), phase, static_cast<hsize_t>(trajs_[at].steps), o.where + "/" + phase));
   DEMIAN_ASSIGN_OR_RETURN(json scene, ReadObsScene(o.group.get(), o.where));
   return molmobot::PhaseSpans(ids, episodes_[at].length, molmobot::ParseObsScene(scene).phases);
 }

@@ -52,8 +52,9 @@
 //     cameras). Video(): the file named by obs/sensor_data/<cam>, else by the naming convention
 //     above, resolved beside the .h5 (symlinks followed). Codec and size are read from the
 //     first episode's mp4 boxes (mp4_probe.h); the .h5 does not record them.
-//   * Labels(): runs of obs/extra/policy_phase (or a top-level policy_phase), named by obs_scene.policy_phases (else the
-//     planner's numbering, see molmobot_parse.h PhaseName); empty without policy_phase.
+//   * Labels(): runs of obs/extra/policy_phase (or a top-level policy_phase), named by
+//     obs_scene.policy_phases (else the planner's numbering, see molmobot_parse.h PhaseName);
+//     empty without policy_phase.
 //   * Metadata(): objects from obs_scene (referral expressions, object names); raw = obs_scene
 //     as read, plus "task_info" = the last obs/extra/task_info row (Infinity/NaN read as null).
 //   * id(): FNV-1a 64 of "molmobot\n<relative file names>\n<episodes>\n<frames>".

@@ -4,9 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
-#include <sstream>
-
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "testing/testing.h"
 
@@ -51,8 +50,8 @@ TEST(MolmoBotCli, InspectSegmentAnnotateExport) {
   EXPECT_NE(table.out.find("molmobot"), std::string::npos) << table.out;
 
   // The frames a VLM would see come from the camera mp4s.
-  auto frames = RunDemian({"frames", h5, "--episode", "1", "--count", "3", "--camera", "wrist_camera", "--out",
-                           tmp / "frames"});
+  auto frames =
+      RunDemian({"frames", h5, "--episode", "1", "--count", "3", "--camera", "wrist_camera", "--out", tmp / "frames"});
   EXPECT_EQ(frames.exit_code, 0) << frames.err;
   int pngs = 0;
   for (const auto& e : fs::directory_iterator(tmp / "frames")) pngs += e.path().extension() == ".png";

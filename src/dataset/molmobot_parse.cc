@@ -101,7 +101,8 @@ Result<json> ParseLenientJson(std::string_view text) {
   if (text.find_first_not_of(" \t\r\n") == std::string_view::npos) return Status::Corrupt("empty, expected JSON");
   int depth = 0;
   std::string fixed = ReplaceNonFinite(text, &depth);
-  if (depth > kMaxJsonDepth) return Status::Corrupt("JSON nested deeper than " + std::to_string(kMaxJsonDepth) + " levels");
+  if (depth > kMaxJsonDepth)
+    return Status::Corrupt("JSON nested deeper than " + std::to_string(kMaxJsonDepth) + " levels");
   try {
     return json::parse(fixed);
   } catch (const json::exception& e) {
@@ -190,7 +191,8 @@ Status MergeLayout(const json& row, VectorLayout* layout) {
       }
       continue;
     }
-    if (layout->width() + width > kMaxWidth) return Status::Corrupt("more than " + std::to_string(kMaxWidth) + " values");
+    if (layout->width() + width > kMaxWidth)
+      return Status::Corrupt("more than " + std::to_string(kMaxWidth) + " values");
     layout->groups.insert(it, {key, width});
   }
   return Status::Ok();
@@ -213,7 +215,8 @@ Status FlattenPresent(const json& row, const VectorLayout& layout, double* out, 
           out[i++] = e.is_number() ? e.get<double>() : std::numeric_limits<double>::quiet_NaN();
         }
       } else {
-        return Status::Corrupt("key '" + key + "': expected " + std::to_string(width) + " numbers as in the other rows");
+        return Status::Corrupt("key '" + key + "': expected " + std::to_string(width) +
+                               " numbers as in the other rows");
       }
       (*present)[g] = true;
     }
@@ -227,9 +230,10 @@ std::string ReadableObjectName(const std::string& name) {
   std::string word;
   auto flush = [&] {
     if (word.empty()) return;
-    bool digits = std::all_of(word.begin(), word.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); });
-    bool hex_id = word.size() >= 8 &&
-                  std::all_of(word.begin(), word.end(), [](char c) { return std::isxdigit(static_cast<unsigned char>(c)); });
+    bool digits =
+        std::all_of(word.begin(), word.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); });
+    bool hex_id = word.size() >= 8 && std::all_of(word.begin(), word.end(),
+                                                  [](char c) { return std::isxdigit(static_cast<unsigned char>(c)); });
     if (!digits && !hex_id) words.push_back(word);
     word.clear();
   };

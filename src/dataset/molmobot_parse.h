@@ -12,12 +12,11 @@
 
 #include <cstdint>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
 #include <utility>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "common/status.h"
 #include "dataset/dataset.h"
@@ -66,9 +65,9 @@ Status FlattenPresent(const nlohmann::json& row, const VectorLayout& layout, dou
 
 // What the reader takes from obs_scene (a JSON object; anything else gives an empty SceneInfo).
 struct SceneInfo {
-  std::string task;        // task_description, else text
-  std::string task_type;   // task_type ("pick_and_place", ...)
-  double policy_dt_ms = 0; // 0 when absent or not a positive number
+  std::string task;         // task_description, else text
+  std::string task_type;    // task_type ("pick_and_place", ...)
+  double policy_dt_ms = 0;  // 0 when absent or not a positive number
   // policy_phases, as phase id -> name. The authors' planner writes {name: id}; {id: name}
   // (string keys holding integers) is accepted too. Entries that are neither are skipped.
   std::map<int64_t, std::string> phases;

@@ -190,8 +190,8 @@ TEST(MolmoBot, ReadsEveryFieldOfTheAuthorsLayout) {
   EXPECT_EQ(info.total_episodes, 2);
   EXPECT_EQ(info.total_tasks, 2);
 
-  std::vector<std::string> want_state = {"tcp_pose.x", "tcp_pose.y", "tcp_pose.z", "tcp_pose.qw", "tcp_pose.qx",
-                                         "tcp_pose.qy", "tcp_pose.qz"};
+  std::vector<std::string> want_state = {"tcp_pose.x",  "tcp_pose.y",  "tcp_pose.z", "tcp_pose.qw",
+                                         "tcp_pose.qx", "tcp_pose.qy", "tcp_pose.qz"};
   for (int i = 0; i < 7; ++i) want_state.push_back("qpos.arm." + std::to_string(i));
   want_state.push_back("qpos.gripper.0");
   want_state.push_back("qpos.gripper.1");
@@ -223,7 +223,8 @@ TEST(MolmoBot, ReadsEveryFieldOfTheAuthorsLayout) {
     EXPECT_EQ(ep.length, static_cast<int64_t>(T) - 1) << "the last state has no action after it";
     EXPECT_EQ(ep.global_from, total);
     total += ep.length;
-    EXPECT_EQ(ep.task, t == 0 ? "pick up the apple and place it in the bowl" : "pick up the mug and place it in the bowl");
+    EXPECT_EQ(ep.task,
+              t == 0 ? "pick up the apple and place it in the bowl" : "pick up the mug and place it in the bowl");
 
     auto frames = (*ds)->ReadFrames(ep.index);
     ASSERT_TRUE(frames.ok()) << frames.status().ToString();
@@ -317,7 +318,7 @@ TEST(MolmoBot, ReadsEveryFieldOfTheAuthorsLayout) {
   ASSERT_TRUE(f0.ok());
   auto openings = emb->GripperOpenings(*f0);
   ASSERT_EQ(openings.size(), static_cast<size_t>(f0->frames));
-  EXPECT_DOUBLE_EQ(openings.front(), 1.0);  // open at the start
+  EXPECT_DOUBLE_EQ(openings.front(), 1.0);                                                        // open at the start
   EXPECT_TRUE(std::any_of(openings.begin(), openings.end(), [](double o) { return o == 0.0; }));  // closes
 }
 
@@ -376,7 +377,8 @@ TEST(MolmoBot, MissingMp4NamedBySensorData) {
   EXPECT_FALSE((*ds)->info().cameras[1].present) << "the first episode's wrist mp4 is gone";
   auto v = (*ds)->Video(0, "wrist_camera");
   ASSERT_EQ(v.status().code(), StatusCode::kNotFound);
-  EXPECT_NE(MessageOf(v.status()).find("/traj_0/obs/sensor_data/wrist_camera"), std::string::npos) << v.status().message();
+  EXPECT_NE(MessageOf(v.status()).find("/traj_0/obs/sensor_data/wrist_camera"), std::string::npos)
+      << v.status().message();
   EXPECT_NE(MessageOf(v.status()).find("episode_00000000_wrist_camera_batch_1_of_1.mp4"), std::string::npos);
   // Frames and labels do not need the videos.
   EXPECT_TRUE((*ds)->ReadFrames(0).ok());
@@ -456,7 +458,8 @@ TEST(MolmoBot, ActionsJsonGarbageNamesTheRow) {
 
   bad[5] = "{\"arm\":[1,2,3],\"gripper\":[0]}";  // JSON, but not the layout
   st = frames_error(bad);
-  EXPECT_NE(st.message().find("/traj_1/actions/commanded_action row 5: key 'arm': expected 7 numbers"), std::string::npos)
+  EXPECT_NE(st.message().find("/traj_1/actions/commanded_action row 5: key 'arm': expected 7 numbers"),
+            std::string::npos)
       << st.message();
 
   bad[5] = "{}";  // the done sentinel only in the last row
@@ -672,14 +675,16 @@ TEST(MolmoBotParse, LayoutAndFlatten) {
 TEST(MolmoBotParse, UnionLayoutAndPartialRows) {
   molmobot::VectorLayout layout;
   ASSERT_TRUE(molmobot::MergeLayout(json::parse(R"({"arm": [1, 2]})"), &layout).ok());
-  ASSERT_TRUE(molmobot::MergeLayout(json::parse(R"({"gripper": [9], "arm": [3, 4], "base": [0, 0, 0]})"), &layout).ok());
-  EXPECT_EQ(layout.Names("c"), (std::vector<std::string>{"c.arm.0", "c.arm.1", "c.base.0", "c.base.1", "c.base.2",
-                                                         "c.gripper.0"}));
+  ASSERT_TRUE(
+      molmobot::MergeLayout(json::parse(R"({"gripper": [9], "arm": [3, 4], "base": [0, 0, 0]})"), &layout).ok());
+  EXPECT_EQ(layout.Names("c"),
+            (std::vector<std::string>{"c.arm.0", "c.arm.1", "c.base.0", "c.base.1", "c.base.2", "c.gripper.0"}));
   EXPECT_EQ(molmobot::MergeLayout(json::parse(R"({"arm": [1]})"), &layout).message(),
             "key 'arm': 1 values, earlier rows have 2");
   std::vector<double> out(6, -1);
   std::vector<bool> present;
-  ASSERT_TRUE(molmobot::FlattenPresent(json::parse(R"({"arm": [5, 6], "other": 1})"), layout, out.data(), &present).ok());
+  ASSERT_TRUE(
+      molmobot::FlattenPresent(json::parse(R"({"arm": [5, 6], "other": 1})"), layout, out.data(), &present).ok());
   EXPECT_EQ(present, (std::vector<bool>{true, false, false}));
   EXPECT_EQ(out, (std::vector<double>{5, 6, -1, -1, -1, -1}));
   EXPECT_FALSE(molmobot::FlattenPresent(json::parse(R"({"gripper": [1, 2]})"), layout, out.data(), &present).ok());

@@ -117,11 +117,13 @@ Result<Mp4VideoInfo> ProbeMp4(const std::string& path) {
     } else if (size == 0) {
       size = file_size - at;
     }
-    if (size < header || size > file_size - at) return Status::Corrupt(path + ": mp4 box at byte " + std::to_string(at) + " overruns the file");
+    if (size < header || size > file_size - at)
+      return Status::Corrupt(path + ": mp4 box at byte " + std::to_string(at) + " overruns the file");
     if (head.substr(4, 4) == "moov") {
       if (size - header > kMaxMoovBytes) return Status::Corrupt(path + ": moov box larger than 64 MiB");
       std::string moov(static_cast<size_t>(size - header), '\0');
-      if (!in.read(moov.data(), static_cast<std::streamsize>(moov.size()))) return Status::Corrupt(path + ": truncated moov");
+      if (!in.read(moov.data(), static_cast<std::streamsize>(moov.size())))
+        return Status::Corrupt(path + ": truncated moov");
       auto info = ParseMoov(moov);
       if (!info.ok()) return info.status().WithContext(path);
       return info;

@@ -1,11 +1,11 @@
 #include "sample/molmobot.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <filesystem>
-
-#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "dataset/hdf5_lzf.h"
@@ -19,8 +19,8 @@ namespace fs = std::filesystem;
 using dataset::Hid;
 using nlohmann::json;
 
-constexpr size_t kRowBytes = 2000;      // the authors' str_max_len for dict sensors
-constexpr size_t kTaskInfoBytes = 4000; // TaskInfoSensor's
+constexpr size_t kRowBytes = 2000;       // the authors' str_max_len for dict sensors
+constexpr size_t kTaskInfoBytes = 4000;  // TaskInfoSensor's
 constexpr const char* kH5Name = "trajectories_batch_1_of_1.h5";
 constexpr const char* kBatchSuffix = "_batch_1_of_1";
 
@@ -31,13 +31,15 @@ const char* const kPhaseNames[] = {"unknown", "gripper-open", "pregrasp", "grasp
 struct Vec3 {
   double x = 0, y = 0, z = 0;
 };
-Vec3 Lerp(const Vec3& a, const Vec3& b, double t) { return {a.x + (b.x - a.x) * t, a.y + (b.y - a.y) * t, a.z + (b.z - a.z) * t}; }
+Vec3 Lerp(const Vec3& a, const Vec3& b, double t) {
+  return {a.x + (b.x - a.x) * t, a.y + (b.y - a.y) * t, a.z + (b.z - a.z) * t};
+}
 
 // One scripted step: the pose the TCP is at, the gripper command issued there, its phase.
 struct Step {
   Vec3 tcp;
-  bool close = false;    // gripper command: closed (255) or open (0)
-  double finger = 0;     // measured finger joint (0 open .. 0.824 closed; 0.45 on the object)
+  bool close = false;  // gripper command: closed (255) or open (0)
+  double finger = 0;   // measured finger joint (0 open .. 0.824 closed; 0.45 on the object)
   int64_t phase = 0;
   std::array<double, 7> arm{};
 };
@@ -54,14 +56,22 @@ std::vector<Step> Simulate(int traj) {
   const Vec3 bowl{0.45, -0.20, 0.05};
   auto target = [&](int64_t phase, const Vec3& at) -> Vec3 {
     switch (phase) {
-      case 2: return {object.x, object.y, 0.20};  // pregrasp: above the object
-      case 3: return {object.x, object.y, 0.08};  // grasp: down to it
-      case 5: return {object.x, object.y, 0.30};  // lift
-      case 6: return {bowl.x, bowl.y, 0.30};      // preplace: above the bowl
-      case 7: return {bowl.x, bowl.y, 0.14};      // place
-      case 8: return {bowl.x, bowl.y, 0.30};      // retreat: up
-      case 9: return home;                        // go_home
-      default: return at;                         // gripper phases hold still
+      case 2:
+        return {object.x, object.y, 0.20};  // pregrasp: above the object
+      case 3:
+        return {object.x, object.y, 0.08};  // grasp: down to it
+      case 5:
+        return {object.x, object.y, 0.30};  // lift
+      case 6:
+        return {bowl.x, bowl.y, 0.30};  // preplace: above the bowl
+      case 7:
+        return {bowl.x, bowl.y, 0.14};  // place
+      case 8:
+        return {bowl.x, bowl.y, 0.30};  // retreat: up
+      case 9:
+        return home;  // go_home
+      default:
+        return at;  // gripper phases hold still
     }
   };
   std::vector<Step> steps;
@@ -136,7 +146,8 @@ class H5Writer {
   Status JsonRows(hid_t parent, const std::string& name, const std::vector<std::string>& rows, size_t width) {
     std::vector<uint8_t> bytes(rows.size() * width, 0);
     for (size_t r = 0; r < rows.size(); ++r) {
-      if (rows[r].size() > width) return Status::Internal(name + ": row " + std::to_string(r) + " exceeds " + std::to_string(width) + " bytes");
+      if (rows[r].size() > width)
+        return Status::Internal(name + ": row " + std::to_string(r) + " exceeds " + std::to_string(width) + " bytes");
       std::copy(rows[r].begin(), rows[r].end(), bytes.begin() + static_cast<std::ptrdiff_t>(r * width));
     }
     return Write(parent, name, {rows.size(), width}, H5T_STD_U8LE, H5T_NATIVE_UINT8, bytes.data());
@@ -240,8 +251,8 @@ Status WriteTrajectory(H5Writer& w, const MolmoBotSampleOptions& o, const fs::pa
     grasped = grasped || s.close;
     // Python writes float('inf') as the bare token Infinity: position_error is infinite until
     // the object is held.
-    json info = {{"cumulative_reward", r * 0.01}, {"num_steps_taken", r}, {"position_error", "@INF@"},
-                 {"success", r + 3 >= T}};
+    json info = {
+        {"cumulative_reward", r * 0.01}, {"num_steps_taken", r}, {"position_error", "@INF@"}, {"success", r + 3 >= T}};
     std::string text = Dumps(info);
     std::string inf = grasped ? fmt::format("{:.3f}", 0.2 - 0.2 * r / T) : "Infinity";
     text.replace(text.find("\"@INF@\""), 7, inf);
@@ -262,7 +273,8 @@ Status WriteTrajectory(H5Writer& w, const MolmoBotSampleOptions& o, const fs::pa
   joint_pos.push_back(Dumps({{"arm", Round(steps[0].arm)}, {"gripper", std::vector<double>{gripper_cmd(steps[0])}}}));
   joint_pos_rel.push_back(Dumps({{"arm", std::vector<double>(7, 0.0)}}));
   ee_twist.push_back(Dumps({{"arm", std::vector<double>(6, 0.0)}}));
-  ee_pose.push_back(Dumps({{"arm", std::vector<double>{steps[0].tcp.x, steps[0].tcp.y, steps[0].tcp.z, 0.0, 1.0, 0.0, 0.0}}}));
+  ee_pose.push_back(
+      Dumps({{"arm", std::vector<double>{steps[0].tcp.x, steps[0].tcp.y, steps[0].tcp.z, 0.0, 1.0, 0.0, 0.0}}}));
   for (size_t r = 0; r + 1 < T; ++r) {
     const Step& s = steps[r];
     const Step& next = steps[r + 1];
@@ -280,7 +292,8 @@ Status WriteTrajectory(H5Writer& w, const MolmoBotSampleOptions& o, const fs::pa
     for (int j = 0; j < 7; ++j) d[j] = next.arm[j] - s.arm[j];
     joint_pos_rel.push_back(Dumps({{"arm", Round(d)}}));
     ee_pose.push_back(Dumps({{"arm", std::vector<double>{next.tcp.x, next.tcp.y, next.tcp.z, 0.0, 1.0, 0.0, 0.0}}}));
-    ee_twist.push_back(Dumps({{"arm", std::vector<double>{next.tcp.x - s.tcp.x, next.tcp.y - s.tcp.y, next.tcp.z - s.tcp.z, 0.0, 0.0, 0.0}}}));
+    ee_twist.push_back(Dumps({{"arm", std::vector<double>{next.tcp.x - s.tcp.x, next.tcp.y - s.tcp.y,
+                                                          next.tcp.z - s.tcp.z, 0.0, 0.0, 0.0}}}));
   }
   DEMIAN_RETURN_IF_ERROR(w.JsonRows(actions.get(), "commanded_action", commanded, kRowBytes));
   DEMIAN_RETURN_IF_ERROR(w.JsonRows(actions.get(), "joint_pos", joint_pos, kRowBytes));
@@ -292,8 +305,9 @@ Status WriteTrajectory(H5Writer& w, const MolmoBotSampleOptions& o, const fs::pa
   for (size_t c = 0; c < o.cameras.size(); ++c) {
     const std::string& cam = o.cameras[c];
     std::string file = fmt::format("episode_{:08d}_{}{}.mp4", traj, cam, kBatchSuffix);
-    DEMIAN_ASSIGN_OR_RETURN(video::Mp4Writer mp4, video::Mp4Writer::Open((dir / file).string(), o.width, o.height,
-                                                                       static_cast<int>(std::lround(1000.0 / o.policy_dt_ms))));
+    DEMIAN_ASSIGN_OR_RETURN(video::Mp4Writer mp4,
+                            video::Mp4Writer::Open((dir / file).string(), o.width, o.height,
+                                                   static_cast<int>(std::lround(1000.0 / o.policy_dt_ms))));
     for (const Step& s : steps) DEMIAN_RETURN_IF_ERROR(mp4.Write(DrawFrame(o, static_cast<int>(c), s)));
     DEMIAN_RETURN_IF_ERROR(mp4.Close());
     summary->mp4s.push_back((dir / file).string());
@@ -365,10 +379,12 @@ std::vector<int64_t> MolmoBotSamplePhases(int traj) {
 Result<MolmoBotSampleSummary> WriteMolmoBotSample(const MolmoBotSampleOptions& o) {
   if (o.out.empty()) return Status::InvalidArgument("--out is required");
   if (o.trajectories < 1 || o.trajectories > 50) {
-    return Status::InvalidArgument(fmt::format("--episodes {} must be in [1, 50] for --format molmobot", o.trajectories));
+    return Status::InvalidArgument(
+        fmt::format("--episodes {} must be in [1, 50] for --format molmobot", o.trajectories));
   }
   if (o.width < 16 || o.height < 16 || o.width > 512 || o.height > 512 || o.width % 2 || o.height % 2) {
-    return Status::InvalidArgument(fmt::format("--size {}x{}: width and height must be even, in [16, 512]", o.width, o.height));
+    return Status::InvalidArgument(
+        fmt::format("--size {}x{}: width and height must be even, in [16, 512]", o.width, o.height));
   }
   if (o.cameras.empty()) return Status::InvalidArgument("at least one camera is needed");
   if (!(o.policy_dt_ms > 0)) return Status::InvalidArgument("policy_dt_ms must be positive");

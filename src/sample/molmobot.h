@@ -46,15 +46,15 @@ struct MolmoBotSampleOptions {
   std::string out;
   int trajectories = 2;  // [1, 50]
   std::vector<std::string> cameras = {"exo_camera_1", "wrist_camera"};
-  int width = 64;        // even, [16, 512]
-  int height = 48;       // even, [16, 512]
+  int width = 64;                           // even, [16, 512]
+  int height = 48;                          // even, [16, 512]
   double policy_dt_ms = 66.66666666666667;  // 15 fps, as MolmoBot's DROID setup
   bool force = false;
 };
 
 struct MolmoBotSampleSummary {
-  std::string root;    // absolute path of `out`
-  std::string h5;      // absolute path of the trajectories file
+  std::string root;  // absolute path of `out`
+  std::string h5;    // absolute path of the trajectories file
   int64_t trajectories = 0;
   std::vector<int64_t> steps;  // T per trajectory
   std::vector<std::string> mp4s;
