@@ -342,6 +342,55 @@ TEST(MolmoBot, DirectoryOfHouses) {
   EXPECT_EQ((*dir)->id(), (*Dataset::Open(s.dir))->id());
 }
 
+TEST(MolmoBot, DirectoryOfTwoHousesNumbersEpisodesAcrossFiles) {
+  TempDir tmp("molmo");
+  Sample s = MakeSample(tmp);
+  fs::copy(s.house, fs::path(s.dir) / "house_1");
+  auto ds = Dataset::Open(s.dir);
+  ASSERT_TRUE(ds.ok()) << ds.status().ToString();
+  ASSERT_EQ((*ds)->episodes().size(), 4u);
+  for (int i = 0; i < 4; ++i) EXPECT_EQ((*ds)->episodes()[i].index, i);
+  EXPECT_EQ((*ds)->episodes()[2].global_from, (*ds)->episodes()[0].length + (*ds)->episodes()[1].length);
+  EXPECT_EQ((*ds)->info().raw_info["file_count"], 2);
+  // Episode 2 is house_1's traj_0: its video is beside that file.
+  auto v = (*ds)->Video(2, "exo_camera_1");
+  ASSERT_TRUE(v.ok()) << v.status().ToString();
+  EXPECT_EQ(v->path, (fs::path(s.dir) / "house_1" / "episode_00000000_exo_camera_1_batch_1_of_1.mp4").string());
+  EXPECT_EQ((*ds)->episodes()[2].task, (*ds)->episodes()[0].task);
+}
+
+TEST(MolmoBot, DepthAndSegmentationEntriesAreNotCameras) {
+  TempDir tmp("molmo");
+  Sample s = MakeSample(tmp);
+  hid_t f = OpenRead(s.h5);
+  hsize_t T = Dims(f, "traj_0/obs/agent/qpos")[0];
+  H5Fclose(f);
+  {
+    Edit e(s.h5);
+    e.Rows("traj_0/obs/sensor_data/exo_camera_1_seg", std::vector<std::string>(T, "x"), 16);  // a (T, 16) array
+  }
+  {
+    // A depth stream's file name entry, as the writer stores it.
+    hid_t w = H5Fopen(s.h5.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    std::string name = "episode_00000000_exo_camera_1_depth_batch_1_of_1.mp4";
+    std::vector<uint8_t> bytes(100, 0);
+    std::copy(name.begin(), name.end(), bytes.begin());
+    hsize_t dims[1] = {100};
+    hid_t space = H5Screate_simple(1, dims, nullptr);
+    hid_t d = H5Dcreate2(w, "traj_0/obs/sensor_data/exo_camera_1_depth", H5T_STD_U8LE, space, H5P_DEFAULT, H5P_DEFAULT,
+                         H5P_DEFAULT);
+    EXPECT_GE(H5Dwrite(d, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, bytes.data()), 0);
+    H5Dclose(d);
+    H5Sclose(space);
+    H5Fclose(w);
+  }
+  auto ds = Dataset::Open(s.h5);
+  ASSERT_TRUE(ds.ok()) << ds.status().ToString();
+  ASSERT_EQ((*ds)->info().cameras.size(), 2u);
+  EXPECT_EQ((*ds)->info().cameras[0].key, "exo_camera_1");
+  EXPECT_EQ((*ds)->info().cameras[1].key, "wrist_camera");
+}
+
 TEST(MolmoBot, UnrepairedSensorDataFallsBackToTheNamingConvention) {
   TempDir tmp("molmo");
   Sample s = MakeSample(tmp);
