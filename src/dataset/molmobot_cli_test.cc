@@ -111,6 +111,29 @@ TEST(MolmoBotCli, InspectSegmentAnnotateExport) {
   ASSERT_EQ(ann2.exit_code, 0) << ann2.err;
 }
 
+// The VLM path: frames sampled from the camera mp4s go to an OpenAI-compatible server (the fake
+// one in tools/), one request per aspect of each phase segment.
+TEST(MolmoBotCli, AnnotateWithTheOpenAiBackendSendsFramesFromTheMp4s) {
+  TempDir tmp("molmocli");
+  const std::string h5 = Sample(tmp);
+  demian::testing::Background server({demian::testing::ToolBin("fake_vlm_server"), "--port", "0"});
+  const int port = demian::testing::StartServerPort(server);
+  ASSERT_GT(port, 0);
+  auto r = RunDemian({"annotate", h5, "--store", tmp / "vlm.duckdb", "--backend", "openai", "--endpoint",
+                      "http://127.0.0.1:" + std::to_string(port) + "/v1", "--model", "fake", "--strategy", "labels",
+                      "--camera", "exo_camera_1", "--limit", "3", "-q"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  json summary = json::parse(r.out, nullptr, false);
+  ASSERT_TRUE(summary.is_object()) << r.out;
+  EXPECT_EQ(summary["ok"], 12) << r.out;  // 3 segments x 4 aspects
+  EXPECT_EQ(summary["failed"], 0);
+  EXPECT_EQ(summary["prompts"], "robot");
+  // The fake server counts 66 prompt tokens per (valid JPEG) image: at least one per request.
+  EXPECT_GE(summary["tokens_in"].get<int64_t>(), 12 * 66);
+  json stats = json::parse(demian::testing::HttpGet(port, "/stats"), nullptr, false);
+  EXPECT_EQ(stats["violations"], 0) << stats.dump();
+}
+
 TEST(MolmoBotCli, ErrorsNameTheFile) {
   TempDir tmp("molmocli");
   const std::string h5 = Sample(tmp);
