@@ -8,7 +8,9 @@
 //                      preset: forward/backward/left/right/up/down, "rotates") and gripper
 //                      events (closes/opens, with hysteresis). Joint-only robots are described
 //                      joint by joint with the preset's words ("the shoulder pans left while the
-//                      elbow flexes"). A recording with neither (human video) is `unavailable`.
+//                      elbow flexes"). Presets with `hands` (EgoVerse) describe each hand in the
+//                      camera's directions ("the right hand reaches forward, then lifts"; never a
+//                      gripper; kinematic_hands.cc). A recording with none of these is `unavailable`.
 //   arm_pose           the state at the start, middle and end of the segment: gripper
 //                      open/closed, height within the segment, reach relative to the start.
 //   reasoning          the segment's place in the episode (approach / main manipulation /
@@ -67,6 +69,7 @@ enum class MotionSource {
   kEndEffector,  // Cartesian words from eef_pos (+ eef_quat)
   kJoints,       // per-joint words from the preset's joints
   kGripperOnly,  // only gripper events
+  kHands,        // human hands (Embodiment::hands): per-hand movements, no gripper
 };
 
 enum class GripperEvent { kNone, kCloses, kOpens };

@@ -11,6 +11,8 @@
 #include <string_view>
 #include <vector>
 
+#include "backend/kinematic.h"
+
 namespace demian::backend::kinematic {
 
 // Untrusted text (task, label, object names) made safe to embed in a caption: underscores become
@@ -38,5 +40,12 @@ std::string PastParticiple(const std::string& word);
 // The display name of a joint for a caption: "shoulder_pan" with word "pans left" -> "shoulder"
 // (the word already says "pan"); "joint_3" -> "joint 3".
 std::string JointDisplayName(const std::string& name, const std::string& word);
+
+// Hands (kinematic_hands.cc): what DescribeMotion / DescribeArmPose return for an embodiment
+// with `hands`. MotionPhase::words of the result start with "<side> hand".
+Result<MotionSummary> DescribeHandMotion(const dataset::FrameData& frames, int64_t from, int64_t to,
+                                         const dataset::Embodiment& embodiment, double fps, const DescribeOptions& options);
+Result<ArmPoseSummary> DescribeHandPose(const dataset::FrameData& frames, int64_t from, int64_t to,
+                                        const dataset::Embodiment& embodiment, double fps, const DescribeOptions& options);
 
 }  // namespace demian::backend::kinematic

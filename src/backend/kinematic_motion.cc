@@ -766,6 +766,7 @@ std::string GripperWord(const Analysis& an, int64_t i, bool grasped) {
 
 Result<MotionSummary> DescribeMotion(const dataset::FrameData& frames, int64_t from, int64_t to,
                                      const dataset::Embodiment& embodiment, double fps, const DescribeOptions& options) {
+  if (!embodiment.hands.empty()) return kinematic::DescribeHandMotion(frames, from, to, embodiment, fps, options);
   DEMIAN_ASSIGN_OR_RETURN(Analysis an, Analyse(frames, from, to, embodiment, fps, options.kinematic));
   MotionSummary out;
   out.source = an.source;
@@ -784,13 +785,15 @@ Result<MotionSummary> DescribeMotion(const dataset::FrameData& frames, int64_t f
     case MotionSource::kEndEffector: out.text = CartesianText(an, embodiment, opt); break;
     case MotionSource::kJoints: out.text = JointText(an, opt); break;
     case MotionSource::kGripperOnly: out.text = GripperOnlyText(an, opt); break;
-    case MotionSource::kNone: break;
+    case MotionSource::kNone:
+    case MotionSource::kHands: break;  // hands never reach Analyse: DescribeHandMotion
   }
   return out;
 }
 
 Result<ArmPoseSummary> DescribeArmPose(const dataset::FrameData& frames, int64_t from, int64_t to,
                                        const dataset::Embodiment& embodiment, double fps, const DescribeOptions& options) {
+  if (!embodiment.hands.empty()) return kinematic::DescribeHandPose(frames, from, to, embodiment, fps, options);
   DEMIAN_ASSIGN_OR_RETURN(Analysis an, Analyse(frames, from, to, embodiment, fps, options.kinematic));
   ArmPoseSummary out;
   if (an.source == MotionSource::kNone) {

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <system_error>
 
+#include "dataset/egoverse.h"
 #include "dataset/hdf5.h"
 #include "dataset/lerobot.h"
 #include "dataset/molmobot.h"
@@ -75,6 +76,8 @@ Result<std::unique_ptr<Dataset>> Dataset::Open(const std::string& path) {
     if (fs::is_directory(p / "meta", ec) || fs::is_directory(p / "data", ec))
       return Status::NotFound((p / "meta" / "info.json").string() +
                               ": missing (a LeRobot dataset needs meta/info.json)");
+    // --- EgoVerse: Zarr v3 episode groups (a directory with zarr.json, or of such) -----------
+    if (LooksLikeEgoVerse(p.string())) return OpenEgoVerse(p.string());
   }
   return Status::InvalidArgument(p.string() +
                                  ": not a dataset of any known format (expected a LeRobot "

@@ -205,6 +205,30 @@ Result<Preset> ParsePreset(const std::string& file, const json& j) {
       }
     }
   }
+  if (auto hs = j.find("hands"); hs != j.end() && !hs->is_null()) {
+    if (!hs->is_array()) return r.Error("hands", "expected a list of {\"side\", \"pos\"}");
+    for (size_t i = 0; i < hs->size(); ++i) {
+      const json& h = (*hs)[i];
+      std::string path = "hands[" + std::to_string(i) + "]";
+      DEMIAN_RETURN_IF_ERROR(r.Object(h, path));
+      HandSpec spec;
+      DEMIAN_RETURN_IF_ERROR(r.String(h, "side", path + ".side", &spec.side));
+      if (spec.side != "left" && spec.side != "right") return r.Error(path + ".side", "expected \"left\" or \"right\"");
+      std::optional<VectorRef> pos;
+      DEMIAN_RETURN_IF_ERROR(r.Vector(h, "pos", 3, &pos));
+      if (!pos) return r.Error(path + ".pos", "missing");
+      spec.pos = std::move(*pos);
+      e.hands.push_back(std::move(spec));
+    }
+  }
+  if (auto hd = j.find("head"); hd != j.end() && !hd->is_null()) {
+    DEMIAN_RETURN_IF_ERROR(r.Object(*hd, "head"));
+    std::optional<VectorRef> pos, quat;
+    DEMIAN_RETURN_IF_ERROR(r.Vector(*hd, "pos", 3, &pos));
+    DEMIAN_RETURN_IF_ERROR(r.Vector(*hd, "quat", 4, &quat));
+    if (!pos || !quat) return r.Error("head", "needs both \"pos\" and \"quat\"");
+    e.head = HeadSpec{std::move(*pos), std::move(*quat)};
+  }
   if (auto a = j.find("axes"); a != j.end()) {
     DEMIAN_RETURN_IF_ERROR(r.Object(*a, "axes"));
     struct Axis {
@@ -314,6 +338,13 @@ Result<Embodiment> Bind(Preset p, const Info& info) {
     for (int i : (*ref)->indices) DEMIAN_RETURN_IF_ERROR(check((*ref)->source, i, ref == &e.eef_pos ? "eef_pos" : "eef_quat"));
   }
   if (e.gripper) DEMIAN_RETURN_IF_ERROR(check(e.gripper->source, e.gripper->index, "gripper"));
+  for (const auto& h : e.hands) {
+    for (int i : h.pos.indices) DEMIAN_RETURN_IF_ERROR(check(h.pos.source, i, h.side + " hand"));
+  }
+  if (e.head) {
+    for (int i : e.head->pos.indices) DEMIAN_RETURN_IF_ERROR(check(e.head->pos.source, i, "head pos"));
+    for (int i : e.head->quat.indices) DEMIAN_RETURN_IF_ERROR(check(e.head->quat.source, i, "head quat"));
+  }
   for (const auto& jt : e.joints) DEMIAN_RETURN_IF_ERROR(check("state", jt.index, "joint " + jt.name));
   return std::move(e);
 }

@@ -49,6 +49,21 @@ struct JointSpec {
   std::string negative_word;  // e.g. "pans right", "extends"
 };
 
+// A human hand (EgoVerse): where its position is. A preset with hands describes them instead of
+// an end-effector and gripper ("the right hand reaches forward, then lifts").
+struct HandSpec {
+  std::string side;  // "left" or "right": the caption says "the left hand"
+  VectorRef pos;     // 3 indices: x, y, z
+};
+
+// The egocentric camera's pose. With it, hand directions are taken in the camera frame at the
+// segment's first frame (EgoVerse's head frame: +x right, +y down, +z forward), so "forward" is
+// where the wearer looks; without it, in the recorded frame with the preset's axis words.
+struct HeadSpec {
+  VectorRef pos;   // 3 indices: x, y, z
+  VectorRef quat;  // 4 indices, in the order x, y, z, w (EgoVerse stores w first: list it last)
+};
+
 struct Embodiment {
   std::string name;
   std::string file;  // the preset it came from ("" for built-in)
@@ -56,6 +71,8 @@ struct Embodiment {
   std::optional<VectorRef> eef_quat;  // 4 indices (x, y, z, w)
   std::optional<GripperSpec> gripper;
   std::vector<JointSpec> joints;      // used when eef_pos is absent
+  std::vector<HandSpec> hands;        // human hands; when set, eef_pos, gripper and joints are not used
+  std::optional<HeadSpec> head;       // the camera pose the hand directions are relative to
   // Axis words for +x/-x, +y/-y, +z/-z in the preset's base frame.
   std::string pos_x = "forward", neg_x = "backward";
   std::string pos_y = "left", neg_y = "right";
