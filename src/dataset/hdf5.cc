@@ -9,6 +9,7 @@
 
 #include "common/hash.h"
 #include "common/log.h"
+#include "dataset/ep_meta.h"
 #include "dataset/hdf5_lzf.h"
 #include "dataset/hdf5_util.h"
 
@@ -77,48 +78,6 @@ std::optional<int64_t> DemoNumber(const std::string& name) {
 std::string StringField(const json& j, const char* key) {
   auto it = j.find(key);
   return it != j.end() && it->is_string() ? it->get<std::string>() : "";
-}
-
-// RoboCasa ep_meta: object_cfgs[] (name, info.cat), fixtures {name: ...} and fixture_refs
-// {role: name}, layout_id/style_id. Lenient: collects what is there.
-EpisodeMeta ParseEpMeta(const json& j) {
-  EpisodeMeta m;
-  m.raw = j;
-  if (!j.is_object()) return m;
-  for (const char* k : {"layout_id", "style_id"}) {
-    auto it = j.find(k);
-    if (it == j.end() || it->is_null()) continue;
-    std::string v = it->is_string() ? it->get<std::string>() : it->dump();
-    m.scene += (m.scene.empty() ? "" : ", ") + std::string(k[0] == 'l' ? "layout " : "style ") + v;
-  }
-  if (auto it = j.find("object_cfgs"); it != j.end() && it->is_array()) {
-    for (const auto& cfg : *it) {
-      if (!cfg.is_object()) continue;
-      std::string name;
-      if (auto info = cfg.find("info"); info != cfg.end() && info->is_object()) name = StringField(*info, "cat");
-      if (name.empty()) name = StringField(cfg, "name");
-      if (!name.empty()) m.objects.push_back(name);
-    }
-  }
-  std::set<std::string> seen;
-  auto add = [&](const std::string& f) {
-    if (!f.empty() && seen.insert(f).second) m.fixtures.push_back(f);
-  };
-  if (auto it = j.find("fixture_refs"); it != j.end() && it->is_object()) {
-    for (const auto& [role, v] : it->items()) {
-      if (v.is_string()) add(v.get<std::string>());
-    }
-  }
-  if (auto it = j.find("fixtures"); it != j.end()) {
-    if (it->is_object()) {
-      for (const auto& [name, v] : it->items()) add(name);
-    } else if (it->is_array()) {
-      for (const auto& v : *it) {
-        if (v.is_string()) add(v.get<std::string>());
-      }
-    }
-  }
-  return m;
 }
 
 // The shared read-only file; decoders handed out by Video() keep it open.
@@ -422,7 +381,7 @@ Result<std::vector<LabelSpan>> Hdf5Dataset::Labels(int64_t episode_index) const 
 Result<std::optional<EpisodeMeta>> Hdf5Dataset::Metadata(int64_t episode_index) const {
   DEMIAN_ASSIGN_OR_RETURN(size_t at, Position(episode_index));
   if (demos_[at].ep_meta.is_null()) return std::optional<EpisodeMeta>();
-  return std::optional<EpisodeMeta>(ParseEpMeta(demos_[at].ep_meta));
+  return std::optional<EpisodeMeta>(ParseRoboCasaEpMeta(demos_[at].ep_meta));
 }
 
 }  // namespace

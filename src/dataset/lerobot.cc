@@ -13,6 +13,7 @@
 
 #include "common/hash.h"
 #include "common/log.h"
+#include "dataset/ep_meta.h"
 #include "sql/duck.h"
 
 namespace demian::dataset {
@@ -737,58 +738,8 @@ Result<std::vector<LabelSpan>> LeRobotDataset::Labels(int64_t episode_index) con
   return spans;
 }
 
-// RoboCasa: object_cfgs[] with name and info.cat / obj_groups; fixture_refs {role: fixture};
-// layout_id / style_id for the kitchen. Be lenient: collect what is there.
-EpisodeMeta ParseEpisodeMeta(nlohmann::json j) {
-  if (j.is_string()) {  // some exporters double-encode the attribute
-    auto inner = nlohmann::json::parse(j.get<std::string>(), nullptr, false);
-    if (!inner.is_discarded()) j = inner;
-  }
-  EpisodeMeta m;
-  m.raw = j;
-  if (!j.is_object()) return m;
-  if (j.contains("scene") && j["scene"].is_string()) {
-    m.scene = j["scene"].get<std::string>();
-  } else {
-    std::string scene;
-    for (const char* k : {"layout_id", "style_id"}) {
-      if (!j.contains(k) || j[k].is_null()) continue;
-      std::string v = j[k].is_string() ? j[k].get<std::string>() : j[k].dump();
-      scene += (scene.empty() ? "" : ", ") + std::string(k == std::string("layout_id") ? "layout " : "style ") + v;
-    }
-    m.scene = scene;
-  }
-  if (j.contains("object_cfgs") && j["object_cfgs"].is_array()) {
-    for (const auto& cfg : j["object_cfgs"]) {
-      if (!cfg.is_object()) continue;
-      std::string name;
-      if (cfg.contains("info") && cfg["info"].is_object()) name = StringField(cfg["info"], "cat");
-      if (name.empty()) name = StringField(cfg, "cat");
-      if (name.empty()) name = StringField(cfg, "obj_groups");
-      if (name.empty()) name = StringField(cfg, "name");
-      if (!name.empty()) m.objects.push_back(name);
-    }
-  }
-  std::set<std::string> seen;
-  auto add_fixture = [&](const std::string& f) {
-    if (!f.empty() && seen.insert(f).second) m.fixtures.push_back(f);
-  };
-  if (j.contains("fixture_refs") && j["fixture_refs"].is_object())
-    for (const auto& [role, v] : j["fixture_refs"].items())
-      if (v.is_string()) add_fixture(v.get<std::string>());
-  if (j.contains("fixtures")) {
-    const auto& f = j["fixtures"];
-    if (f.is_object()) {
-      for (const auto& [name, v] : f.items()) add_fixture(name);
-    } else if (f.is_array()) {
-      for (const auto& v : f)
-        if (v.is_string()) add_fixture(v.get<std::string>());
-        else if (v.is_object()) add_fixture(StringField(v, "name"));
-    }
-  }
-  return m;
-}
-
+// RoboCasa's ep_meta.json sidecar: parsed by ParseRoboCasaEpMeta (ep_meta.h, shared with the
+// HDF5 reader).
 Result<std::optional<EpisodeMeta>> LeRobotDataset::Metadata(int64_t episode_index) const {
   DEMIAN_RETURN_IF_ERROR(Position(episode_index).status());
   char rel[64];
@@ -799,7 +750,7 @@ Result<std::optional<EpisodeMeta>> LeRobotDataset::Metadata(int64_t episode_inde
   DEMIAN_ASSIGN_OR_RETURN(auto con, NewConnection());
   DEMIAN_ASSIGN_OR_RETURN(nlohmann::json j, LoadJson(con, path));
   try {
-    return std::optional<EpisodeMeta>(ParseEpisodeMeta(std::move(j)));
+    return std::optional<EpisodeMeta>(ParseRoboCasaEpMeta(std::move(j)));
   } catch (const std::exception& e) {  // e.g. dump() of a value holding invalid UTF-8
     return Status::Corrupt(path + ": " + FirstLine(e.what()));
   }
