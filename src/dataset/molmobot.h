@@ -20,8 +20,7 @@
 //   obs_scene              scalar UTF-8 string: JSON (task_description, policy_dt_ms,
 //                          policy_phases {name: id}, referral_expressions, object_name, ...)
 //   rewards, success, terminated, truncated (T,), env_states/ (not read)
-// and, after the authors' postprocessing, a root
-// `valid_traj_mask` (N,) bool.
+// and, after the authors' postprocessing, a root `valid_traj_mask` (N,) bool.
 // Almost every dataset is LZF-compressed (the filter is registered on open, hdf5_lzf.h).
 //
 // What the Dataset view makes of it:
