@@ -1,6 +1,6 @@
 # DeMiAn — top-level entry points. `make run` and `make test` work on a fresh Debian 12 machine:
 # they bootstrap (install packages + pinned DuckDB), configure and build as needed.
-.PHONY: all bootstrap build build-asan run test test-fast bench fuzz clean
+.PHONY: all bootstrap build build-asan run test test-fast test-tsan bench fuzz clean
 
 JOBS ?= $(shell nproc)
 BUILD ?= build
@@ -40,6 +40,14 @@ test: build-asan
 test-fast: build
 	bash scripts/run-tests $(BUILD)
 
+# The concurrent code (the serve proxy, its instructor sources, the robot client) under
+# ThreadSanitizer. Not part of `make test`: a second full build.
+TSAN_BUILD ?= build-tsan
+test-tsan: .bootstrap-stamp
+	cmake -S . -B $(TSAN_BUILD) -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DDEMIAN_TSAN=ON -DDEMIAN_BUILD_BENCH=OFF
+	cmake --build $(TSAN_BUILD) -j $(JOBS) --target demian_serve_test
+	TSAN_OPTIONS=halt_on_error=1 $(TSAN_BUILD)/demian_serve_test
+
 bench: build
 	bash bench/run-all $(BUILD)
 
@@ -47,4 +55,4 @@ fuzz: .bootstrap-stamp
 	bash scripts/fuzz
 
 clean:
-	rm -rf $(BUILD) $(ASAN_BUILD) build-fuzz out
+	rm -rf $(BUILD) $(ASAN_BUILD) $(TSAN_BUILD) build-fuzz out

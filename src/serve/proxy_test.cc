@@ -177,26 +177,37 @@ TEST(Proxy, AsyncNeverDelaysAControlStepAndSwitchesAtTheNextBoundary) {
   auto report = RunRobotLoop(ro);
   ASSERT_TRUE(report.ok()) << report.status().ToString();
 
-  // The control cadence is the robot's own: the 2 s instructor never shows in a step gap.
-  const double period = 0.1;
-  EXPECT_LT(report->first_step_delay_s, 1.5 * period) << report->ToJson().dump();
-  EXPECT_LT(report->max_gap_s(), 1.5 * period) << report->ToJson().dump();
+  // The control cadence is the robot's own: the 2 s instructor never shows in a step gap. A gap
+  // is one period plus, at a chunk boundary, the policy's inference (a few ms here; ~0.1 s more
+  // under ThreadSanitizer on a busy machine), so the bound is far below the instructor's 2 s.
+  const double period = 0.1, jitter = 0.3;
+  EXPECT_LT(report->first_step_delay_s, period + jitter) << report->ToJson().dump();
+  EXPECT_LT(report->max_gap_s(), period + jitter) << report->ToJson().dump();
+  EXPECT_LT(report->ToJson()["gap_s"]["p50"].get<double>(), 1.2 * period) << report->ToJson().dump();
 
-  // The prompt switches at the first request received after the answer, and stays switched.
+  // The prompt switches at the first request the proxy reads after the answer, and stays
+  // switched. The policy server's receive time is a little after the proxy's read, so one
+  // request received after the answer may still carry the plain prompt: the one that was
+  // already on its way upstream when the answer came (seen under ThreadSanitizer's slowdown).
   auto answers = rec->answered_at();
   ASSERT_EQ(answers.size(), 1u);
   auto received = fake->Requests();
   ASSERT_EQ(received.size(), 8u);
   int first_annotated = -1;
+  int plain_after_answer = 0;
   for (size_t i = 0; i < received.size(); ++i) {
     const bool annotated = received[i].prompt == "pick up the red cube Grasp the cube from above.";
-    if (received[i].received < answers[0]) {
+    if (first_annotated < 0 && annotated) first_annotated = static_cast<int>(i);
+    if (first_annotated < 0) {
       EXPECT_EQ(received[i].prompt, "pick up the red cube") << i;
+      if (received[i].received >= answers[0]) ++plain_after_answer;
     } else {
       EXPECT_TRUE(annotated) << i << ": " << received[i].prompt;
-      if (first_annotated < 0) first_annotated = static_cast<int>(i);
     }
   }
+  ASSERT_GE(first_annotated, 0);
+  EXPECT_GE(received[first_annotated].received, answers[0]);  // never before the answer exists
+  EXPECT_LE(plain_after_answer, 1);                          // the next boundary, not later
   ASSERT_GE(first_annotated, 3);  // 2 s at one request per 0.5 s
   EXPECT_LE(first_annotated, 5);
   // The robot saw the same prompts (echoed by the policy), so the client needed no change.
@@ -237,7 +248,7 @@ TEST(Proxy, SyncDelaysOnlyTheFirstStep) {
   auto report = RunRobotLoop(ro);
   ASSERT_TRUE(report.ok()) << report.status().ToString();
   EXPECT_GE(report->first_step_delay_s, 1.95);
-  EXPECT_LT(report->max_gap_s(), 0.15) << report->ToJson().dump();
+  EXPECT_LT(report->max_gap_s(), 0.1 + 0.3) << report->ToJson().dump();  // later steps: no wait (see above)
   for (const auto& p : report->prompts) EXPECT_EQ(p, ro.prompt + " Approach from the left.");
   proxy->Stop();
   auto lines = ReadJsonl(po.metrics_path);
