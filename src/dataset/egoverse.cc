@@ -44,6 +44,12 @@ struct EpisodeGroup {
 
 Status Bad(const std::string& where, const std::string& what) { return Status::Corrupt(where + ": " + what); }
 
+// A JSON value for an error message: never throws (invalid UTF-8 is replaced), at most 80 chars.
+std::string Dump(const json& j) {
+  std::string s = j.dump(-1, ' ', false, json::error_handler_t::replace);
+  return s.size() > 80 ? s.substr(0, 77) + "..." : s;
+}
+
 bool IsEpisodeGroup(const zarr::NodeMeta& m) { return m.node_type == "group" && m.attributes.contains("total_frames"); }
 
 Result<EpisodeGroup> ReadEpisode(const std::string& dir, const zarr::NodeMeta& m) {
@@ -54,16 +60,16 @@ Result<EpisodeGroup> ReadEpisode(const std::string& dir, const zarr::NodeMeta& m
   ep.attrs = m.attributes;
   const json& a = ep.attrs;
   const json& tf = a["total_frames"];
-  if (!tf.is_number_integer() && !tf.is_number_unsigned()) return Bad(where, "attribute total_frames is " + tf.dump() + ", not an integer");
+  if (!tf.is_number_integer() && !tf.is_number_unsigned()) return Bad(where, "attribute total_frames is " + Dump(tf) + ", not an integer");
   if (tf.is_number_unsigned() && tf.get<uint64_t>() > static_cast<uint64_t>(kMaxFrames)) {
-    return Bad(where, "attribute total_frames " + tf.dump() + " is above 10000000");
+    return Bad(where, "attribute total_frames " + Dump(tf) + " is above 10000000");
   }
   ep.total_frames = tf.get<int64_t>();
-  if (ep.total_frames < 0 || ep.total_frames > kMaxFrames) return Bad(where, "attribute total_frames " + tf.dump() + " is outside [0, 10000000]");
+  if (ep.total_frames < 0 || ep.total_frames > kMaxFrames) return Bad(where, "attribute total_frames " + Dump(tf) + " is outside [0, 10000000]");
   auto fps = a.find("fps");
   if (fps == a.end()) return Bad(where, "no attribute fps");
   if (!fps->is_number() || !(fps->get<double>() > 0) || !std::isfinite(fps->get<double>()) || fps->get<double>() > 10000) {
-    return Bad(where, "attribute fps is " + fps->dump() + ", not a positive frame rate");
+    return Bad(where, "attribute fps is " + Dump(*fps) + ", not a positive frame rate");
   }
   ep.fps = fps->get<double>();
   for (const char* key : {"task_description", "task", "task_name"}) {
@@ -222,8 +228,8 @@ class EgoVerseDataset final : public Dataset {
       // exclusive end written by the contribution guide's rule, and means the same last frame.
       if (e == total) e = total - 1;
       if (s < 0 || s > e || e >= total) {
-        return Status::Corrupt(at + " ('" + text->get<std::string>().substr(0, 60) + "', start_idx " + start->dump() +
-                               ", end_idx " + end->dump() + ") lies outside the episode's frames [0, " +
+        return Status::Corrupt(at + " ('" + text->get<std::string>().substr(0, 60) + "', start_idx " + Dump(*start) +
+                               ", end_idx " + Dump(*end) + ") lies outside the episode's frames [0, " +
                                std::to_string(total - 1) + "] (end_idx is inclusive)");
       }
       spans.push_back({s, e + 1, text->get<std::string>()});

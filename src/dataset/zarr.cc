@@ -33,6 +33,23 @@ constexpr uint64_t kMissing = std::numeric_limits<uint64_t>::max();
 
 Status Bad(const std::string& where, const std::string& what) { return Status::Corrupt(where + ": " + what); }
 
+// A JSON value for an error message: never throws (invalid UTF-8 is replaced), at most 80 chars.
+std::string Dump(const json& j) {
+  std::string s = j.dump(-1, ' ', false, json::error_handler_t::replace);
+  return s.size() > 80 ? s.substr(0, 77) + "..." : s;
+}
+
+// obj[key] as a string: `fallback` when absent; an error when present but not a string.
+Status StringField(const json& obj, const char* key, const std::string& where, const std::string& what,
+                   std::string fallback, std::string* out) {
+  *out = std::move(fallback);
+  auto it = obj.find(key);
+  if (it == obj.end()) return Status::Ok();
+  if (!it->is_string()) return Bad(where, what + " is " + Dump(*it) + ", not a string");
+  *out = it->get<std::string>();
+  return Status::Ok();
+}
+
 uint32_t Le32(const char* p) {
   const auto* u = reinterpret_cast<const unsigned char*>(p);
   return uint32_t{u[0]} | uint32_t{u[1]} << 8 | uint32_t{u[2]} << 16 | uint32_t{u[3]} << 24;
@@ -74,7 +91,7 @@ Status IntList(const json& j, const std::string& where, const std::string& key, 
   for (const auto& e : j) {
     if (!e.is_number_integer() && !e.is_number_unsigned()) return Bad(where, "'" + key + "' is not a list of integers");
     if (e.is_number_unsigned() && e.get<uint64_t>() > static_cast<uint64_t>(hi)) {
-      return Bad(where, "'" + key + "' value " + e.dump() + " is out of range");
+      return Bad(where, "'" + key + "' value " + Dump(e) + " is out of range");
     }
     int64_t v = e.get<int64_t>();
     if (v < lo || v > hi) return Bad(where, "'" + key + "' value " + std::to_string(v) + " is out of range");
@@ -279,7 +296,7 @@ Result<double> FillDouble(const ArrayMeta& m, const std::string& where) {
       return x;
     }
   }
-  return Bad(where, "fill_value " + f.dump() + " is not a number for data_type " + DataTypeName(m.data_type));
+  return Bad(where, "fill_value " + Dump(f) + " is not a number for data_type " + DataTypeName(m.data_type));
 }
 
 Result<std::string> FillBytes(const ArrayMeta& m, const std::string& where) {
@@ -294,7 +311,7 @@ Result<std::string> FillBytes(const ArrayMeta& m, const std::string& where) {
     }
     return out;
   }
-  return Bad(where, "fill_value " + f.dump() + " is not bytes");
+  return Bad(where, "fill_value " + Dump(f) + " is not bytes");
 }
 
 double Element(DataType t, const char* p, bool big_endian) {
@@ -409,7 +426,7 @@ Result<NodeMeta> ParseNodeMetadata(std::string_view text, const std::string& whe
   if (j.is_discarded() || !j.is_object()) return Bad(where, "not a JSON object");
   auto fmt = j.find("zarr_format");
   if (fmt == j.end()) return Bad(where, "no zarr_format (Zarr v2 stores are not supported)");
-  if (!fmt->is_number_integer() || fmt->get<int64_t>() != 3) return Bad(where, "zarr_format is " + fmt->dump() + ", not 3");
+  if (!fmt->is_number_integer() || fmt->get<int64_t>() != 3) return Bad(where, "zarr_format is " + Dump(*fmt) + ", not 3");
   NodeMeta m;
   auto nt = j.find("node_type");
   if (nt == j.end() || !nt->is_string()) return Bad(where, "no node_type");
@@ -436,7 +453,7 @@ Result<ArrayMeta> ParseArrayMetadata(std::string_view text, const std::string& w
 
   auto dt = j.find("data_type");
   if (dt == j.end()) return Bad(where, "no data_type");
-  if (!dt->is_string()) return Bad(where, "data_type " + dt->dump().substr(0, 80) + " is not supported (structured types are not)");
+  if (!dt->is_string()) return Bad(where, "data_type " + Dump(*dt) + " is not supported (structured types are not)");
   bool known = false;
   for (const auto& ti : kTypes) {
     if (*dt == ti.name) {
@@ -448,7 +465,9 @@ Result<ArrayMeta> ParseArrayMetadata(std::string_view text, const std::string& w
 
   auto grid = j.find("chunk_grid");
   if (grid == j.end() || !grid->is_object()) return Bad(where, "no chunk_grid");
-  if (grid->value("name", "") != "regular") return Bad(where, "chunk_grid is not 'regular'");
+  std::string grid_name;
+  DEMIAN_RETURN_IF_ERROR(StringField(*grid, "name", where, "chunk_grid.name", "", &grid_name));
+  if (grid_name != "regular") return Bad(where, "chunk_grid is not 'regular'");
   auto gc = grid->find("configuration");
   if (gc == grid->end() || !gc->is_object() || !gc->contains("chunk_shape")) return Bad(where, "chunk_grid has no chunk_shape");
   DEMIAN_RETURN_IF_ERROR(IntList((*gc)["chunk_shape"], where, "chunk_grid.chunk_shape", 1, kMaxElements, &m.chunk_shape));
@@ -460,7 +479,8 @@ Result<ArrayMeta> ParseArrayMetadata(std::string_view text, const std::string& w
 
   if (auto enc = j.find("chunk_key_encoding"); enc != j.end()) {
     if (!enc->is_object()) return Bad(where, "chunk_key_encoding is not an object");
-    std::string name = enc->value("name", "default");
+    std::string name;
+    DEMIAN_RETURN_IF_ERROR(StringField(*enc, "name", where, "chunk_key_encoding.name", "default", &name));
     if (name != "default" && name != "v2") return Bad(where, "chunk_key_encoding '" + name + "' is not supported");
     m.v2_key_encoding = name == "v2";
     m.separator = m.v2_key_encoding ? '.' : '/';
