@@ -397,6 +397,12 @@ TEST_F(EgoVerseTest, CliInspectSegmentAnnotateExport) {
   EXPECT_EQ(segs[3]["episode"], 1);
   EXPECT_EQ(segs[3]["label"], "raise the cup");
 
+  const std::string frames_dir = tmp_.path().string() + "/frames";
+  auto frames = RunDemian({"frames", root_, "--episode", "0", "--count", "3", "--out", frames_dir});
+  ASSERT_EQ(frames.exit_code, 0) << frames.err;
+  EXPECT_TRUE(fs::exists(frames_dir + "/frame_25.png")) << frames.out;  // bin centres of [0, 150)
+  EXPECT_TRUE(fs::exists(frames_dir + "/frame_125.png")) << frames.out;
+
   const std::string store = tmp_.path().string() + "/ann.duckdb";
   auto ann = RunDemian({"annotate", root_, "--store", store, "--backend", "kinematic", "--strategy", "labels", "-q"});
   ASSERT_EQ(ann.exit_code, 0) << ann.err << ann.out;
