@@ -200,7 +200,15 @@ class EgoVerseDataset final : public Dataset {
     std::vector<LabelSpan> spans;
     auto opened = zarr::Array::Open(ep->dir + "/annotations");
     if (!opened.ok()) {
-      if (opened.status().code() == StatusCode::kNotFound) return spans;  // annotations are optional
+      if (opened.status().code() == StatusCode::kNotFound) {  // annotations are optional
+        std::error_code ec;
+        if (fs::exists(ep->dir + "/language_annotations/zarr.json", ec)) {
+          spdlog::warn("{}: language_annotations (an older writer's structured array) is not read; only "
+                       "'annotations' JSON spans are",
+                       ep->dir);
+        }
+        return spans;
+      }
       return opened.status();
     }
     std::shared_ptr<const zarr::Array> a = std::move(opened).value();

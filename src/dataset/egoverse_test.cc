@@ -157,6 +157,30 @@ TEST_F(EgoVerseTest, LabelsAreTheAnnotationSpansWithInclusiveEnds) {
   EXPECT_EQ((*lb)[0].to, 100);
 }
 
+TEST_F(EgoVerseTest, AnEmptyAnnotationsArrayHasNoSpans) {
+  // "An empty annotations array (shape (0,)) is valid" (CONTRIBUTING_DATA.md §8.1); its chunk
+  // shape may be 0 or 1 depending on how it was created.
+  for (int64_t chunk : {0, 1}) {
+    const std::string dir = Ep(kEpisodeB) + "/annotations";
+    fs::remove_all(dir);
+    WriteBytesFile(dir + "/zarr.json", ShardedArrayMeta({0}, {chunk}, "variable_length_bytes", "").dump());
+    auto l = (*Dataset::Open(root_))->Labels(1);
+    ASSERT_TRUE(l.ok()) << "chunk " << chunk << ": " << l.status().ToString();
+    EXPECT_TRUE(l->empty());
+  }
+  fs::remove_all(Ep(kEpisodeB) + "/annotations");  // no array at all: no spans either
+  auto none = (*Dataset::Open(root_))->Labels(1);
+  ASSERT_TRUE(none.ok());
+  EXPECT_TRUE(none->empty());
+  // The labels strategy then keeps the episode whole, labelled with its task.
+  auto seg = RunDemian({"segment", "--strategy", "labels", "--json", "--episode", "1", root_});
+  ASSERT_EQ(seg.exit_code, 0) << seg.err;
+  json segs = json::parse(seg.out);
+  ASSERT_EQ(segs.size(), 1u);
+  EXPECT_EQ(segs[0]["to"], 100);
+  EXPECT_EQ(segs[0]["label"], "raise the cup");
+}
+
 TEST_F(EgoVerseTest, OpensASingleEpisodeGroup) {
   auto ds = Dataset::Open(Ep(kEpisodeB));
   ASSERT_TRUE(ds.ok()) << ds.status().ToString();

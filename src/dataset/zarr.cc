@@ -141,7 +141,7 @@ Status ParseCodec(const json& j, const std::string& where, const std::string& ke
     if (depth > 0) return Bad(where, "nested sharding_indexed codecs are not supported");
     auto cs = config.find("chunk_shape");
     if (cs == config.end()) return Bad(where, "'" + key + "' sharding_indexed has no chunk_shape");
-    DEMIAN_RETURN_IF_ERROR(IntList(*cs, where, key + ".chunk_shape", 1, kMaxElements, &out->inner_chunk_shape));
+    DEMIAN_RETURN_IF_ERROR(IntList(*cs, where, key + ".chunk_shape", 0, kMaxElements, &out->inner_chunk_shape));
     auto cc = config.find("codecs");
     if (cc == config.end()) return Bad(where, "'" + key + "' sharding_indexed has no codecs");
     DEMIAN_RETURN_IF_ERROR(ParseCodecList(*cc, where, key + ".codecs", depth + 1, &out->inner_codecs));
@@ -470,10 +470,15 @@ Result<ArrayMeta> ParseArrayMetadata(std::string_view text, const std::string& w
   if (grid_name != "regular") return Bad(where, "chunk_grid is not 'regular'");
   auto gc = grid->find("configuration");
   if (gc == grid->end() || !gc->is_object() || !gc->contains("chunk_shape")) return Bad(where, "chunk_grid has no chunk_shape");
-  DEMIAN_RETURN_IF_ERROR(IntList((*gc)["chunk_shape"], where, "chunk_grid.chunk_shape", 1, kMaxElements, &m.chunk_shape));
+  // A zero extent is only meaningful for an empty axis (an empty annotations array): such an
+  // array has no chunks, and nothing below divides by it.
+  DEMIAN_RETURN_IF_ERROR(IntList((*gc)["chunk_shape"], where, "chunk_grid.chunk_shape", 0, kMaxElements, &m.chunk_shape));
   if (m.chunk_shape.size() != m.shape.size()) {
     return Bad(where, "chunk shape has " + std::to_string(m.chunk_shape.size()) + " dimensions, the array " +
                           std::to_string(m.shape.size()));
+  }
+  for (size_t d = 0; d < m.shape.size(); ++d) {
+    if (m.chunk_shape[d] == 0 && m.shape[d] != 0) return Bad(where, "chunk shape is 0 along non-empty axis " + std::to_string(d));
   }
   if (Product(m.chunk_shape) < 0) return Bad(where, "chunk shape has more than 2^40 elements");
 
@@ -515,6 +520,11 @@ Result<ArrayMeta> ParseArrayMetadata(std::string_view text, const std::string& w
     }
     int64_t n = 1;
     for (size_t d = 0; d < m.shape.size(); ++d) {
+      if (s.inner_chunk_shape[d] == 0 || m.chunk_shape[d] == 0) {
+        if (m.shape[d] != 0) return Bad(where, "sharding chunk shape is 0 along non-empty axis " + std::to_string(d));
+        n = 0;
+        continue;
+      }
       if (m.chunk_shape[d] % s.inner_chunk_shape[d] != 0) {
         return Bad(where, "shard shape " + std::to_string(m.chunk_shape[d]) + " is not a multiple of the inner chunk shape " +
                               std::to_string(s.inner_chunk_shape[d]) + " along axis " + std::to_string(d));
@@ -538,7 +548,9 @@ int64_t InnerChunksPerShard(const ArrayMeta& meta) {
   const Codec* s = meta.sharding();
   if (!s) return 1;
   int64_t n = 1;
-  for (size_t d = 0; d < meta.chunk_shape.size(); ++d) n *= meta.chunk_shape[d] / s->inner_chunk_shape[d];
+  for (size_t d = 0; d < meta.chunk_shape.size(); ++d) {
+    n *= s->inner_chunk_shape[d] == 0 ? 0 : meta.chunk_shape[d] / s->inner_chunk_shape[d];
+  }
   return n;
 }
 
