@@ -168,8 +168,12 @@ class EgoVerseDataset final : public Dataset {
 
   Result<VideoSource> Video(int64_t episode_index, const std::string& camera) const override {
     DEMIAN_ASSIGN_OR_RETURN(const EpisodeGroup* ep, Group(episode_index));
-    if (camera.rfind("images.", 0) != 0 || camera.find('/') != std::string::npos) {
-      return Status::NotFound(ep->dir + ": '" + camera + "' is not an images.* camera");
+    if (!camera_keys_.count(camera)) {
+      return Status::NotFound(ep->dir + ": '" + camera + "' is not a camera of this dataset (its features dtype is not "
+                              "jpeg and its name does not start with images.)");
+    }
+    if (camera.find('/') != std::string::npos || camera.find("..") != std::string::npos) {
+      return Status::NotFound(ep->dir + ": '" + camera + "' is not an array name");
     }
     DEMIAN_ASSIGN_OR_RETURN(std::shared_ptr<const zarr::Array> a, OpenArray(*ep, camera, true));
     const auto& m = a->meta();
@@ -262,6 +266,7 @@ class EgoVerseDataset final : public Dataset {
   }
 
   Info info_;
+  std::set<std::string> camera_keys_;  // the image arrays (see Open)
   std::vector<Episode> episodes_;
   std::vector<EpisodeGroup> groups_;
   std::string id_;
@@ -306,15 +311,23 @@ Result<std::unique_ptr<Dataset>> EgoVerseDataset::Make(const std::string& root, 
   info.total_frames = frames;
   info.total_tasks = static_cast<int64_t>(tasks.size());
 
-  // Cameras: the images.* arrays of the first episode.
-  std::vector<std::string> cams;
+  // Cameras: as the authors' loader finds them, the arrays whose `features` entry has dtype
+  // "jpeg" (the writer records one per image key, whatever its name: images.front_1,
+  // observations.images.front, ...); plus, for files without `features`, the images.* arrays.
+  const json* features = first.attrs.contains("features") && first.attrs["features"].is_object() ? &first.attrs["features"] : nullptr;
+  std::set<std::string> cam_set;
   std::error_code ec;
   for (fs::directory_iterator it(first.dir, ec), end; !ec && it != end; it.increment(ec)) {
     std::string n = it->path().filename().string();
-    if (n.rfind("images.", 0) == 0 && it->is_directory(ec)) cams.push_back(n);
+    if (!it->is_directory(ec)) continue;
+    if (features && features->contains(n) && (*features)[n].is_object() && (*features)[n].value("dtype", "") == "jpeg") {
+      cam_set.insert(n);
+    } else if (n.rfind("images.", 0) == 0) {
+      cam_set.insert(n);
+    }
   }
-  std::sort(cams.begin(), cams.end());
-  const json* features = first.attrs.contains("features") && first.attrs["features"].is_object() ? &first.attrs["features"] : nullptr;
+  std::vector<std::string> cams(cam_set.begin(), cam_set.end());
+  ds->camera_keys_ = std::move(cam_set);
   ds->groups_ = std::move(groups);
   for (const auto& key : cams) {
     Camera cam;

@@ -303,6 +303,32 @@ TEST_F(EgoVerseTest, ShortArray) {
       << f.status().message();
 }
 
+// Like the authors' loader, a camera is any array whose `features` entry says dtype "jpeg",
+// whatever its name; an undeclared array that is not images.* is not a camera.
+TEST_F(EgoVerseTest, CamerasAreTheJpegFeaturesWhateverTheirName) {
+  std::vector<std::string> jpegs;
+  for (int i = 0; i < 200; ++i) jpegs.push_back(SolidJpeg(32, 24, 200, 10, FrameRed(i)));
+  WriteBytesArray(Ep(kEpisodeA) + "/observations.images.left", jpegs, 1);
+  WriteBytesArray(Ep(kEpisodeA) + "/observations.images.undeclared", jpegs, 1);
+  const std::string group = Ep(kEpisodeA) + "/zarr.json";
+  auto meta = nlohmann::json::parse(testing::ReadFile(group));
+  meta["attributes"]["features"]["observations.images.left"] = {{"dtype", "jpeg"}, {"shape", {24, 32, 3}}};
+  testing::WriteFile(group, meta.dump());
+  auto ds = Dataset::Open(root_);
+  ASSERT_TRUE(ds.ok()) << ds.status().ToString();
+  std::vector<std::string> keys;
+  for (const auto& c : (*ds)->info().cameras) keys.push_back(c.key);
+  EXPECT_EQ(keys, (std::vector<std::string>{"images.front_1", "observations.images.left"}));
+  auto src = (*ds)->Video(0, "observations.images.left");
+  ASSERT_TRUE(src.ok()) << src.status().ToString();
+  auto img = src->decode(3);
+  ASSERT_TRUE(img.ok()) << img.status().ToString();
+  EXPECT_EQ(img->width, 32);
+  EXPECT_GT(img->pixel(5, 5)[0], 150);  // the red of this array, not front_1's
+  EXPECT_EQ((*ds)->Video(0, "observations.images.undeclared").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ((*ds)->Video(0, "../x").status().code(), StatusCode::kNotFound);
+}
+
 TEST_F(EgoVerseTest, TruncatedJpeg) {
   EpisodeSpec b = EpisodeB();
   b.write_images = false;
