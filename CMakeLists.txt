@@ -89,7 +89,6 @@ function(demian_module name)
   endif()
   target_include_directories(demian_${name} ${scope} ${CMAKE_SOURCE_DIR}/src)
   target_link_libraries(demian_${name} ${scope} ${deps} ${M_LIBS})
-  target_compile_definitions(demian_${name} ${scope} DEMIAN_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
   set(DEMIAN_MODULES ${DEMIAN_MODULES} demian_${name} CACHE INTERNAL "")
   if(DEMIAN_BUILD_TESTS AND tests)
     add_executable(demian_${name}_test ${tests})
@@ -127,6 +126,11 @@ demian_module(instruct DEPS common sql dataset video store backend eval)
 demian_module(serve    DEPS common instruct LIBS Boost::boost msgpackc-cxx PkgConfig::CURL PkgConfig::TURBOJPEG)
 demian_module(eval     DEPS common sql)
 demian_module(view     DEPS common sql dataset video segment store)
+
+# The source tree's absolute path is compiled into one file only (common/paths.cc, the
+# DataDir() default), so every other object is independent of where the tree is checked out.
+set_source_files_properties(${CMAKE_SOURCE_DIR}/src/common/paths.cc PROPERTIES
+  COMPILE_DEFINITIONS DEMIAN_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 add_library(demian_core INTERFACE)
 target_link_libraries(demian_core INTERFACE ${DEMIAN_MODULES})

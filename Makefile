@@ -8,6 +8,10 @@ ASAN_BUILD ?= build-asan
 SAMPLE ?= out/sample
 STORE ?= out/sample.duckdb
 
+# ccache, when installed, speeds up rebuilds (and builds of several checkouts of the tree).
+CCACHE := $(shell command -v ccache 2>/dev/null)
+CMAKE_LAUNCHER := $(if $(CCACHE),-DCMAKE_C_COMPILER_LAUNCHER=$(CCACHE) -DCMAKE_CXX_COMPILER_LAUNCHER=$(CCACHE))
+
 all: build
 
 .bootstrap-stamp: scripts/bootstrap scripts/debian-packages.txt third_party/duckdb.lock
@@ -17,13 +21,13 @@ all: build
 bootstrap: .bootstrap-stamp
 
 $(BUILD)/build.ninja: .bootstrap-stamp CMakeLists.txt
-	cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo
+	cmake -S . -B $(BUILD) -G Ninja $(CMAKE_LAUNCHER) -DCMAKE_BUILD_TYPE=RelWithDebInfo
 
 build: $(BUILD)/build.ninja
 	cmake --build $(BUILD) -j $(JOBS)
 
 $(ASAN_BUILD)/build.ninja: .bootstrap-stamp CMakeLists.txt
-	cmake -S . -B $(ASAN_BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Debug -DDEMIAN_SANITIZE=ON -DDEMIAN_BUILD_BENCH=OFF
+	cmake -S . -B $(ASAN_BUILD) -G Ninja $(CMAKE_LAUNCHER) -DCMAKE_BUILD_TYPE=Debug -DDEMIAN_SANITIZE=ON -DDEMIAN_BUILD_BENCH=OFF
 
 build-asan: $(ASAN_BUILD)/build.ninja
 	cmake --build $(ASAN_BUILD) -j $(JOBS)
@@ -44,7 +48,7 @@ test-fast: build
 # ThreadSanitizer. Not part of `make test`: a second full build.
 TSAN_BUILD ?= build-tsan
 test-tsan: .bootstrap-stamp
-	cmake -S . -B $(TSAN_BUILD) -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DDEMIAN_TSAN=ON -DDEMIAN_BUILD_BENCH=OFF
+	cmake -S . -B $(TSAN_BUILD) -G Ninja $(CMAKE_LAUNCHER) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DDEMIAN_TSAN=ON -DDEMIAN_BUILD_BENCH=OFF
 	cmake --build $(TSAN_BUILD) -j $(JOBS) --target demian_serve_test
 	TSAN_OPTIONS=halt_on_error=1 $(TSAN_BUILD)/demian_serve_test
 

@@ -27,6 +27,7 @@
 #include <string>
 #include <vector>
 
+#include "common/paths.h"
 #include "dataset/dataset.h"
 #include "video/frames.h"
 #include "video/reader.h"
@@ -100,7 +101,7 @@ struct Episode {
 
 std::string DefaultDataset() {
   const char* env = std::getenv("DEMIAN_FIXTURES");
-  std::string root = env ? env : std::string(DEMIAN_SOURCE_DIR) + "/../shared/fixtures";
+  std::string root = env ? env : demian::DataDir() + "/../shared/fixtures";
   return root + "/lerobot/gr00t_pick_v20";
 }
 
