@@ -126,6 +126,7 @@ demian_module(instruct DEPS common sql dataset video store backend eval)
 demian_module(serve    DEPS common instruct LIBS Boost::boost msgpackc-cxx PkgConfig::CURL PkgConfig::TURBOJPEG)
 demian_module(eval     DEPS common sql)
 demian_module(view     DEPS common sql dataset video segment store)
+demian_module(rollout  DEPS common dataset video segment sample backend eval serve)
 
 # The source tree's absolute path is compiled into one file only (common/paths.cc, the
 # DataDir() default), so every other object is independent of where the tree is checked out.

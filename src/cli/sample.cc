@@ -11,14 +11,19 @@
 namespace {
 
 int RunSample(int argc, char** argv) {
-  CLI::App app{"Write a small LeRobot v3.0 dataset of scripted gripper episodes (pick and place a cube,\n"
-               "open a drawer, press a button), rendered with MuJoCo from two cameras.\n"
+  CLI::App app{"Write a small LeRobot v3.0 dataset of scripted gripper episodes of the sample suite's tasks\n"
+               "(pick and place a red or blue cube on a green or yellow pad, open or close a drawer, press a\n"
+               "button), rendered with MuJoCo from two cameras.\n"
                "Prints the dataset path on stdout.",
                "demian sample"};
   demian::sample::SampleOptions o;
   std::string size = "128x128";
   app.add_option("--out", o.out, "Directory to write the dataset into")->required();
-  app.add_option("--episodes", o.episodes, "Number of episodes (task i mod 3)")->check(CLI::Range(1, 300));
+  app.add_option("--episodes", o.episodes, "Number of episodes (episode i does task i mod the number of tasks)")
+      ->check(CLI::Range(1, 5000));
+  app.add_option("--suite", o.suite, "Task suite: built-in name or suite file (default sample: suites/sample.json)");
+  app.add_option("--tasks", o.tasks, "Atomic tasks to demonstrate, by name or text (default: every atomic task)")
+      ->delimiter(',');
   app.add_option("--seed", o.seed, "Layout seed; the same seed gives the same numbers");
   app.add_option("--size", size, "Camera image size WxH (even numbers)");
   app.add_option("--fps", o.fps, "Frames per second")->check(CLI::Range(5, 60));

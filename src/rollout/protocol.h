@@ -32,17 +32,26 @@
 //                 [3]    gripper command: >= 0.5 open, < 0.5 close = the dataset's gripper.command
 //              Columns past 4 are ignored (openpi pads actions to 32). The harness executes the
 //              first min(horizon, replan_steps = 8) rows, one per control step, then asks again.
-//   any other keys are ignored by the harness ("done" from the scripted expert is read by
-//   `demian serve --done-key done` in composite runs).
+//   "demian/prompt" str (optional): the prompt the policy acted on; the harness logs it (behind
+//              `demian serve` it shows what the proxy spliced in). Other keys are ignored by the
+//              harness ("done" from the scripted expert can drive `demian serve --done-key done`).
 //
 // Control: one control step = one frame of `demian sample` (1 / fps, 20 fps by default: 25
 // physics steps of 2 ms with the target held). An episode ends at success or at its step limit
 // (400 control steps by default).
 //
 // Thread-safety: constants and pure functions.
+// Errors: see each function; untrusted bytes never crash (the codec bounds sizes and nesting).
 #pragma once
 
+#include <array>
+#include <optional>
+#include <string>
 #include <string_view>
+#include <vector>
+
+#include "common/image.h"
+#include "common/status.h"
 
 namespace demian::rollout {
 
@@ -54,6 +63,7 @@ inline constexpr std::string_view kPrivilegedKey = "observation/privileged";
 inline constexpr std::string_view kSubgoalDoneKey = "demian/subgoal_done";
 inline constexpr std::string_view kActionsKey = "actions";
 inline constexpr std::string_view kDoneKey = "done";  // optional reply key (scripted expert)
+inline constexpr std::string_view kEchoKey = "demian/prompt";  // optional reply key: the prompt acted on
 
 inline constexpr int kStateDim = 4;   // eef.x eef.y eef.z gripper.opening
 inline constexpr int kActionDim = 4;  // target.x target.y target.z gripper.command
@@ -71,5 +81,41 @@ inline constexpr int kPrivDrawerOpen = 15;  // [15] drawer opening in metres (0 
 inline constexpr int kPrivButton = 16;      // [16..18] button base origin on the table
 inline constexpr int kPrivButtonDepth = 19; // [19] how far the cap is pushed down now (m)
 inline constexpr int kPrivilegedDim = 20;
+
+// One action row as the harness executes it.
+struct Action {
+  std::array<double, 3> target{};
+  double gripper = 1.0;
+};
+
+// The request the harness sends. `privileged` empty = key absent; `subgoal_done` nullopt = absent.
+struct Observation {
+  const Image* front = nullptr;
+  const Image* wrist = nullptr;
+  std::array<float, kStateDim> state{};
+  std::string prompt;
+  std::vector<float> privileged;
+  std::optional<bool> subgoal_done;
+};
+std::string EncodeObservation(const Observation& observation);
+
+// What a policy server reads from a request (the reference policies; images are not decoded).
+struct ObservationView {
+  std::string prompt;
+  std::vector<float> state;       // empty when absent
+  std::vector<float> privileged;  // empty when absent
+};
+// Errors: Corrupt for a malformed frame, InvalidArgument for a missing prompt or wrong types.
+Result<ObservationView> ParseObservation(std::string_view frame);
+
+// The reply's "actions" rows (first kActionDim columns). Errors: Corrupt/InvalidArgument naming
+// what is wrong (no "actions", not a 2-D numeric array, fewer than 4 columns, no rows, NaN).
+Result<std::vector<Action>> DecodeActions(std::string_view reply);
+// A reply map {"actions": float32 [rows, 4]}, plus "done" when `done` is set and "demian/prompt"
+// (the prompt the policy acted on, which the harness logs) when `echo` is set.
+std::string EncodeActions(const std::vector<Action>& actions, std::optional<bool> done = std::nullopt,
+                          const std::optional<std::string>& echo = std::nullopt);
+// The prompt a reply echoes ("demian/prompt", else the fake policy server's "demian_fake/prompt").
+std::optional<std::string> EchoedPrompt(std::string_view reply);
 
 }  // namespace demian::rollout

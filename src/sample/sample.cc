@@ -15,6 +15,7 @@
 #include "sample/render.h"
 #include "sample/scene.h"
 #include "sample/sim.h"
+#include "sample/tasks.h"
 #include "sql/duck.h"
 #include "video/encoder.h"
 
@@ -29,8 +30,8 @@ constexpr double kMotionThreshold = 0.02;  // metres: an axis "moves" in a phase
 
 Status Validate(const SampleOptions& o) {
   if (o.out.empty()) return Status::InvalidArgument("--out is required");
-  if (o.episodes < 1 || o.episodes > 300) {
-    return Status::InvalidArgument(fmt::format("--episodes {} must be in [1, 300]", o.episodes));
+  if (o.episodes < 1 || o.episodes > 5000) {
+    return Status::InvalidArgument(fmt::format("--episodes {} must be in [1, 5000]", o.episodes));
   }
   if (o.width < 16 || o.height < 16 || o.width > 1024 || o.height > 1024 || o.width % 2 || o.height % 2) {
     return Status::InvalidArgument(
@@ -148,7 +149,9 @@ Json Pos(const Vec3& p) {
   return Json::array({r(p[0]), r(p[1]), r(p[2])});
 }
 
-Json EpisodeMeta(int episode, Task task, const Layout& l) {
+}  // namespace
+
+nlohmann::ordered_json EpisodeMetaJson(int episode, int task_index, const AtomicTask& task, const Layout& l) {
   struct Thing {
     const char* name;
     const char* category;
@@ -156,17 +159,19 @@ Json EpisodeMeta(int episode, Task task, const Layout& l) {
     const char* color;
     Vec3 pos;
   };
-  const std::vector<Thing> objects = {{"cube", "cube", "Box", "red", l.cube}};
-  const std::vector<Thing> fixtures = {
-      {"table", "table", "Table", "brown", {0.525, 0.0, 0.0}},
-      {"pad", "pad", "Pad", "green", {l.pad[0], l.pad[1], 0.004}},
-      {"drawer", "drawer", "Drawer", "blue", l.HandleCentre(0.0)},
-      {"button", "button", "Button", "yellow", {l.button[0], l.button[1], kButtonTopRest}},
-  };
+  std::vector<Thing> objects;
+  if (l.cube_present[kRed]) objects.push_back({"cube", "cube", "Box", "red", l.cube[kRed]});
+  if (l.cube_present[kBlue]) objects.push_back({"blue_cube", "cube", "Box", "blue", l.cube[kBlue]});
+  std::vector<Thing> fixtures = {{"table", "table", "Table", "brown", {0.525, 0.0, 0.0}}};
+  if (l.pad_present[kGreen]) fixtures.push_back({"pad", "pad", "Pad", "green", {l.pad[kGreen][0], l.pad[kGreen][1], kPadTop}});
+  if (l.pad_present[kYellow])
+    fixtures.push_back({"yellow_pad", "pad", "Pad", "yellow", {l.pad[kYellow][0], l.pad[kYellow][1], kPadTop}});
+  fixtures.push_back({"drawer", "drawer", "Drawer", "blue", l.HandleCentre(l.drawer_open)});
+  fixtures.push_back({"button", "button", "Button", "orange", {l.button[0], l.button[1], kButtonTopRest}});
   Json j;
-  j["lang"] = TaskText(task);
+  j["lang"] = task.text;
   j["episode_index"] = episode;
-  j["task_index"] = static_cast<int>(task);
+  j["task_index"] = task_index;
   j["layout_id"] = 0;
   j["style_id"] = 0;
   j["objects"] = Json::array();
@@ -186,7 +191,9 @@ Json EpisodeMeta(int episode, Task task, const Layout& l) {
   return j;
 }
 
-Json ScriptLine(int episode, Task task, const Plan& plan) {
+namespace {
+
+Json ScriptLine(int episode, int task_index, const AtomicTask& task, const Plan& plan) {
   Json phases = Json::array();
   Vec3 at = plan.start;
   double gripper = 1.0;  // every episode starts open
@@ -212,8 +219,8 @@ Json ScriptLine(int episode, Task task, const Plan& plan) {
   }
   Json j;
   j["episode_index"] = episode;
-  j["task"] = TaskText(task);
-  j["task_index"] = static_cast<int>(task);
+  j["task"] = task.text;
+  j["task_index"] = task_index;
   j["length"] = plan.frames();
   j["phases"] = phases;
   return j;
@@ -227,19 +234,18 @@ Json Feature(const char* dtype, int dim, std::optional<std::vector<std::string>>
   return f;
 }
 
+
 struct EpisodeRow {
   int index = 0;
-  Task task = Task::kPickPlace;
+  int task_index = 0;
   int64_t length = 0;
   int64_t from_index = 0;
   double from_ts = 0;
   double to_ts = 0;
 };
 
-}  // namespace
-
-Result<SampleSummary> WriteSampleDataset(const SampleOptions& o) {
-  DEMIAN_RETURN_IF_ERROR(Validate(o));
+// --- output directory ---
+Result<fs::path> PrepareRoot(const SampleOptions& o) {
   std::error_code ec;
   fs::path root = fs::absolute(o.out, ec);
   if (ec) return Status::InvalidArgument(o.out + ": bad path: " + ec.message());
@@ -253,109 +259,149 @@ Result<SampleSummary> WriteSampleDataset(const SampleOptions& o) {
     }
   }
   for (const char* sub : {"meta/episodes/chunk-000", "data/chunk-000"}) DEMIAN_RETURN_IF_ERROR(MakeDirs(root / sub));
+  return root;
+}
 
-  DEMIAN_ASSIGN_OR_RETURN(Simulator sim, Simulator::Create(o.width, o.height));
-  DEMIAN_ASSIGN_OR_RETURN(Renderer renderer, Renderer::Create(sim.model(), o.width, o.height));
+// The tasks episodes cycle through: the options' names in order, or every atomic task.
+Result<std::vector<int>> SelectTasks(const TaskSuite& suite, const std::vector<std::string>& names) {
+  std::vector<int> out;
+  for (const auto& n : names) {
+    int k = suite.FindAtomic(n);
+    if (k < 0) return Status::InvalidArgument("--tasks: '" + n + "' is not an atomic task of " + suite.path);
+    out.push_back(k);
+  }
+  if (out.empty())
+    for (size_t k = 0; k < suite.atomic.size(); ++k) out.push_back(static_cast<int>(k));
+  return out;
+}
 
-  std::vector<video::Mp4Writer> writers;
-  std::vector<ImageStats> image_stats(std::size(kCameras));
-  for (const auto& cam : kCameras) {
-    fs::path dir = root / "videos" / cam.feature_key / "chunk-000";
-    DEMIAN_RETURN_IF_ERROR(MakeDirs(dir));
-    DEMIAN_ASSIGN_OR_RETURN(auto w, video::Mp4Writer::Open((dir / "file-000.mp4").string(), o.width, o.height, o.fps));
-    writers.push_back(std::move(w));
+// --- rendering and recording the episodes: mp4 per camera, frame rows in DuckDB, stats ---
+class Recorder {
+ public:
+  static Result<Recorder> Open(const fs::path& root, const SampleOptions& o) {
+    Recorder r;
+    r.fps_ = o.fps;
+    for (const auto& cam : kCameras) {
+      fs::path dir = root / "videos" / cam.feature_key / "chunk-000";
+      DEMIAN_RETURN_IF_ERROR(MakeDirs(dir));
+      DEMIAN_ASSIGN_OR_RETURN(auto w, video::Mp4Writer::Open((dir / "file-000.mp4").string(), o.width, o.height, o.fps));
+      r.writers_.push_back(std::move(w));
+    }
+    r.image_stats_.resize(std::size(kCameras));
+    DEMIAN_ASSIGN_OR_RETURN(auto db, sql::Connection::Open(":memory:"));
+    r.db_ = std::make_unique<sql::Connection>(std::move(db));
+    DEMIAN_RETURN_IF_ERROR(r.db_->Execute(
+        "CREATE TABLE frames (a0 FLOAT, a1 FLOAT, a2 FLOAT, a3 FLOAT, s0 FLOAT, s1 FLOAT, s2 FLOAT, s3 FLOAT, "
+        "timestamp FLOAT, frame_index BIGINT, episode_index BIGINT, \"index\" BIGINT, task_index BIGINT)"));
+    DEMIAN_ASSIGN_OR_RETURN(auto insert, r.db_->Prepare(
+        "INSERT INTO frames VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13)"));
+    r.insert_ = std::make_unique<sql::Prepared>(std::move(insert));
+    return r;
   }
 
-  DEMIAN_ASSIGN_OR_RETURN(auto db, sql::Connection::Open(":memory:"));
-  DEMIAN_RETURN_IF_ERROR(db.Execute(
-      "CREATE TABLE frames (a0 FLOAT, a1 FLOAT, a2 FLOAT, a3 FLOAT, s0 FLOAT, s1 FLOAT, s2 FLOAT, s3 FLOAT, "
-      "timestamp FLOAT, frame_index BIGINT, episode_index BIGINT, \"index\" BIGINT, task_index BIGINT)"));
-  DEMIAN_ASSIGN_OR_RETURN(auto insert,
-                          db.Prepare("INSERT INTO frames VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13)"));
-
-  NumericStats state_stats(4), action_stats(4), ts_stats(1), frame_stats(1), episode_stats(1), index_stats(1),
-      task_stats(1);
-  std::vector<EpisodeRow> episodes;
-  std::vector<bool> task_used(kTaskCount, false);
-  std::string script;
-  int64_t global = 0;
-
-  for (int e = 0; e < o.episodes; ++e) {
-    const Task task = static_cast<Task>(e % kTaskCount);
-    task_used[static_cast<int>(task)] = true;
-    const Layout layout = MakeLayout(o.seed, e);
-    const Plan plan = MakePlan(task, layout, o.fps);
+  // Simulates and records episode `e` (the task at suite index `task_index`).
+  Status Episode(int e, int task_index, const Layout& layout, const Plan& plan, Simulator& sim, Renderer& renderer) {
     EpisodeRow row;
     row.index = e;
-    row.task = task;
-    row.from_index = global;
-    row.from_ts = static_cast<double>(global) / o.fps;
-
-    Status run = sim.Run(layout, plan, o.fps, [&](const FrameRecord& r, mjData* data) -> Status {
+    row.task_index = task_index;
+    row.from_index = global_;
+    row.from_ts = static_cast<double>(global_) / fps_;
+    DEMIAN_RETURN_IF_ERROR(sim.Run(layout, plan, fps_, [&](const FrameRecord& r, mjData* data) -> Status {
       for (size_t c = 0; c < std::size(kCameras); ++c) {
         DEMIAN_ASSIGN_OR_RETURN(Image im, renderer.Render(data, kCameras[c].mjcf_name));
-        image_stats[c].Add(im);
-        DEMIAN_RETURN_IF_ERROR(writers[c].Write(im));
+        image_stats_[c].Add(im);
+        DEMIAN_RETURN_IF_ERROR(writers_[c].Write(im));
       }
-      // Values are stored as float32; stats are computed from the stored values.
-      float action[4] = {static_cast<float>(r.target[0]), static_cast<float>(r.target[1]),
-                         static_cast<float>(r.target[2]), static_cast<float>(r.command)};
-      float state[4] = {static_cast<float>(r.eef[0]), static_cast<float>(r.eef[1]), static_cast<float>(r.eef[2]),
-                        static_cast<float>(r.opening)};
-      float ts = static_cast<float>(r.frame) / static_cast<float>(o.fps);
-      for (int k = 0; k < 4; ++k) {
-        DEMIAN_RETURN_IF_ERROR(insert.BindDouble(1 + k, action[k]));
-        DEMIAN_RETURN_IF_ERROR(insert.BindDouble(5 + k, state[k]));
-        action_stats.Add(k, action[k]);
-        state_stats.Add(k, state[k]);
-      }
-      DEMIAN_RETURN_IF_ERROR(insert.BindDouble(9, ts));
-      DEMIAN_RETURN_IF_ERROR(insert.BindInt(10, r.frame));
-      DEMIAN_RETURN_IF_ERROR(insert.BindInt(11, e));
-      DEMIAN_RETURN_IF_ERROR(insert.BindInt(12, global));
-      DEMIAN_RETURN_IF_ERROR(insert.BindInt(13, static_cast<int>(task)));
-      DEMIAN_RETURN_IF_ERROR(insert.Execute());
-      ts_stats.Add(0, ts);
-      frame_stats.Add(0, r.frame);
-      episode_stats.Add(0, e);
-      index_stats.Add(0, static_cast<double>(global));
-      task_stats.Add(0, static_cast<int>(task));
-      ++global;
-      return Status::Ok();
-    });
-    DEMIAN_RETURN_IF_ERROR(run);
-    row.length = global - row.from_index;
-    row.to_ts = static_cast<double>(global) / o.fps;
-    episodes.push_back(row);
-
-    fs::path extras = root / "extras" / fmt::format("episode_{:06d}", e);
-    DEMIAN_RETURN_IF_ERROR(MakeDirs(extras));
-    DEMIAN_RETURN_IF_ERROR(WriteText(extras / "ep_meta.json", EpisodeMeta(e, task, layout).dump(2) + "\n"));
-    script += ScriptLine(e, task, plan).dump() + "\n";
-    spdlog::info("sample: episode {}/{} \"{}\": {} frames", e + 1, o.episodes, TaskText(task), row.length);
+      return Row(r, e, task_index);
+    }));
+    row.length = global_ - row.from_index;
+    row.to_ts = static_cast<double>(global_) / fps_;
+    episodes_.push_back(row);
+    return Status::Ok();
   }
 
-  std::string codec;
-  for (auto& w : writers) {
-    codec = w.codec_name();
-    DEMIAN_RETURN_IF_ERROR(w.Close());
+  // Closes the videos; returns the codec name.
+  Result<std::string> CloseVideos() {
+    std::string codec;
+    for (auto& w : writers_) {
+      codec = w.codec_name();
+      DEMIAN_RETURN_IF_ERROR(w.Close());
+    }
+    return codec;
   }
 
-  // --- parquet through DuckDB ---
+  sql::Connection& db() { return *db_; }
+  const std::vector<EpisodeRow>& episodes() const { return episodes_; }
+  int64_t frames() const { return global_; }
+
+  Json Stats() {
+    Json stats;
+    stats["action"] = action_stats_.ToJson();
+    stats["observation.state"] = state_stats_.ToJson();
+    stats["timestamp"] = ts_stats_.ToJson();
+    stats["frame_index"] = frame_stats_.ToJson();
+    stats["episode_index"] = episode_stats_.ToJson();
+    stats["index"] = index_stats_.ToJson();
+    stats["task_index"] = task_stats_.ToJson();
+    for (size_t c = 0; c < std::size(kCameras); ++c) stats[kCameras[c].feature_key] = image_stats_[c].ToJson();
+    return stats;
+  }
+
+ private:
+  Status Row(const FrameRecord& r, int e, int task_index) {
+    // Values are stored as float32; stats are computed from the stored values.
+    float action[4] = {static_cast<float>(r.target[0]), static_cast<float>(r.target[1]),
+                       static_cast<float>(r.target[2]), static_cast<float>(r.command)};
+    float state[4] = {static_cast<float>(r.eef[0]), static_cast<float>(r.eef[1]), static_cast<float>(r.eef[2]),
+                      static_cast<float>(r.opening)};
+    float ts = static_cast<float>(r.frame) / static_cast<float>(fps_);
+    sql::Prepared& insert = *insert_;
+    for (int k = 0; k < 4; ++k) {
+      DEMIAN_RETURN_IF_ERROR(insert.BindDouble(1 + k, action[k]));
+      DEMIAN_RETURN_IF_ERROR(insert.BindDouble(5 + k, state[k]));
+      action_stats_.Add(k, action[k]);
+      state_stats_.Add(k, state[k]);
+    }
+    DEMIAN_RETURN_IF_ERROR(insert.BindDouble(9, ts));
+    DEMIAN_RETURN_IF_ERROR(insert.BindInt(10, r.frame));
+    DEMIAN_RETURN_IF_ERROR(insert.BindInt(11, e));
+    DEMIAN_RETURN_IF_ERROR(insert.BindInt(12, global_));
+    DEMIAN_RETURN_IF_ERROR(insert.BindInt(13, task_index));
+    DEMIAN_RETURN_IF_ERROR(insert.Execute());
+    ts_stats_.Add(0, ts);
+    frame_stats_.Add(0, r.frame);
+    episode_stats_.Add(0, e);
+    index_stats_.Add(0, static_cast<double>(global_));
+    task_stats_.Add(0, task_index);
+    ++global_;
+    return Status::Ok();
+  }
+
+  int fps_ = 20;
+  std::vector<video::Mp4Writer> writers_;
+  std::vector<ImageStats> image_stats_;
+  std::unique_ptr<sql::Connection> db_;
+  std::unique_ptr<sql::Prepared> insert_;
+  NumericStats state_stats_{4}, action_stats_{4}, ts_stats_{1}, frame_stats_{1}, episode_stats_{1}, index_stats_{1},
+      task_stats_{1};
+  std::vector<EpisodeRow> episodes_;
+  int64_t global_ = 0;
+};
+
+// --- parquet through DuckDB ---
+Status WriteParquet(Recorder& rec, const fs::path& root, const TaskSuite& suite, const std::vector<bool>& task_used) {
+  sql::Connection& db = rec.db();
   const fs::path data_file = root / "data/chunk-000/file-000.parquet";
   DEMIAN_RETURN_IF_ERROR(db.Execute(
       "COPY (SELECT [a0, a1, a2, a3]::FLOAT[] AS action, [s0, s1, s2, s3]::FLOAT[] AS \"observation.state\", "
       "timestamp, frame_index, episode_index, \"index\", task_index FROM frames ORDER BY \"index\") TO " +
       sql::Quote(data_file.string()) + " (FORMAT parquet)"));
 
-  // Task indices follow the Task enum, so the list holds only tasks that some episode uses.
-  std::vector<std::string> task_texts;
+  // Task indices are suite indices, so the list holds only tasks that some episode uses.
   std::string task_values;
-  for (int t = 0; t < kTaskCount; ++t) {
+  for (size_t t = 0; t < suite.atomic.size(); ++t) {
     if (!task_used[t]) continue;
-    task_texts.push_back(TaskText(static_cast<Task>(t)));
-    task_values += fmt::format("{}({}::BIGINT, {})", task_values.empty() ? "" : ", ", t,
-                               sql::Quote(TaskText(static_cast<Task>(t))));
+    task_values += fmt::format("{}({}::BIGINT, {})", task_values.empty() ? "" : ", ", t, sql::Quote(suite.atomic[t].text));
   }
   DEMIAN_RETURN_IF_ERROR(db.Execute("COPY (SELECT * FROM (VALUES " + task_values +
                                     ") AS t(task_index, task) ORDER BY task_index) TO " +
@@ -372,33 +418,22 @@ Result<SampleSummary> WriteSampleDataset(const SampleOptions& o) {
   }
   cols += ", \"meta/episodes/chunk_index\" BIGINT, \"meta/episodes/file_index\" BIGINT";
   DEMIAN_RETURN_IF_ERROR(db.Execute("CREATE TABLE episodes (" + cols + ")"));
-  for (const auto& ep : episodes) {
-    std::string v = fmt::format("{}, [{}], {}, {}, {}, 0, 0", ep.index, sql::Quote(TaskText(ep.task)), ep.length,
-                                ep.from_index, ep.from_index + ep.length);
+  for (const auto& ep : rec.episodes()) {
+    std::string v = fmt::format("{}, [{}], {}, {}, {}, 0, 0", ep.index, sql::Quote(suite.atomic[ep.task_index].text),
+                                ep.length, ep.from_index, ep.from_index + ep.length);
     for (size_t c = 0; c < std::size(kCameras); ++c) {
       v += fmt::format(", 0, 0, {:.17g}, {:.17g}", ep.from_ts, ep.to_ts);
     }
     v += ", 0, 0";
     DEMIAN_RETURN_IF_ERROR(db.Execute("INSERT INTO episodes VALUES (" + v + ")"));
   }
-  DEMIAN_RETURN_IF_ERROR(db.Execute("COPY (SELECT * FROM episodes ORDER BY episode_index) TO " +
-                                    sql::Quote((root / "meta/episodes/chunk-000/file-000.parquet").string()) +
-                                    " (FORMAT parquet)"));
+  return db.Execute("COPY (SELECT * FROM episodes ORDER BY episode_index) TO " +
+                    sql::Quote((root / "meta/episodes/chunk-000/file-000.parquet").string()) + " (FORMAT parquet)");
+}
 
-  // --- JSON metadata; info.json last, so a dataset with info.json is complete ---
-  DEMIAN_RETURN_IF_ERROR(WriteText(root / "meta/demian_script.jsonl", script));
-
-  Json stats;
-  stats["action"] = action_stats.ToJson();
-  stats["observation.state"] = state_stats.ToJson();
-  stats["timestamp"] = ts_stats.ToJson();
-  stats["frame_index"] = frame_stats.ToJson();
-  stats["episode_index"] = episode_stats.ToJson();
-  stats["index"] = index_stats.ToJson();
-  stats["task_index"] = task_stats.ToJson();
-  for (size_t c = 0; c < std::size(kCameras); ++c) stats[kCameras[c].feature_key] = image_stats[c].ToJson();
-  DEMIAN_RETURN_IF_ERROR(WriteText(root / "meta/stats.json", stats.dump(4) + "\n"));
-
+// --- JSON metadata; info.json last, so a dataset with info.json is complete ---
+Status WriteInfo(const fs::path& root, const SampleOptions& o, const std::string& codec, int64_t frames,
+                 size_t tasks) {
   Json features;
   features["action"] = Feature("float32", 4, std::vector<std::string>{"target.x", "target.y", "target.z", "gripper.command"});
   features["observation.state"] =
@@ -422,8 +457,8 @@ Result<SampleSummary> WriteSampleDataset(const SampleOptions& o) {
   info["codebase_version"] = "v3.0";
   info["robot_type"] = kRobotType;
   info["total_episodes"] = o.episodes;
-  info["total_frames"] = global;
-  info["total_tasks"] = task_texts.size();
+  info["total_frames"] = frames;
+  info["total_tasks"] = tasks;
   info["chunks_size"] = 1000;
   info["data_files_size_in_mb"] = 100;
   info["video_files_size_in_mb"] = 200;
@@ -432,12 +467,49 @@ Result<SampleSummary> WriteSampleDataset(const SampleOptions& o) {
   info["data_path"] = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet";
   info["video_path"] = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4";
   info["features"] = features;
-  DEMIAN_RETURN_IF_ERROR(WriteText(root / "meta/info.json", info.dump(4) + "\n"));
+  return WriteText(root / "meta/info.json", info.dump(4) + "\n");
+}
+
+}  // namespace
+
+Result<SampleSummary> WriteSampleDataset(const SampleOptions& o) {
+  DEMIAN_RETURN_IF_ERROR(Validate(o));
+  DEMIAN_ASSIGN_OR_RETURN(TaskSuite suite, LoadTaskSuite(o.suite));
+  DEMIAN_ASSIGN_OR_RETURN(std::vector<int> cycle, SelectTasks(suite, o.tasks));
+  DEMIAN_ASSIGN_OR_RETURN(fs::path root, PrepareRoot(o));
+  DEMIAN_ASSIGN_OR_RETURN(Simulator sim, Simulator::Create(o.width, o.height));
+  DEMIAN_ASSIGN_OR_RETURN(Renderer renderer, Renderer::Create(sim.model(), o.width, o.height));
+  DEMIAN_ASSIGN_OR_RETURN(Recorder rec, Recorder::Open(root, o));
+
+  std::vector<bool> task_used(suite.atomic.size(), false);
+  std::string script;
+  for (int e = 0; e < o.episodes; ++e) {
+    const int t = cycle[static_cast<size_t>(e) % cycle.size()];
+    const AtomicTask& task = suite.atomic[t];
+    task_used[t] = true;
+    const Layout layout = MakeLayout(o.seed, e, NeedsOf({&task}));
+    const Plan plan = MakePlan(task.goal, layout, layout.home, 1.0, o.fps);
+    DEMIAN_RETURN_IF_ERROR(rec.Episode(e, t, layout, plan, sim, renderer));
+    fs::path extras = root / "extras" / fmt::format("episode_{:06d}", e);
+    DEMIAN_RETURN_IF_ERROR(MakeDirs(extras));
+    DEMIAN_RETURN_IF_ERROR(WriteText(extras / "ep_meta.json", EpisodeMetaJson(e, t, task, layout).dump(2) + "\n"));
+    script += ScriptLine(e, t, task, plan).dump() + "\n";
+    spdlog::info("sample: episode {}/{} \"{}\": {} frames", e + 1, o.episodes, task.text, rec.episodes().back().length);
+  }
+  DEMIAN_ASSIGN_OR_RETURN(std::string codec, rec.CloseVideos());
+  DEMIAN_RETURN_IF_ERROR(WriteParquet(rec, root, suite, task_used));
+
+  std::vector<std::string> task_texts;
+  for (size_t t = 0; t < suite.atomic.size(); ++t)
+    if (task_used[t]) task_texts.push_back(suite.atomic[t].text);
+  DEMIAN_RETURN_IF_ERROR(WriteText(root / "meta/demian_script.jsonl", script));
+  DEMIAN_RETURN_IF_ERROR(WriteText(root / "meta/stats.json", rec.Stats().dump(4) + "\n"));
+  DEMIAN_RETURN_IF_ERROR(WriteInfo(root, o, codec, rec.frames(), task_texts.size()));
 
   SampleSummary summary;
   summary.root = root.string();
   summary.episodes = o.episodes;
-  summary.frames = global;
+  summary.frames = rec.frames();
   summary.tasks = task_texts;
   for (const auto& cam : kCameras) summary.cameras.push_back(cam.feature_key);
   summary.codec = codec;

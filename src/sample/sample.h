@@ -1,8 +1,10 @@
 // sample.h — writes DeMiAn's own small LeRobot v3.0 dataset (`demian sample`).
 //
-// Scripted episodes of a simple two-finger gripper (MJCF in scene.cc) doing three tasks in turn
-// (episode i does task i mod 3): "pick up the red cube and place it on the green pad",
-// "open the drawer", "press the button". Simulated with MuJoCo 2.2.2, rendered headless with
+// Scripted episodes of a simple two-finger gripper (MJCF in scene.cc) doing the atomic tasks of
+// the task suite (suites/sample.json, sample/tasks.h) in turn: episode i does task i mod N
+// ("pick up the red cube and place it on the green pad", "open the drawer", "press the button",
+// "pick up the blue cube and place it on the yellow pad", "close the drawer", ...). These are the
+// tasks `demian eval --suite sample` measures, on the same simulator and controller. Simulated with MuJoCo 2.2.2, rendered headless with
 // OSMesa from two cameras, encoded as H.264 mp4 (all episodes of a camera in one file, as v3.0
 // does). Same options -> same numbers (parquet values, metadata); the mp4 bytes are also
 // reproducible with the same FFmpeg/x264 build.
@@ -32,13 +34,17 @@
 // Units: metres in the robot base frame, +x forward (away from the base), +y left, +z up; the
 // table top is z = 0. gripper.opening is in [0, 1] (1 fully open, 0 fingers touching);
 // holding the cube reads about 0.3, the drawer handle about 0.16. gripper.command is 1 (open)
-// or 0 (close). Frame f of an episode is at timestamp f / fps; in the mp4 it is at
+// or 0 (close); the action of frame f is the command held from frame f to f + 1 (what the
+// controller wants the end-effector at by frame f + 1). Frame f of an episode is at timestamp f / fps; in the mp4 it is at
 // videos/<key>/from_timestamp + f / fps.
 //
 // extras/episode_XXXXXX/ep_meta.json (XXXXXX = episode index, 6 digits), one JSON object:
 //   "lang": task text (as RoboCasa), "episode_index": int, "task_index": int,
-//   "objects": [{"name", "category", "color", "pos": [x,y,z]}]            (the cube)
-//   "fixture_list": [{"name", "category", "color", "pos": [x,y,z]}]       (table, pad, drawer, button)
+//   "objects": [{"name", "category", "color", "pos": [x,y,z]}]            (the cubes present:
+//                                                                         "cube" red, "blue_cube")
+//   "fixture_list": [{"name", "category", "color", "pos": [x,y,z]}]       (table, pads present
+//                                                                         "pad" green, "yellow_pad";
+//                                                                         drawer, button)
 //   "object_cfgs": [{"name", "info": {"cat", "color"}, "placement": {"pos": [x,y,z]}}]
 //                                                                         (RoboCasa's shape)
 //   "fixtures": {"<name>": {"cls", "category", "color", "pos": [x,y,z]}}  (RoboCasa's shape)
@@ -65,13 +71,18 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "common/status.h"
+#include "sample/tasks.h"
 
 namespace demian::sample {
 
 struct SampleOptions {
   std::string out;        // directory to create (parents are created too)
-  int episodes = 6;       // [1, 300]
+  int episodes = 6;       // [1, 5000]; episode i does the i-th task of `tasks` (cyclically)
+  std::string suite = "sample";     // task suite: built-in name or path (sample/tasks.h)
+  std::vector<std::string> tasks;   // atomic task names or texts; empty = every atomic task
   uint64_t seed = 0;
   int width = 128;        // even, [16, 1024]
   int height = 128;       // even, [16, 1024]
@@ -91,5 +102,9 @@ struct SampleSummary {
 constexpr const char* kRobotType = "demian_sample_gripper";
 
 Result<SampleSummary> WriteSampleDataset(const SampleOptions& options);
+
+// The extras/episode_XXXXXX/ep_meta.json document of an episode (also what `demian eval` hands
+// the kinematic annotator for ground-truth injection).
+nlohmann::ordered_json EpisodeMetaJson(int episode, int task_index, const AtomicTask& task, const Layout& layout);
 
 }  // namespace demian::sample

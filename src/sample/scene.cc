@@ -7,14 +7,8 @@
 
 namespace demian::sample {
 
-const char* TaskText(Task task) {
-  switch (task) {
-    case Task::kPickPlace: return "pick up the red cube and place it on the green pad";
-    case Task::kOpenDrawer: return "open the drawer";
-    case Task::kPressButton: return "press the button";
-  }
-  return "";
-}
+const char* CubeColor(int cube) { return cube == kBlue ? "blue" : "red"; }
+const char* PadColor(int pad) { return pad == kYellow ? "yellow" : "green"; }
 
 uint64_t Rng::Next() {
   uint64_t z = (state_ += 0x9E3779B97F4A7C15ULL);
@@ -33,17 +27,37 @@ Vec3 Layout::HandleCentre(double drawer_open) const {
   return {cabinet[0] - 0.145 - drawer_open, cabinet[1], 0.08};
 }
 
-Layout MakeLayout(uint64_t seed, int episode) {
+Layout MakeLayout(uint64_t seed, int episode, const LayoutNeeds& needs) {
   // Each episode draws from its own stream so that changing --episodes never changes the
   // layout of the episodes that remain.
   Rng mix(seed);
   Rng rng(mix.Next() ^ (0xD1B54A32D192ED03ULL * static_cast<uint64_t>(episode + 1)));
   Layout l;
   l.home = {0.25 + rng.Uniform(-0.02, 0.02), rng.Uniform(-0.03, 0.03), 0.25 + rng.Uniform(-0.02, 0.02)};
-  l.cube = {rng.Uniform(0.38, 0.48), rng.Uniform(0.12, 0.22), kCubeHalf};
-  l.pad = {rng.Uniform(0.38, 0.48), rng.Uniform(-0.22, -0.12), 0.0};
+  // Two cube slots (near and far, 7+ cm apart in x) on the left, two pad slots on the right; the
+  // seed decides which colour takes which slot, so position never tells the colour.
+  const bool red_near = rng.Uniform(0, 1) < 0.5;
+  const bool green_near = rng.Uniform(0, 1) < 0.5;
+  const Vec3 cube_near = {rng.Uniform(0.36, 0.40), rng.Uniform(0.12, 0.22), kCubeHalf};
+  const Vec3 cube_far = {rng.Uniform(0.47, 0.51), rng.Uniform(0.12, 0.22), kCubeHalf};
+  const Vec3 pad_near = {rng.Uniform(0.35, 0.38), rng.Uniform(-0.20, -0.12), 0.0};
+  const Vec3 pad_far = {rng.Uniform(0.48, 0.51), rng.Uniform(-0.20, -0.12), 0.0};
+  l.cube[kRed] = red_near ? cube_near : cube_far;
+  l.cube[kBlue] = red_near ? cube_far : cube_near;
+  l.pad[kGreen] = green_near ? pad_near : pad_far;
+  l.pad[kYellow] = green_near ? pad_far : pad_near;
   l.cabinet = {0.78 + rng.Uniform(-0.02, 0.02), rng.Uniform(-0.05, 0.05), 0.0};
   l.button = {rng.Uniform(0.26, 0.32), rng.Uniform(-0.36, -0.30), 0.0};
+  // Distractors: what the task does not need is present with probability 0.6 (a red cube and a
+  // green pad with nothing needed, as the original three-task world).
+  const bool nothing_needed = !needs.cube[0] && !needs.cube[1] && !needs.pad[0] && !needs.pad[1];
+  for (int k = 0; k < 2; ++k) {
+    double u_cube = rng.Uniform(0, 1), u_pad = rng.Uniform(0, 1);
+    l.cube_present[k] = needs.cube[k] || u_cube < 0.6 || (nothing_needed && k == kRed);
+    l.pad_present[k] = needs.pad[k] || u_pad < 0.6 || (nothing_needed && k == kGreen);
+  }
+  const double open = rng.Uniform(0.16, kDrawerTravel);
+  l.drawer_open = needs.drawer_starts_open ? open : 0.0;
   return l;
 }
 
@@ -59,6 +73,12 @@ constexpr double kSpeed = 0.2;          // m/s, average speed of a move phase
 constexpr double kMinMoveSeconds = 0.6;
 constexpr double kGripperSeconds = 0.6;  // long enough for the fingers to travel fully
 
+// Minimum-jerk position profile on [0, 1].
+double MinJerk(double u) {
+  u = std::clamp(u, 0.0, 1.0);
+  return u * u * u * (10.0 + u * (-15.0 + 6.0 * u));
+}
+
 double Distance(const Vec3& a, const Vec3& b) {
   double dx = a[0] - b[0], dy = a[1] - b[1], dz = a[2] - b[2];
   return std::sqrt(dx * dx + dy * dy + dz * dz);
@@ -66,23 +86,23 @@ double Distance(const Vec3& a, const Vec3& b) {
 
 class PlanBuilder {
  public:
-  PlanBuilder(Task task, const Vec3& start, int fps) : fps_(fps) {
-    plan_.task = task;
+  PlanBuilder(Skill skill, const Vec3& start, double gripper, int fps) : fps_(fps), gripper_(gripper) {
+    plan_.skill = skill;
     plan_.start = start;
     at_ = start;
   }
-  void Move(const char* name, const char* label, const Vec3& target) {
+  void Move(const char* name, const std::string& label, const Vec3& target) {
     double seconds = std::max(kMinMoveSeconds, Distance(at_, target) / kSpeed);
     Add(name, label, target, gripper_, seconds);
   }
-  void Gripper(const char* name, const char* label, double command) {
+  void Gripper(const char* name, const std::string& label, double command) {
     gripper_ = command;
     Add(name, label, at_, command, kGripperSeconds);
   }
   Plan Take() { return std::move(plan_); }
 
  private:
-  void Add(const char* name, const char* label, const Vec3& target, double gripper, double seconds) {
+  void Add(const char* name, const std::string& label, const Vec3& target, double gripper, double seconds) {
     Phase p;
     p.name = name;
     p.label = label;
@@ -93,52 +113,89 @@ class PlanBuilder {
     at_ = target;
   }
   int fps_;
+  double gripper_;
   Plan plan_;
   Vec3 at_;
-  double gripper_ = 1.0;
 };
 
 }  // namespace
 
-Plan MakePlan(Task task, const Layout& l, int fps) {
-  PlanBuilder b(task, l.home, fps);
-  switch (task) {
-    case Task::kPickPlace: {
+void Plan::CommandAt(double t, Vec3* target, double* gripper) const {
+  *target = phases.empty() ? start : phases.back().target;
+  *gripper = phases.empty() ? 1.0 : phases.back().gripper;
+  Vec3 from = start;
+  double begin = 0;
+  for (const auto& p : phases) {
+    if (t < begin + p.frames) {
+      double s = MinJerk((t - begin) / p.frames);
+      for (int i = 0; i < 3; ++i) (*target)[i] = from[i] + s * (p.target[i] - from[i]);
+      *gripper = p.gripper;
+      return;
+    }
+    begin += p.frames;
+    from = p.target;
+  }
+}
+
+Plan MakePlan(const Goal& goal, const Layout& l, const Vec3& start, double start_gripper, int fps) {
+  PlanBuilder b(goal.skill, start, start_gripper, fps);
+  if (start_gripper < 0.5) {
+    b.Gripper("open", "open the gripper", 1.0);
+    b.Move("raise", "move up", {start[0], start[1], start[2] + 0.05});
+  }
+  switch (goal.skill) {
+    case Skill::kPickPlace: {
+      const Vec3& cube = l.cube[goal.cube];
+      const Vec3& pad = l.pad[goal.pad];
+      const std::string c = std::string("the ") + CubeColor(goal.cube) + " cube";
+      const std::string p = std::string("the ") + PadColor(goal.pad) + " pad";
       const double hover = 0.12;
       const double grasp_z = kCubeHalf + 0.005;                  // fingertips 5 mm above the table
       // The held cube's centre sits (grasp_z - kCubeHalf) below the eef; release it 2 mm above
-      // the pad's top (z = 0.004).
-      const double place_z = 0.004 + 0.002 + kCubeHalf + (grasp_z - kCubeHalf);
-      b.Move("approach", "move above the red cube", {l.cube[0], l.cube[1], hover});
-      b.Move("descend", "lower the gripper around the red cube", {l.cube[0], l.cube[1], grasp_z});
-      b.Gripper("close", "grasp the red cube", 0.0);
-      b.Move("lift", "lift the red cube", {l.cube[0], l.cube[1], hover});
-      b.Move("move", "carry the red cube to the green pad", {l.pad[0], l.pad[1], hover});
-      b.Move("lower", "lower the red cube onto the green pad", {l.pad[0], l.pad[1], place_z});
-      b.Gripper("open", "release the red cube", 1.0);
-      b.Move("retreat", "move up away from the green pad", {l.pad[0], l.pad[1], hover + 0.05});
+      // the pad's top.
+      const double place_z = kPadTop + 0.002 + kCubeHalf + (grasp_z - kCubeHalf);
+      b.Move("approach", "move above " + c, {cube[0], cube[1], hover});
+      b.Move("descend", "lower the gripper around " + c, {cube[0], cube[1], grasp_z});
+      b.Gripper("close", "grasp " + c, 0.0);
+      b.Move("lift", "lift " + c, {cube[0], cube[1], hover});
+      b.Move("move", "carry " + c + " to " + p, {pad[0], pad[1], hover});
+      b.Move("lower", "lower " + c + " onto " + p, {pad[0], pad[1], place_z});
+      b.Gripper("open", "release " + c, 1.0);
+      b.Move("retreat", "move up away from " + p, {pad[0], pad[1], hover + 0.05});
       break;
     }
-    case Task::kOpenDrawer: {
-      Vec3 h = l.HandleCentre(0.0);
+    case Skill::kOpenDrawer: {
+      Vec3 h = l.HandleCentre(l.drawer_open);
       // The fingers span eef - 1.5 cm .. eef + 4.5 cm; centre them on the handle.
+      const double z = h[2] - 0.015;
+      const double pull = std::max(0.0, 0.9 * kDrawerTravel - l.drawer_open);
+      b.Move("approach", "move in front of the drawer handle", {h[0] - 0.1, h[1], z});
+      b.Move("reach", "reach the drawer handle", {h[0], h[1], z});
+      b.Gripper("close", "grasp the drawer handle", 0.0);
+      b.Move("pull", "pull the drawer open", {h[0] - pull, h[1], z});
+      b.Gripper("open", "release the drawer handle", 1.0);
+      b.Move("retreat", "move back from the drawer", {h[0] - pull - 0.1, h[1], z + 0.1});
+      break;
+    }
+    case Skill::kCloseDrawer: {
+      Vec3 h = l.HandleCentre(l.drawer_open);
+      Vec3 closed = l.HandleCentre(0.0);
       const double z = h[2] - 0.015;
       b.Move("approach", "move in front of the drawer handle", {h[0] - 0.1, h[1], z});
       b.Move("reach", "reach the drawer handle", {h[0], h[1], z});
       b.Gripper("close", "grasp the drawer handle", 0.0);
-      b.Move("pull", "pull the drawer open", {h[0] - 0.15, h[1], z});
+      b.Move("push", "push the drawer closed", {closed[0] + 0.005, h[1], z});
       b.Gripper("open", "release the drawer handle", 1.0);
-      b.Move("retreat", "move back from the drawer", {h[0] - 0.25, h[1], z + 0.1});
+      b.Move("retreat", "move back from the drawer", {closed[0] - 0.15, h[1], z + 0.1});
       break;
     }
-    case Task::kPressButton: {
+    case Skill::kPressButton: {
       const double above = 0.12;
       const double press_z = kButtonTopRest - 0.01 + kFingerTipBelowEef;  // pushes the cap 1 cm down
       b.Gripper("close", "close the gripper", 0.0);
       b.Move("approach", "move above the button", {l.button[0], l.button[1], above});
       b.Move("press", "press the button down", {l.button[0], l.button[1], press_z});
       b.Move("raise", "lift off the button", {l.button[0], l.button[1], above});
-      b.Move("retreat", "move back to the start", l.home);
       b.Gripper("open", "open the gripper", 1.0);
       break;
     }
@@ -147,7 +204,7 @@ Plan MakePlan(Task task, const Layout& l, int fps) {
 }
 
 std::string SceneXml(int width, int height) {
-  // Only the cube collides (with the table and the pad). The gripper, drawer and button are
+  // Only the cubes collide (with the table, the pads and each other). The gripper, drawer and button are
   // driven kinematically by the simulator (see sim.cc), which keeps grasps exact and the
   // episode deterministic.
   return fmt::format(R"(<mujoco model="demian_sample">
@@ -174,9 +231,16 @@ std::string SceneXml(int width, int height) {
     <body name="pad" pos="0.45 -0.17 0">
       <geom name="pad" type="box" size="0.04 0.04 0.002" pos="0 0 0.002" rgba="0.1 0.7 0.2 1" contype="1" conaffinity="1"/>
     </body>
+    <body name="pad_yellow" pos="0.35 -0.17 -0.5">
+      <geom name="pad_yellow" type="box" size="0.04 0.04 0.002" pos="0 0 0.002" rgba="0.95 0.85 0.1 1" contype="1" conaffinity="1"/>
+    </body>
     <body name="cube" pos="0.45 0.17 {cube_half}">
       <freejoint name="cube"/>
       <geom name="cube" type="box" size="{cube_half} {cube_half} {cube_half}" mass="0.05" rgba="0.85 0.1 0.1 1" contype="1" conaffinity="1"/>
+    </body>
+    <body name="cube_blue" pos="0.35 0.17 -0.5">
+      <freejoint name="cube_blue"/>
+      <geom name="cube_blue" type="box" size="{cube_half} {cube_half} {cube_half}" mass="0.05" rgba="0.1 0.25 0.9 1" contype="1" conaffinity="1"/>
     </body>
     <body name="cabinet" pos="0.78 0 0">
       <geom name="cabinet" type="box" size="0.1 0.13 0.09" pos="0 0 0.09" rgba="0.85 0.85 0.8 1"/>
@@ -195,7 +259,7 @@ std::string SceneXml(int width, int height) {
       <geom name="button_base" type="box" size="0.03 0.03 0.01" pos="0 0 0.01" rgba="0.3 0.3 0.3 1"/>
       <body name="button_cap" pos="0 0 0.03">
         <joint name="button" type="slide" axis="0 0 1" limited="true" range="-{button_travel} 0" damping="1"/>
-        <geom name="button_cap" type="cylinder" size="0.02 0.01" mass="0.01" rgba="0.95 0.75 0.1 1"/>
+        <geom name="button_cap" type="cylinder" size="0.02 0.01" mass="0.01" rgba="0.95 0.45 0.1 1"/>
       </body>
     </body>
     <body name="gripper" pos="0 0 0">

@@ -12,12 +12,6 @@ namespace {
 
 constexpr double kFingerSpeed = 0.1;  // m/s per finger: a full close takes 0.5 s
 
-// Minimum-jerk position profile on [0, 1].
-double MinJerk(double u) {
-  u = std::clamp(u, 0.0, 1.0);
-  return u * u * u * (10.0 + u * (-15.0 + 6.0 * u));
-}
-
 // Frees a model and the VFS used to load it whatever path Create takes.
 struct VfsDeleter {
   void operator()(mjVFS* vfs) const {
@@ -45,18 +39,31 @@ Simulator& Simulator::operator=(Simulator&& other) noexcept {
   q_gripper_ = other.q_gripper_;
   q_finger_left_ = other.q_finger_left_;
   q_finger_right_ = other.q_finger_right_;
-  q_cube_ = other.q_cube_;
   v_gripper_ = other.v_gripper_;
   v_finger_left_ = other.v_finger_left_;
   v_finger_right_ = other.v_finger_right_;
-  v_cube_ = other.v_cube_;
+  for (int k = 0; k < 2; ++k) {
+    q_cube_[k] = other.q_cube_[k];
+    v_cube_[k] = other.v_cube_[k];
+    body_pad_[k] = other.body_pad_[k];
+  }
   q_drawer_ = other.q_drawer_;
   v_drawer_ = other.v_drawer_;
   q_button_ = other.q_button_;
   v_button_ = other.v_button_;
-  body_pad_ = other.body_pad_;
   body_cabinet_ = other.body_cabinet_;
   body_button_ = other.body_button_;
+  layout_ = other.layout_;
+  frame_ = other.frame_;
+  last_target_ = other.last_target_;
+  last_command_ = other.last_command_;
+  finger_command_ = other.finger_command_;
+  holding_cube_ = other.holding_cube_;
+  cube_offset_ = other.cube_offset_;
+  holding_handle_ = other.holding_handle_;
+  handle_grasp_x_ = other.handle_grasp_x_;
+  drawer_at_grasp_ = other.drawer_at_grasp_;
+  button_max_depth_ = other.button_max_depth_;
   return *this;
 }
 
@@ -100,55 +107,87 @@ Result<Simulator> Simulator::Create(int width, int height) {
   }
   DEMIAN_RETURN_IF_ERROR(joint("finger_left", &sim.q_finger_left_, &sim.v_finger_left_));
   DEMIAN_RETURN_IF_ERROR(joint("finger_right", &sim.q_finger_right_, &sim.v_finger_right_));
-  DEMIAN_RETURN_IF_ERROR(joint("cube", &sim.q_cube_, &sim.v_cube_));
+  DEMIAN_RETURN_IF_ERROR(joint("cube", &sim.q_cube_[kRed], &sim.v_cube_[kRed]));
+  DEMIAN_RETURN_IF_ERROR(joint("cube_blue", &sim.q_cube_[kBlue], &sim.v_cube_[kBlue]));
   DEMIAN_RETURN_IF_ERROR(joint("drawer", &sim.q_drawer_, &sim.v_drawer_));
   DEMIAN_RETURN_IF_ERROR(joint("button", &sim.q_button_, &sim.v_button_));
-  DEMIAN_RETURN_IF_ERROR(body("pad", &sim.body_pad_));
+  DEMIAN_RETURN_IF_ERROR(body("pad", &sim.body_pad_[kGreen]));
+  DEMIAN_RETURN_IF_ERROR(body("pad_yellow", &sim.body_pad_[kYellow]));
   DEMIAN_RETURN_IF_ERROR(body("cabinet", &sim.body_cabinet_));
   DEMIAN_RETURN_IF_ERROR(body("button", &sim.body_button_));
   return sim;
 }
+
+namespace {
+// Where absent cubes and pads wait: below the table top, out of every camera's view.
+Vec3 Parking(int k) { return {0.5, -0.1 + 0.2 * k, -0.4}; }
+}  // namespace
 
 void Simulator::Reset(const Layout& layout) {
   layout_ = layout;
   mj_resetData(model_, data_);
   // Fixtures are static bodies: moving them in the model is how MuJoCo re-places them.
   for (int k = 0; k < 3; ++k) {
-    model_->body_pos[3 * body_pad_ + k] = layout.pad[k];
+    for (int c = 0; c < 2; ++c) {
+      model_->body_pos[3 * body_pad_[c] + k] = layout.pad_present[c] ? layout.pad[c][k] : Parking(c)[k];
+    }
     model_->body_pos[3 * body_cabinet_ + k] = layout.cabinet[k];
     model_->body_pos[3 * body_button_ + k] = layout.button[k];
   }
   double* q = data_->qpos;
-  for (int k = 0; k < 3; ++k) q[q_cube_ + k] = layout.cube[k];
-  q[q_cube_ + 3] = 1;
-  q[q_cube_ + 4] = q[q_cube_ + 5] = q[q_cube_ + 6] = 0;
+  for (int c = 0; c < 2; ++c) {
+    const Vec3 at = layout.cube_present[c] ? layout.cube[c] : Parking(c);
+    for (int k = 0; k < 3; ++k) q[q_cube_[c] + k] = at[k];
+    q[q_cube_[c] + 3] = 1;
+    q[q_cube_[c] + 4] = q[q_cube_[c] + 5] = q[q_cube_[c] + 6] = 0;
+  }
   for (int k = 0; k < 3; ++k) q[q_gripper_ + k] = layout.home[k];
   q[q_finger_left_] = q[q_finger_right_] = kFingerTravel;
-  q[q_drawer_] = 0;
+  q[q_drawer_] = std::clamp(layout.drawer_open, 0.0, kDrawerTravel);
   q[q_button_] = 0;
   finger_command_ = kFingerTravel;
-  holding_cube_ = false;
+  holding_cube_ = -1;
   holding_handle_ = false;
+  button_max_depth_ = 0;
+  frame_ = 0;
+  last_target_ = layout.home;
+  last_command_ = 1.0;
   mj_forward(model_, data_);
+}
+
+void Simulator::Park() {
+  for (int c = 0; c < 2; ++c) {
+    if (layout_.cube_present[c]) continue;
+    const Vec3 at = Parking(c);
+    for (int k = 0; k < 3; ++k) data_->qpos[q_cube_[c] + k] = at[k];
+    for (int k = 0; k < 6; ++k) data_->qvel[v_cube_[c] + k] = 0;
+  }
 }
 
 void Simulator::Step(const Vec3& target, double command) {
   double* q = data_->qpos;
   const double dt = model_->opt.timestep;
   Vec3 eef = {q[q_gripper_], q[q_gripper_ + 1], q[q_gripper_ + 2]};
-  const Vec3 cube = {q[q_cube_], q[q_cube_ + 1], q[q_cube_ + 2]};
   const Vec3 handle = layout_.HandleCentre(q[q_drawer_]);
   auto between_fingers = [&](const Vec3& p, double dz_tolerance) {
     return std::abs(eef[0] - p[0]) < 0.02 && std::abs(eef[1] - p[1]) < 0.02 &&
            p[2] > eef[2] - kFingerTipBelowEef - dz_tolerance && p[2] < eef[2] + 0.045;
   };
   const bool closing = command < 0.5;
-  const bool cube_between = between_fingers(cube, 0.0);
+  int cube_between = -1;
+  Vec3 cube_at{};
+  for (int c = 0; c < 2 && cube_between < 0; ++c) {
+    const Vec3 at = {q[q_cube_[c]], q[q_cube_[c] + 1], q[q_cube_[c] + 2]};
+    if (layout_.cube_present[c] && between_fingers(at, 0.0)) {
+      cube_between = c;
+      cube_at = at;
+    }
+  }
   const bool handle_between = between_fingers(handle, 0.0);
 
   // Fingers stop where they meet an object (the objects do not collide with the fingers).
   double goal = command * kFingerTravel;
-  if (closing && cube_between) goal = std::max(goal, kCubeHalf);
+  if (closing && cube_between >= 0) goal = std::max(goal, kCubeHalf);
   if (closing && handle_between) goal = std::max(goal, kHandleHalfWidth);
   const double max_delta = kFingerSpeed * dt;
   finger_command_ += std::clamp(goal - finger_command_, -max_delta, max_delta);
@@ -162,19 +201,21 @@ void Simulator::Step(const Vec3& target, double command) {
   data_->qfrc_applied[v_finger_right_] = data_->qfrc_bias[v_finger_right_];
 
   mj_step(model_, data_);
+  Park();
 
   eef = {q[q_gripper_], q[q_gripper_ + 1], q[q_gripper_ + 2]};
   const double finger = std::max(q[q_finger_left_], q[q_finger_right_]);
 
-  if (!holding_cube_ && closing && cube_between && finger <= kCubeHalf + 0.002) {
-    holding_cube_ = true;
-    for (int k = 0; k < 3; ++k) cube_offset_[k] = cube[k] - eef[k];
-  } else if (holding_cube_ && !closing) {
-    holding_cube_ = false;
+  if (holding_cube_ < 0 && closing && cube_between >= 0 && finger <= kCubeHalf + 0.002) {
+    holding_cube_ = cube_between;
+    for (int k = 0; k < 3; ++k) cube_offset_[k] = cube_at[k] - eef[k];
+  } else if (holding_cube_ >= 0 && !closing) {
+    holding_cube_ = -1;
   }
-  if (holding_cube_) {
-    for (int k = 0; k < 3; ++k) q[q_cube_ + k] = eef[k] + cube_offset_[k];
-    for (int k = 0; k < 6; ++k) data_->qvel[v_cube_ + k] = 0;
+  if (holding_cube_ >= 0) {
+    const int c = holding_cube_;
+    for (int k = 0; k < 3; ++k) q[q_cube_[c] + k] = eef[k] + cube_offset_[k];
+    for (int k = 0; k < 6; ++k) data_->qvel[v_cube_[c] + k] = 0;
   }
 
   if (!holding_handle_ && closing && handle_between && finger <= kHandleHalfWidth + 0.002) {
@@ -196,55 +237,62 @@ void Simulator::Step(const Vec3& target, double command) {
   }
   q[q_button_] = -depth;
   data_->qvel[v_button_] = 0;
+  button_max_depth_ = std::max(button_max_depth_, depth);
+}
+
+void Simulator::StepFrame(const Vec3& target, double gripper, int fps) {
+  const double frame_end = static_cast<double>(frame_ + 1) / fps;
+  // Step up to the frame's end; 1e-9 absorbs rounding in the accumulated mjData::time.
+  while (data_->time < frame_end - 1e-9) Step(target, gripper);
+  ++frame_;
+  last_target_ = target;
+  last_command_ = gripper;
+  mj_forward(model_, data_);
+}
+
+FrameRecord Simulator::Observe() const {
+  FrameRecord r;
+  r.frame = frame_;
+  const int site = 0;  // the only site: "eef"
+  for (int k = 0; k < 3; ++k) r.eef[k] = data_->site_xpos[3 * site + k];
+  double opening = 0.5 * (data_->qpos[q_finger_left_] + data_->qpos[q_finger_right_]) / kFingerTravel;
+  r.opening = std::clamp(opening, 0.0, 1.0);
+  r.target = last_target_;
+  r.command = last_command_;
+  return r;
+}
+
+WorldState Simulator::World() const {
+  WorldState w;
+  const double* q = data_->qpos;
+  const FrameRecord r = Observe();
+  w.eef = r.eef;
+  w.opening = r.opening;
+  for (int c = 0; c < 2; ++c) {
+    w.cube[c] = {q[q_cube_[c]], q[q_cube_[c] + 1], q[q_cube_[c] + 2]};
+    w.cube_present[c] = layout_.cube_present[c];
+    w.holding[c] = holding_cube_ == c;
+    w.pad[c] = layout_.pad[c];
+    w.pad_present[c] = layout_.pad_present[c];
+  }
+  w.drawer = q[q_drawer_];
+  w.handle = layout_.HandleCentre(w.drawer);
+  w.button = layout_.button;
+  w.button_depth = -q[q_button_];
+  w.button_max_depth = button_max_depth_;
+  return w;
 }
 
 Status Simulator::Run(const Layout& layout, const Plan& plan, int fps, const FrameFn& on_frame) {
   Reset(layout);
-  // Phase k covers frames [start[k], start[k+1]); its target ramps from the previous target.
-  std::vector<int> start;
-  std::vector<Vec3> from;
-  int frame_at = 0;
-  Vec3 previous = plan.start;
-  for (const auto& p : plan.phases) {
-    start.push_back(frame_at);
-    from.push_back(previous);
-    frame_at += p.frames;
-    previous = p.target;
-  }
-  auto command_at = [&](double frame_time, Vec3* target, double* gripper) {
-    *target = plan.phases.empty() ? plan.start : plan.phases.back().target;
-    *gripper = plan.phases.empty() ? 1.0 : plan.phases.back().gripper;
-    for (size_t k = 0; k < plan.phases.size(); ++k) {
-      const auto& p = plan.phases[k];
-      if (frame_time < start[k] + p.frames) {
-        double s = MinJerk((frame_time - start[k]) / p.frames);
-        for (int i = 0; i < 3; ++i) (*target)[i] = from[k][i] + s * (p.target[i] - from[k][i]);
-        *gripper = p.gripper;
-        return;
-      }
-    }
-  };
-
   const int frames = plan.frames();
   for (int f = 0; f < frames; ++f) {
-    const double frame_start = static_cast<double>(f) / fps;
-    // Step up to the frame's time; 1e-9 absorbs rounding in the accumulated mjData::time.
-    while (data_->time < frame_start - 1e-9) {
-      Vec3 target;
-      double gripper;
-      command_at(data_->time * fps, &target, &gripper);
-      Step(target, gripper);
-    }
-    mj_forward(model_, data_);
-    FrameRecord r;
-    r.frame = f;
-    r.time = frame_start;
-    int site = 0;  // the only site: "eef"
-    for (int k = 0; k < 3; ++k) r.eef[k] = data_->site_xpos[3 * site + k];
-    double opening = 0.5 * (data_->qpos[q_finger_left_] + data_->qpos[q_finger_right_]) / kFingerTravel;
-    r.opening = std::clamp(opening, 0.0, 1.0);
-    command_at(static_cast<double>(f), &r.target, &r.command);
+    FrameRecord r = Observe();
+    r.time = static_cast<double>(f) / fps;
+    // The command held over [f, f + 1): where the plan wants the gripper at the next frame.
+    plan.CommandAt(static_cast<double>(f + 1), &r.target, &r.command);
     DEMIAN_RETURN_IF_ERROR(on_frame(r, data_));
+    StepFrame(r.target, r.command, fps);
   }
   return Status::Ok();
 }

@@ -1,5 +1,7 @@
 #include "serve/openpi_client.h"
 
+#include <sys/socket.h>
+
 #include <algorithm>
 #include <thread>
 
@@ -63,6 +65,7 @@ Result<std::unique_ptr<OpenpiClient>> OpenpiClient::Connect(const std::string& u
   impl->ws.read(impl->buf, ec);
   if (ec) return Status::Unavailable("no metadata frame from " + url + ": " + ec.message());
   auto client = std::unique_ptr<OpenpiClient>(new OpenpiClient(std::move(impl)));
+  client->fd_ = client->impl_->ws.next_layer().native_handle();
   client->metadata_ = beast::buffers_to_string(client->impl_->buf.data());
   if (!client->impl_->ws.got_binary()) {
     beast::flat_buffer rest;
@@ -97,8 +100,14 @@ Result<std::string> OpenpiClient::Infer(std::string_view request) {
   return reply;
 }
 
+void OpenpiClient::Abort() {
+  int fd = fd_.load();
+  if (fd >= 0) ::shutdown(fd, SHUT_RDWR);
+}
+
 void OpenpiClient::Close() {
   if (!impl_) return;
+  fd_ = -1;
   beast::error_code ec;
   if (impl_->ws.is_open()) impl_->ws.close(websocket::close_code::normal, ec);
   impl_.reset();

@@ -15,6 +15,7 @@
 // Thread-safety: an OpenpiClient is used by one thread at a time.
 #pragma once
 
+#include <atomic>
 #include <chrono>
 #include <memory>
 #include <set>
@@ -48,6 +49,9 @@ class OpenpiClient {
 
   int close_code() const { return close_code_; }  // 0 until the server closed
   void Close();
+  // Shuts the socket down so a blocked Infer returns Unavailable at once (a watchdog's way to
+  // give up on a slow server). The one method that may be called from another thread.
+  void Abort();
 
   struct Impl;
 
@@ -56,6 +60,7 @@ class OpenpiClient {
   std::unique_ptr<Impl> impl_;
   std::string metadata_;
   int close_code_ = 0;
+  std::atomic<int> fd_{-1};
 };
 
 // An observation like LIBERO's/RoboCasa's: `cameras` images (keys in image_keys order) of

@@ -1,0 +1,105 @@
+// demian eval — closed-loop evaluation of an openpi policy on the sample suite (rollout/harness.h).
+#include <signal.h>
+
+#include <atomic>
+#include <cstdio>
+#include <ctime>
+#include <fstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "cli/command.h"
+#include "rollout/harness.h"
+#include "sample/tasks.h"
+
+namespace {
+
+using namespace demian;
+
+int RunEval(int argc, char** argv) {
+  CLI::App app{"Closed-loop evaluation on the sample world: render, send openpi observations to --policy,\n"
+               "execute the returned action chunks, score each episode with the task's success predicate.\n"
+               "Writes per-episode results (CSV for demian rewards/report) and a JSONL log; prints a summary.",
+               "demian eval"};
+  rollout::EvalOptions o;
+  std::string size = "128x128", phases_out;
+  double timeout_s = 60;
+  app.add_option("--policy", o.policy, "openpi policy server (or demian serve), ws://HOST:PORT");
+  app.add_option("--suite", o.suite, "task suite: built-in name or file")->capture_default_str();
+  app.add_option("--tasks", o.tasks, "task names or texts, comma-separated (default: every task of the condition's kind)")
+      ->delimiter(',');
+  app.add_option("--seeds", o.seeds, "layout seeds per task (default: the suite's, 5)");
+  app.add_option("--episodes", o.episodes, "episodes per seed (default: the suite's, 20)");
+  app.add_option("--condition", o.condition,
+                 "baseline | fixed:ASPECT | random | instructor | fix | dynamic | dynamic-instructor (composite)")
+      ->capture_default_str();
+  app.add_option("--label", o.label, "policy label of composite conditions (results condition LABEL-MODE)")
+      ->capture_default_str();
+  app.add_option("--out", o.out, "results CSV (the JSONL log goes beside it)");
+  app.add_option("--record", o.record_dir, "write an mp4 + sidecar per episode and index.html into this directory");
+  app.add_option("--jobs", o.jobs, "parallel episodes (default: the core count)");
+  app.add_flag("--privileged", o.privileged, "send observation/privileged (object positions; the scripted expert needs it)");
+  app.add_option("--size", size, "camera image size WxH (both cameras)")->capture_default_str();
+  app.add_option("--replan-steps", o.replan_steps, "actions executed per reply")->capture_default_str();
+  app.add_option("--step-limit", o.step_limit, "control steps per episode (default: each task's, 400)");
+  app.add_option("--timeout", timeout_s, "seconds to wait for one reply before failing the attempt")->capture_default_str();
+  app.add_option("--retries", o.retries, "retries of an episode whose policy connection failed")->capture_default_str();
+  app.add_option("--write-phases", phases_out, "write the suite's composite phases (for demian serve --phases) and exit");
+  DEMIAN_PARSE(app, argc, argv);
+
+  if (!phases_out.empty()) {
+    auto suite = sample::LoadTaskSuite(o.suite);
+    if (!suite.ok()) return cli::Fail("eval", suite.status());
+    std::ofstream f(phases_out, std::ios::trunc);
+    f << suite->PhasesJson().dump(2) << "\n";
+    if (!f) return cli::Fail("eval", Status::Io(phases_out + ": cannot write"));
+    std::printf("%s\n", phases_out.c_str());
+    return 0;
+  }
+  int w = 0, h = 0;
+  char tail = 0;
+  if (std::sscanf(size.c_str(), "%dx%d%c", &w, &h, &tail) != 2)
+    return cli::Fail("eval", Status::InvalidArgument("--size '" + size + "' is not WxH"));
+  o.width = w;
+  o.height = h;
+  if (timeout_s <= 0) return cli::Fail("eval", Status::InvalidArgument("--timeout must be positive"));
+  o.timeout = std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000));
+  if (o.policy.empty() || o.out.empty())
+    return cli::Fail("eval", Status::InvalidArgument("--policy and --out are required"));
+
+  // Ctrl-C / SIGTERM: every thread inherits the blocked mask; one thread waits for the signal
+  // and raises the stop flag, the harness then writes what is done.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  std::atomic<bool> stop{false}, finished{false};
+  std::thread waiter([&] {
+    timespec tick{0, 100 * 1000 * 1000};
+    while (!finished) {
+      if (sigtimedwait(&signals, nullptr, &tick) > 0) {
+        std::fprintf(stderr, "demian eval: interrupted; writing the finished episodes\n");
+        stop = true;
+        return;
+      }
+    }
+  });
+  o.stop = &stop;
+  auto summary = rollout::RunEvaluation(o);
+  finished = true;
+  waiter.join();
+  if (!summary.ok()) return cli::Fail("eval", summary.status());
+  std::printf("%s\n", summary->ToJson().dump(2).c_str());
+  for (const auto& [task, t] : summary->per_task.items())
+    std::fprintf(stderr, "demian eval: %5.1f%%  %d/%d  %s\n", 100.0 * t["sr"].get<double>(), t["successes"].get<int>(),
+                 t["trials"].get<int>(), task.c_str());
+  return summary->interrupted ? 1 : 0;
+}
+
+}  // namespace
+
+DEMIAN_COMMAND("eval", "closed-loop evaluation of an openpi policy on the sample suite", RunEval);

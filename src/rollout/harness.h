@@ -1,0 +1,102 @@
+// harness.h — `demian eval`: closed-loop evaluation of an openpi policy on the sample suite.
+//
+// The harness is the robot side of openpi's protocol (rollout/protocol.h). For every episode of
+// every selected task it builds the layout from (seed, episode), connects to the policy (one
+// websocket connection per episode), and loops: render both cameras, send the observation, run
+// the first min(horizon, replan_steps) actions of the reply one control step each, check the
+// task's success predicate after every step; the episode ends at success or at the step limit.
+// Episodes run on `jobs` worker threads, each with its own simulator, renderer (an OSMesa
+// context per thread) and connection.
+//
+// Conditions (how the prompt is formed; the `condition` column of the results):
+//   baseline             the task text
+//   fixed:ASPECT         task + " " + the ASPECT annotation of this episode's expert run
+//                        (ground_truth.h); the results condition is ASPECT
+//   random               as fixed: with one aspect drawn per episode; results condition "random"
+//   instructor           the task text, sent to `demian serve --mode async --instructor embedded`
+//                        (or any proxy) that appends its annotation; results condition "instructor"
+//   fix, dynamic, dynamic-instructor
+//                        composite tasks: the composite text, sent to `demian serve --composite
+//                        MODE --phases (suite phases) --trigger-key demian/subgoal_done`; the
+//                        observation carries demian/subgoal_done; results condition
+//                        LABEL-MODE (label default "baseline", e.g. baseline-dynamic)
+//
+// Outputs (written as episodes finish, so an interrupted run keeps what is done; rewritten in
+// (task, seed, episode) order at the end):
+//   OUT (CSV)     task, condition, seed, episode, success, phases_reached, steps — the
+//                 per-episode shape of eval/results.h, read by `demian rewards` and `report`
+//   OUT.jsonl     (OUT with its extension replaced) one object per episode: task, task_name,
+//                 condition, seed, episode, success, phases, phases_reached, steps, step_limit,
+//                 prompts [{step, prompt}] (each prompt the policy saw and the control step it
+//                 took effect; the policy's echo "demian/prompt" or "demian_fake/prompt" when it
+//                 sends one, else what the harness sent), wall_s, requests, latency_ms {mean,
+//                 p50, max}, render_s, physics_s, error, attempts
+//   RECORD/       with `record_dir`: <id>.mp4 (front camera, every control step), <id>.json
+//                 (prompts with steps, outcome) and index.html listing every episode
+//
+// Failures: a policy that cannot be reached, drops, answers with an error, sends actions that do
+// not decode, or takes longer than `timeout` for one reply fails that attempt with the reason;
+// the episode is retried once (`retries`) from its start, then recorded as a failure (success
+// 0, "error" set). A `stop` flag that becomes true (Ctrl-C) aborts the running episodes (not
+// recorded) and ends the run with what is done.
+//
+// Thread-safety: RunEvaluation is reentrant; it starts and joins its own threads.
+// Errors: InvalidArgument (bad options, unknown task or condition), NotFound (suite), Io (output
+// files), Unavailable (OSMesa); per-episode failures are results, not errors.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "common/status.h"
+
+namespace demian::rollout {
+
+struct EvalOptions {
+  std::string policy;                 // ws://HOST:PORT
+  std::string suite = "sample";
+  std::vector<std::string> tasks;     // names or texts; empty = every task of the condition's kind
+  int seeds = 0;                      // 0 = the suite's default (5)
+  int episodes = 0;                   // per seed; 0 = the suite's default (20)
+  std::string condition = "baseline";
+  std::string label = "baseline";     // composite conditions: results condition LABEL-MODE
+  std::string out;                    // results CSV
+  std::string record_dir;             // "" = no recording
+  int jobs = 0;                       // 0 = the core count
+  bool privileged = false;
+  int width = 128, height = 128;      // both cameras
+  int replan_steps = 8;
+  int step_limit = 0;                 // 0 = each task's own
+  int fps = 20;
+  std::chrono::milliseconds timeout{60000};  // per reply (and per connect)
+  int retries = 1;
+  const std::atomic<bool>* stop = nullptr;
+};
+
+// Time per control step, summed over the run.
+struct EvalTiming {
+  int64_t steps = 0;
+  int64_t requests = 0;
+  double render_s = 0;
+  double physics_s = 0;
+  double policy_s = 0;
+};
+
+struct EvalSummary {
+  int64_t episodes = 0;  // recorded
+  int64_t failures_with_error = 0;
+  bool interrupted = false;
+  double wall_s = 0;
+  EvalTiming timing;
+  std::string csv, jsonl;
+  nlohmann::ordered_json per_task;  // {"task text": {"successes", "trials", "sr", "phase_sr": [...]}}
+  nlohmann::ordered_json ToJson() const;
+};
+
+Result<EvalSummary> RunEvaluation(const EvalOptions& options);
+
+}  // namespace demian::rollout

@@ -1,0 +1,366 @@
+// Tests of the closed-loop harness: the protocol, the task suite, the reference policies through
+// the harness (directly and through the proxy), composite phases, failures, recording, and the
+// results feeding `demian rewards` / `demian report`. Small: 32x32 cameras, a few episodes.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "rollout/harness.h"
+#include "rollout/protocol.h"
+#include "rollout/reference_policy.h"
+#include "sample/tasks.h"
+#include "serve/openpi_codec.h"
+#include "serve/proxy.h"
+#include "testing/testing.h"
+
+namespace demian::rollout {
+namespace {
+
+using demian::testing::TempDir;
+
+const sample::TaskSuite& Suite() {
+  static const sample::TaskSuite suite = [] {
+    auto s = sample::LoadTaskSuite("sample");
+    EXPECT_TRUE(s.ok()) << s.status().ToString();
+    return *s;
+  }();
+  return suite;
+}
+
+std::unique_ptr<PolicyServer> StartExpert(std::chrono::milliseconds latency = std::chrono::milliseconds(0)) {
+  PolicyServerOptions so;
+  so.latency = latency;
+  auto server = PolicyServer::Start(so, [] { return MakeExpertSession(Suite(), ExpertOptions{}); });
+  EXPECT_TRUE(server.ok()) << server.status().ToString();
+  return std::move(server).value();
+}
+
+EvalOptions Small(const std::string& url, const TempDir& dir, const std::string& name = "results.csv") {
+  EvalOptions o;
+  o.policy = url;
+  o.out = dir / name;
+  o.seeds = 1;
+  o.episodes = 1;
+  o.jobs = 2;
+  o.width = o.height = 32;
+  o.timeout = std::chrono::milliseconds(20000);
+  return o;
+}
+
+std::vector<nlohmann::json> ReadJsonl(const std::string& path) {
+  std::vector<nlohmann::json> out;
+  std::ifstream in(path);
+  for (std::string line; std::getline(in, line);)
+    if (!line.empty()) out.push_back(nlohmann::json::parse(line));
+  return out;
+}
+
+TEST(Protocol, ObservationRoundTripsAndActionsAreChecked) {
+  Image im;
+  im.width = im.height = 4;
+  im.rgb.assign(4 * 4 * 3, 7);
+  Observation o;
+  o.front = o.wrist = &im;
+  o.state = {0.1f, 0.2f, 0.3f, 1.0f};
+  o.prompt = "open the drawer";
+  o.privileged.assign(kPrivilegedDim, 0.5f);
+  o.subgoal_done = true;
+  const std::string frame = EncodeObservation(o);
+  auto v = ParseObservation(frame);
+  ASSERT_TRUE(v.ok()) << v.status().ToString();
+  EXPECT_EQ(v->prompt, "open the drawer");
+  ASSERT_EQ(v->state.size(), 4u);
+  EXPECT_FLOAT_EQ(v->state[2], 0.3f);
+  EXPECT_EQ(v->privileged.size(), static_cast<size_t>(kPrivilegedDim));
+  auto entries = serve::ScanMap(frame);
+  ASSERT_TRUE(entries.ok());
+  auto img = serve::DecodeNdArray((*entries)[serve::FindKey(frame, *entries, kImageKey)].value.In(frame));
+  ASSERT_TRUE(img.ok());
+  EXPECT_EQ(img->dtype, "|u1");
+  EXPECT_EQ(img->shape, (std::vector<int64_t>{4, 4, 3}));
+  EXPECT_GE(serve::FindKey(frame, *entries, kSubgoalDoneKey), 0);
+
+  std::vector<Action> rows(8);
+  rows[3].target = {0.4, -0.1, 0.2};
+  rows[3].gripper = 0;
+  auto back = DecodeActions(EncodeActions(rows, true, std::string("p")));
+  ASSERT_TRUE(back.ok());
+  ASSERT_EQ(back->size(), 8u);
+  EXPECT_NEAR((*back)[3].target[1], -0.1, 1e-6);
+  EXPECT_EQ(EchoedPrompt(EncodeActions(rows, true, std::string("p"))).value_or(""), "p");
+
+  // Bad replies are errors naming the problem, never crashes.
+  msgpack::sbuffer buf;
+  serve::Packer pk(buf);
+  pk.pack_map(1);
+  serve::PackStr(pk, "actions");
+  std::vector<float> three(3 * 2, 0.f);
+  serve::PackNdArray(pk, "<f4", {2, 3}, std::string_view(reinterpret_cast<const char*>(three.data()), 24));
+  auto narrow = DecodeActions(std::string(buf.data(), buf.size()));
+  ASSERT_FALSE(narrow.ok());
+  EXPECT_NE(narrow.status().message().find("action_dim >= 4"), std::string::npos);
+  EXPECT_FALSE(DecodeActions("\x81\xa1x\x01").ok());
+  EXPECT_FALSE(DecodeActions("garbage").ok());
+  rows[0].target[0] = std::nan("");
+  EXPECT_FALSE(DecodeActions(EncodeActions(rows)).ok());
+}
+
+TEST(TaskSuite, SampleSuiteHasAtomicAndCompositeTasks) {
+  const auto& s = Suite();
+  EXPECT_GE(s.atomic.size(), 6u);
+  EXPECT_GE(s.composite.size(), 3u);
+  EXPECT_EQ(s.atomic[0].text, "pick up the red cube and place it on the green pad");
+  for (const auto& t : s.atomic) EXPECT_EQ(t.step_limit, 400);
+  auto phases = s.PhasesJson();
+  EXPECT_EQ(phases["open the drawer, then press the button"][1], "press the button");
+  EXPECT_EQ(MatchPrompt(s, "open the drawer, then press the button"), s.FindAtomic("open_drawer"));
+  EXPECT_EQ(MatchPrompt(s, "press the button The gripper moves down."), s.FindAtomic("press_button"));
+  EXPECT_EQ(MatchPrompt(s, "dance"), -1);
+
+  auto bad = sample::ParseTaskSuite(nlohmann::json::parse(R"({"tasks": [{"name": "a", "text": "t", "skill": "fly"}]})"), "x.json");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("fly"), std::string::npos);
+  auto phase = sample::ParseTaskSuite(nlohmann::json::parse(
+      R"({"tasks": [{"name": "a", "text": "t", "skill": "press_button"}], "composites": [{"name": "c", "text": "u", "phases": ["a", "b"]}]})"), "x.json");
+  ASSERT_FALSE(phase.ok());
+  EXPECT_NE(phase.status().message().find("\"b\""), std::string::npos);
+}
+
+TEST(Eval, ScriptedExpertSolvesEveryAtomicTask) {
+  TempDir dir("eval");
+  auto expert = StartExpert();
+  EvalOptions o = Small(expert->url(), dir);
+  o.privileged = true;
+  auto summary = RunEvaluation(o);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  EXPECT_EQ(summary->episodes, static_cast<int64_t>(Suite().atomic.size()));
+  for (const auto& t : Suite().atomic) {
+    ASSERT_TRUE(summary->per_task.contains(t.text)) << t.text;
+    EXPECT_EQ(summary->per_task[t.text]["successes"], 1) << t.text;
+  }
+  auto lines = ReadJsonl(summary->jsonl);
+  ASSERT_EQ(lines.size(), Suite().atomic.size());
+  for (const auto& l : lines) {
+    EXPECT_TRUE(l["success"].get<bool>()) << l.dump();
+    EXPECT_LT(l["steps"].get<int>(), 400);
+    EXPECT_EQ(l["prompts"][0]["step"], 0);
+    EXPECT_EQ(l["prompts"][0]["prompt"], l["task"]);
+    EXPECT_GT(l["requests"].get<int>(), 0);
+  }
+  // The CSV is the per-episode shape `demian rewards` and `demian report` read.
+  auto rewards = demian::testing::RunDemian({"rewards", summary->csv});
+  EXPECT_EQ(rewards.exit_code, 0) << rewards.err;
+  auto report = demian::testing::RunDemian({"report", summary->csv, "--suite", "sample", "--format", "md"});
+  EXPECT_EQ(report.exit_code, 0) << report.err;
+  EXPECT_NE(report.out.find("pick up the blue cube and place it on the yellow pad"), std::string::npos) << report.out;
+  EXPECT_NE(report.out.find("100"), std::string::npos) << report.out;
+}
+
+TEST(Eval, ExpertWithoutPrivilegedKeyFailsWithItsReason) {
+  TempDir dir("eval");
+  auto expert = StartExpert();
+  EvalOptions o = Small(expert->url(), dir);
+  o.tasks = {"press_button"};
+  o.retries = 0;
+  auto summary = RunEvaluation(o);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  auto lines = ReadJsonl(summary->jsonl);
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_FALSE(lines[0]["success"].get<bool>());
+  EXPECT_NE(lines[0]["error"].get<std::string>().find("--privileged"), std::string::npos) << lines[0].dump();
+}
+
+TEST(Eval, RandomPolicyStaysNearZero) {
+  TempDir dir("eval");
+  PolicyServerOptions so;
+  std::atomic<int> n{0};
+  auto server = PolicyServer::Start(so, [&] { return MakeRandomSession(n++, 10); });
+  ASSERT_TRUE(server.ok());
+  EvalOptions o = Small((*server)->url(), dir);
+  o.tasks = {"pick_red_green", "open_drawer", "press_button", "close_drawer"};
+  o.step_limit = 160;
+  auto summary = RunEvaluation(o);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  int successes = 0;
+  for (const auto& [task, t] : summary->per_task.items()) successes += t["successes"].get<int>();
+  EXPECT_EQ(successes, 0);
+  for (const auto& l : ReadJsonl(summary->jsonl)) EXPECT_EQ(l["steps"], 160);
+}
+
+TEST(Eval, ThroughTheAsyncProxyTheExpertStillSucceedsAndTheAnnotationIsSeen) {
+  TempDir dir("eval");
+  auto expert = StartExpert();
+  serve::ProxyOptions po;
+  po.upstream = expert->url();
+  po.listen_port = 0;
+  po.episode.mode = serve::InjectionMode::kAsync;
+  serve::InstructionSourceOptions so;
+  so.delay = std::chrono::milliseconds(50);
+  auto source = serve::MakeInstructionSource("text:The gripper moves forward.", so);
+  ASSERT_TRUE(source.ok());
+  auto proxy = serve::Proxy::Start(po, std::move(source).value());
+  ASSERT_TRUE(proxy.ok()) << proxy.status().ToString();
+  EvalOptions o = Small("ws://127.0.0.1:" + std::to_string((*proxy)->port()), dir);
+  o.tasks = {"open_drawer", "pick_blue_yellow"};
+  o.condition = "instructor";
+  o.privileged = true;
+  auto summary = RunEvaluation(o);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  for (const auto& l : ReadJsonl(summary->jsonl)) {
+    EXPECT_TRUE(l["success"].get<bool>()) << l.dump();
+    EXPECT_EQ(l["condition"], "instructor");
+    ASSERT_GE(l["prompts"].size(), 2u) << l.dump();
+    EXPECT_EQ(l["prompts"][1]["prompt"], l["task"].get<std::string>() + " The gripper moves forward.");
+    EXPECT_GT(l["prompts"][1]["step"].get<int>(), 0);
+  }
+}
+
+// Composite: with --composite dynamic the proxy switches the prompt to the next subgoal when the
+// harness reports the current one done; with fix the expert only ever does the first subgoal.
+TEST(Eval, DynamicCompositeReachesPhaseTwoAndFixDoesNot) {
+  TempDir dir("eval");
+  auto expert = StartExpert();
+  const std::string task = "drawer_then_button";
+  int reached[2] = {0, 0};
+  for (int dynamic = 0; dynamic < 2; ++dynamic) {
+    serve::ProxyOptions po;
+    po.upstream = expert->url();
+    po.listen_port = 0;
+    po.episode.mode = serve::InjectionMode::kOff;
+    po.episode.composite = dynamic ? serve::CompositeMode::kDynamic : serve::CompositeMode::kFix;
+    auto table = serve::PhaseTable::Parse(Suite().PhasesJson().dump(), "phases");
+    ASSERT_TRUE(table.ok());
+    po.phases = *table;
+    po.episode.trigger.observation_key = std::string(kSubgoalDoneKey);
+    auto proxy = serve::Proxy::Start(po, nullptr);
+    ASSERT_TRUE(proxy.ok()) << proxy.status().ToString();
+    EvalOptions o = Small("ws://127.0.0.1:" + std::to_string((*proxy)->port()), dir,
+                          dynamic ? "dynamic.csv" : "fix.csv");
+    o.tasks = {task};
+    o.episodes = 2;
+    o.condition = dynamic ? "dynamic" : "fix";
+    o.privileged = true;
+    o.step_limit = 300;  // the same budget for both; open + press take about 180 steps
+    auto summary = RunEvaluation(o);
+    ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+    for (const auto& l : ReadJsonl(summary->jsonl)) {
+      reached[dynamic] += l["phases_reached"].get<int>() >= 2;
+      EXPECT_GE(l["phases_reached"].get<int>(), 1) << l.dump();
+      EXPECT_EQ(l["condition"], dynamic ? "baseline-dynamic" : "baseline-fix");
+      if (dynamic) {
+        ASSERT_GE(l["prompts"].size(), 2u) << l.dump();
+        EXPECT_EQ(l["prompts"][0]["prompt"], "open the drawer");
+        EXPECT_EQ(l["prompts"][1]["prompt"], "press the button");
+      }
+    }
+    if (dynamic) {
+      // The composite report reads the phase columns.
+      auto report = demian::testing::RunDemian({"report", summary->csv, "--suite", "composite", "--format", "md"});
+      EXPECT_EQ(report.exit_code, 0) << report.err;
+      EXPECT_NE(report.out.find("phase-2"), std::string::npos) << report.out;
+    }
+  }
+  EXPECT_EQ(reached[0], 0);
+  EXPECT_EQ(reached[1], 2);
+}
+
+TEST(Eval, GroundTruthInjectionAppendsTheKinematicAnnotation) {
+  TempDir dir("eval");
+  auto expert = StartExpert();
+  EvalOptions o = Small(expert->url(), dir);
+  o.tasks = {"press_button"};
+  o.condition = "fixed:physical_motion";
+  o.privileged = true;
+  auto summary = RunEvaluation(o);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  auto lines = ReadJsonl(summary->jsonl);
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_EQ(lines[0]["condition"], "physical_motion");
+  const std::string p = lines[0]["prompts"][0]["prompt"];
+  EXPECT_TRUE(p.starts_with("press the button ")) << p;
+  EXPECT_GT(p.size(), std::string("press the button ").size() + 10) << p;
+  EXPECT_TRUE(lines[0]["success"].get<bool>());
+}
+
+TEST(Eval, SlowPolicyFailsTheEpisodeAfterOneRetryWithoutStalling) {
+  TempDir dir("eval");
+  auto slow = StartExpert(std::chrono::milliseconds(1500));
+  EvalOptions o = Small(slow->url(), dir);
+  o.tasks = {"press_button"};
+  o.privileged = true;
+  o.timeout = std::chrono::milliseconds(200);
+  const auto t0 = std::chrono::steady_clock::now();
+  auto summary = RunEvaluation(o);
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  EXPECT_LT(s, 5.0);
+  auto lines = ReadJsonl(summary->jsonl);
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_FALSE(lines[0]["success"].get<bool>());
+  EXPECT_EQ(lines[0]["attempts"], 2);
+  EXPECT_NE(lines[0]["error"].get<std::string>().find("no reply within 200 ms"), std::string::npos) << lines[0].dump();
+}
+
+TEST(Eval, UnreachablePolicyAndBadOptionsAreReported) {
+  TempDir dir("eval");
+  EvalOptions o = Small("ws://127.0.0.1:1", dir);
+  o.tasks = {"press_button"};
+  auto summary = RunEvaluation(o);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  EXPECT_EQ(summary->failures_with_error, 1);
+  o.condition = "fixed:colour";
+  EXPECT_EQ(RunEvaluation(o).status().code(), StatusCode::kInvalidArgument);
+  o.condition = "baseline";
+  o.tasks = {"fly"};
+  EXPECT_EQ(RunEvaluation(o).status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(Eval, RecordWritesVideosSidecarsAndAnIndex) {
+  TempDir dir("eval");
+  auto expert = StartExpert();
+  EvalOptions o = Small(expert->url(), dir);
+  o.tasks = {"press_button"};
+  o.privileged = true;
+  o.record_dir = dir / "record";
+  auto summary = RunEvaluation(o);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  const std::string id = "press_button_s0_e000";
+  EXPECT_GT(std::filesystem::file_size(dir / ("record/" + id + ".mp4")), 1000u);
+  auto side = nlohmann::json::parse(demian::testing::ReadFile(dir / ("record/" + id + ".json")));
+  EXPECT_TRUE(side["success"].get<bool>());
+  EXPECT_EQ(side["prompts"][0]["prompt"], "press the button");
+  const std::string html = demian::testing::ReadFile(dir / "record/index.html");
+  EXPECT_NE(html.find(id + ".mp4"), std::string::npos);
+  EXPECT_NE(html.find("success"), std::string::npos);
+}
+
+TEST(Eval, StopFlagEndsTheRunWithWhatIsDone) {
+  TempDir dir("eval");
+  auto expert = StartExpert();
+  EvalOptions o = Small(expert->url(), dir);
+  o.privileged = true;
+  o.jobs = 1;
+  o.episodes = 3;
+  o.tasks = {"pick_red_green"};
+  std::atomic<bool> stop{false};
+  o.stop = &stop;
+  std::thread stopper([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    stop = true;
+  });
+  auto summary = RunEvaluation(o);
+  stopper.join();
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  EXPECT_TRUE(summary->interrupted);
+  EXPECT_LT(summary->episodes, 3);
+  auto csv = demian::testing::ReadFile(summary->csv);
+  EXPECT_TRUE(csv.starts_with("task,condition,seed,episode,success,phases_reached,steps\n"));
+}
+
+}  // namespace
+}  // namespace demian::rollout
