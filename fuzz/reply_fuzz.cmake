@@ -1,1 +1,1 @@
-demian_fuzz(reply_fuzz backend/reply.cc common/status.cc)
+demian_fuzz(reply_fuzz backend/reply.cc serve/instructor_reply.cc common/status.cc)

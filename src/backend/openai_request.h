@@ -33,6 +33,7 @@
 
 #include "backend/backend.h"
 #include "backend/reply.h"
+#include "common/base64.h"
 
 namespace demian::backend {
 
@@ -61,8 +62,7 @@ struct ChatCorrection {
   std::string user;
 };
 
-std::string Base64Encode(std::string_view bytes);
-// "data:image/jpeg;base64,<base64 of jpeg>".
+// "data:image/jpeg;base64,<base64 of jpeg>" (common/base64.h does the Base64).
 std::string JpegDataUrl(std::string_view jpeg);
 
 // The instruction part for `aspects`: each aspect's instruction from the request (a generic one

@@ -1,7 +1,6 @@
 #include "serve/instructor.h"
 
 #include <curl/curl.h>
-#include <turbojpeg.h>
 
 #include <algorithm>
 #include <cctype>
@@ -16,8 +15,10 @@
 #include <random>
 #include <spdlog/spdlog.h>
 
+#include "backend/openai_request.h"
 #include "eval/rewards.h"
 #include "instruct/instructor.h"
+#include "video/frames.h"
 
 namespace demian::serve {
 
@@ -114,40 +115,11 @@ class TextSource : public InstructionSource {
 
 // --- openai ----------------------------------------------------------------------------------
 
-std::string Base64(const unsigned char* data, size_t n) {
-  static const char* kAlphabet = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  out.reserve((n + 2) / 3 * 4);
-  for (size_t i = 0; i < n; i += 3) {
-    uint32_t v = data[i] << 16;
-    if (i + 1 < n) v |= data[i + 1] << 8;
-    if (i + 2 < n) v |= data[i + 2];
-    out.push_back(kAlphabet[(v >> 18) & 63]);
-    out.push_back(kAlphabet[(v >> 12) & 63]);
-    out.push_back(i + 1 < n ? kAlphabet[(v >> 6) & 63] : '=');
-    out.push_back(i + 2 < n ? kAlphabet[v & 63] : '=');
-  }
-  return out;
-}
-
+// A frame as the data: URL of its JPEG (video::EncodeJpeg, backend::JpegDataUrl).
 Result<std::string> JpegDataUrl(const Image& image, int quality) {
-  if (image.empty() || image.width <= 0 || image.height <= 0 ||
-      image.rgb.size() != static_cast<size_t>(image.width) * image.height * 3) {
-    return Status::InvalidArgument("instructor image is empty or its size does not match width x height");
-  }
-  tjhandle tj = tjInitCompress();
-  if (!tj) return Status::Internal("tjInitCompress failed");
-  unsigned char* jpeg = nullptr;
-  unsigned long size = 0;
-  int rc = tjCompress2(tj, image.rgb.data(), image.width, 0, image.height, TJPF_RGB, &jpeg, &size, TJSAMP_420,
-                       quality, TJFLAG_FASTDCT);
-  std::string url;
-  if (rc == 0) url = "data:image/jpeg;base64," + Base64(jpeg, size);
-  std::string err = rc == 0 ? "" : tjGetErrorStr2(tj);
-  tjFree(jpeg);
-  tjDestroy(tj);
-  if (rc != 0) return Status::Internal("JPEG encoding of an instructor image failed: " + err);
-  return url;
+  auto jpeg = video::EncodeJpeg(image, quality);
+  if (!jpeg.ok()) return Status::InvalidArgument("instructor image: " + jpeg.status().message());
+  return backend::JpegDataUrl(*jpeg);
 }
 
 size_t AppendBody(char* ptr, size_t size, size_t nmemb, void* user) {
@@ -156,13 +128,6 @@ size_t AppendBody(char* ptr, size_t size, size_t nmemb, void* user) {
   if (out->size() + size * nmemb > kMaxReply) return 0;  // aborts the transfer
   out->append(ptr, size * nmemb);
   return size * nmemb;
-}
-
-// Strips a leading "<think>...</think>" block some reasoning models emit in the content.
-std::string StripThinking(std::string text) {
-  auto end = text.find("</think>");
-  if (text.rfind("<think>", 0) == 0 && end != std::string::npos) text.erase(0, end + 8);
-  return text;
 }
 
 class OpenAiSource : public InstructionSource {
@@ -238,55 +203,7 @@ class OpenAiSource : public InstructionSource {
       if (http == 408 || http == 429 || http >= 500) return Status::Unavailable(msg);
       return Status::InvalidArgument(msg);
     }
-    return ParseReply(reply, where);
-  }
-
-  static InstructorAnswer ParseReply(const std::string& reply, const std::string& where) {
-    try {
-      return ParseReplyOrThrow(reply, where);
-    } catch (const nlohmann::json::exception& e) {  // a reply of an unexpected shape
-      return Status::Corrupt(where + ": unexpected reply: " + e.what());
-    }
-  }
-
-  static InstructorAnswer ParseReplyOrThrow(const std::string& reply, const std::string& where) {
-    nlohmann::json j = nlohmann::json::parse(reply, nullptr, /*allow_exceptions=*/false);
-    if (j.is_discarded()) return Status::Corrupt(where + ": reply is not JSON");
-    if (!j.is_object() || !j.contains("choices") || !j["choices"].is_array() || j["choices"].empty()) {
-      return Status::Corrupt(where + ": reply has no choices");
-    }
-    const auto& choice = j["choices"][0];
-    if (!choice.is_object() || !choice.contains("message")) return Status::Corrupt(where + ": reply choice has no message");
-    const auto& msg = choice["message"];
-    if (!msg.is_object()) return Status::Corrupt(where + ": reply choice has no message");
-    std::string text;
-    const auto it = msg.find("content");
-    if (it == msg.end() || it->is_null()) {
-      text = "";
-    } else if (it->is_string()) {
-      text = it->get<std::string>();
-    } else if (it->is_array()) {  // content parts
-      for (const auto& part : *it) {
-        if (part.is_object() && part.value("type", "") == "text" && part.contains("text") && part["text"].is_string())
-          text += part["text"].get<std::string>();
-      }
-    } else {
-      return Status::Corrupt(where + ": reply message content is neither a string nor parts");
-    }
-    text = StripThinking(std::move(text));
-    // A model trained on JSON targets may answer {"annotation": "..."}.
-    nlohmann::json inner = nlohmann::json::parse(text, nullptr, false);
-    if (inner.is_object()) {
-      for (const char* key : {"annotation", "text", "instruction"}) {
-        if (inner.contains(key) && inner[key].is_string()) {
-          text = inner[key].get<std::string>();
-          break;
-        }
-      }
-    }
-    auto valid = ValidateAnnotation(text);
-    if (!valid.ok()) return valid.status().WithContext(where);
-    return valid;
+    return ParseInstructorReply(reply, where);
   }
 
   InstructionSourceOptions options_;
@@ -374,13 +291,6 @@ bool IsKnownAspect(const std::string& a) {
   return a == "physical_motion" || a == "scene_composition" || a == "arm_pose" || a == "reasoning";
 }
 
-std::string Trim(const std::string& s) {
-  size_t b = 0, e = s.size();
-  while (b < e && std::isspace(static_cast<unsigned char>(s[b]))) ++b;
-  while (e > b && std::isspace(static_cast<unsigned char>(s[e - 1]))) --e;
-  return s.substr(b, e - b);
-}
-
 }  // namespace
 
 void RegisterInstructionSourceFactory(const std::string& name, InstructionSourceFactory factory) {
@@ -423,55 +333,6 @@ Result<std::unique_ptr<InstructionSource>> MakeInstructionSource(const std::stri
   if (name == "embedded" || name == "fixed" || name == "random") return MakeStoreSource(name, arg, options);
   return Status::InvalidArgument("unknown instructor '" + spec +
                                  "': expected embedded, openai, fixed:ASPECT, random or text:TEXT");
-}
-
-int CountSentences(const std::string& text) {
-  int count = 0;
-  bool in_sentence = false;
-  for (size_t i = 0; i < text.size(); ++i) {
-    char c = text[i];
-    if (!std::isspace(static_cast<unsigned char>(c))) in_sentence = true;
-    if (c != '.' && c != '!' && c != '?') continue;
-    // Collapse runs like "..." or "?!".
-    size_t j = i;
-    while (j + 1 < text.size() && (text[j + 1] == '.' || text[j + 1] == '!' || text[j + 1] == '?')) ++j;
-    bool at_end = j + 1 >= text.size() || std::isspace(static_cast<unsigned char>(text[j + 1])) ||
-                  text[j + 1] == '"' || text[j + 1] == '\'' || text[j + 1] == ')';
-    if (!at_end) {  // "3.5", "e.g.x"
-      i = j;
-      continue;
-    }
-    // Abbreviations such as "e.g." or "i.e." end in a single letter after a dot.
-    if (c == '.' && i >= 2 && text[i - 2] == '.' && std::isalpha(static_cast<unsigned char>(text[i - 1]))) {
-      i = j;
-      continue;
-    }
-    if (in_sentence) ++count;
-    in_sentence = false;
-    i = j;
-  }
-  if (in_sentence) ++count;
-  return count;
-}
-
-Result<std::optional<std::string>> ValidateAnnotation(const std::string& raw) {
-  std::string text = Trim(raw);
-  if (text.size() >= 2 && ((text.front() == '"' && text.back() == '"') || (text.front() == '\'' && text.back() == '\''))) {
-    text = Trim(text.substr(1, text.size() - 2));
-  }
-  if (text.empty()) return std::optional<std::string>();
-  if (text.size() > 600) {
-    return Status::Corrupt("annotation has " + std::to_string(text.size()) + " characters; at most 600 allowed");
-  }
-  int sentences = CountSentences(text);
-  if (sentences > 2) {
-    return Status::Corrupt("annotation has " + std::to_string(sentences) + " sentences; at most two allowed");
-  }
-  // One line: the prompt slot is a single string the policy tokenizes as is.
-  for (char& c : text) {
-    if (c == '\n' || c == '\r' || c == '\t') c = ' ';
-  }
-  return std::optional<std::string>(text);
 }
 
 }  // namespace demian::serve

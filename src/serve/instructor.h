@@ -32,6 +32,7 @@
 
 #include "common/image.h"
 #include "common/status.h"
+#include "serve/instructor_reply.h"  // ValidateAnnotation: what a source may answer
 
 namespace demian::serve {
 
@@ -87,14 +88,5 @@ Result<std::unique_ptr<InstructionSource>> MakeInstructionSource(const std::stri
 using InstructionSourceFactory = std::function<Result<std::unique_ptr<InstructionSource>>(
     const std::string& arg, const InstructionSourceOptions& options)>;
 void RegisterInstructionSourceFactory(const std::string& name, InstructionSourceFactory factory);
-
-// Validates what an instructor produced: trims whitespace, strips one pair of surrounding
-// quotes; empty -> nullopt (abstain). Errors: Corrupt when the text has more than two sentences
-// or more than 600 characters.
-Result<std::optional<std::string>> ValidateAnnotation(const std::string& text);
-
-// Number of sentences in `text`: runs ending in '.', '!' or '?' followed by whitespace or the end,
-// not counting decimal points or common abbreviations ("e.g.", "i.e.").
-int CountSentences(const std::string& text);
 
 }  // namespace demian::serve

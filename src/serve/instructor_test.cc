@@ -1,5 +1,7 @@
 #include "serve/instructor.h"
 
+#include "backend/reply.h"
+
 #include <gtest/gtest.h>
 #include <sys/socket.h>
 
@@ -27,13 +29,14 @@ InstructorAnswer AskAndWait(InstructionSource& source, InstructorInput in, std::
   return f.get();
 }
 
-TEST(Instructor, CountsSentences) {
+TEST(Instructor, CountsSentencesWithTheAnnotatorsCounter) {
+  using backend::CountSentences;
   EXPECT_EQ(CountSentences("The gripper moves down."), 1);
   EXPECT_EQ(CountSentences("Reach the mug. Then lift it!"), 2);
   EXPECT_EQ(CountSentences("Reach. Grasp. Lift."), 3);
   EXPECT_EQ(CountSentences("Move 3.5 cm left, e.g. toward the bowl."), 1);
   EXPECT_EQ(CountSentences("no terminator"), 1);
-  EXPECT_EQ(CountSentences("Wait... then go."), 2);
+  EXPECT_EQ(CountSentences("Wait... then go."), 1);  // an ellipsis ends no sentence (was 2 here)
   EXPECT_EQ(CountSentences(""), 0);
 }
 
