@@ -124,7 +124,7 @@ demian_module(annotate DEPS common dataset video segment store backend)
 demian_module(export   DEPS common sql dataset store)
 demian_module(instruct DEPS common sql dataset video store backend eval)
 demian_module(serve    DEPS common video backend instruct LIBS Boost::boost msgpackc-cxx PkgConfig::CURL)
-demian_module(eval     DEPS common sql)
+demian_module(eval     DEPS common sql store annotate)
 demian_module(view     DEPS common sql dataset video segment store)
 
 # The source tree's absolute path is compiled into one file only (common/paths.cc, the

@@ -88,6 +88,24 @@ CostEstimate EstimateCalls(const ModelInfo& m, int64_t calls, int64_t in_per_cal
   return e;
 }
 
+Result<MeasuredCost> MeasureStore(const store::Store& store, const ModelTable& table) {
+  DEMIAN_ASSIGN_OR_RETURN(auto totals, store.TokenTotals());
+  MeasuredCost out;
+  for (auto& t : totals) {
+    MeasuredRun run;
+    if (const ModelInfo* info = table.Find(t.model)) {
+      auto e = EstimateCalls(*info, 1, t.tokens_in, t.tokens_out);
+      run.flops = e.flops;
+      run.dollars = e.dollars;
+      out.flops += e.flops;
+      out.dollars += e.dollars;
+    }
+    run.totals = std::move(t);
+    out.runs.push_back(std::move(run));
+  }
+  return out;
+}
+
 std::string FormatSci(double v) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.1e", v);

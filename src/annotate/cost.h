@@ -11,8 +11,10 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "common/status.h"
+#include "store/store.h"
 
 namespace demian::annotate {
 
@@ -63,6 +65,22 @@ int64_t ImageTokens(const ModelInfo& m, int width, int height);
 
 // Totals for `calls` calls of tokens_in/out each.
 CostEstimate EstimateCalls(const ModelInfo& m, int64_t calls, int64_t tokens_in_per_call, int64_t tokens_out_per_call);
+
+// What a finished run spent, from a store: per (backend, model), the store's token totals and,
+// when the model is in the table, FLOPs and dollars (EstimateCalls over the measured tokens).
+struct MeasuredRun {
+  store::RunTotals totals;
+  std::optional<double> flops;    // nullopt: the model is not in the table
+  std::optional<double> dollars;
+};
+struct MeasuredCost {
+  std::vector<MeasuredRun> runs;
+  double flops = 0;    // over the runs whose model is known
+  double dollars = 0;
+};
+
+// Totals of `store` (store::Store::TokenTotals) priced with `table`. Errors: the store's.
+Result<MeasuredCost> MeasureStore(const store::Store& store, const ModelTable& table);
 
 // "5.0e+13" style scientific text with two significant digits, and "$1.1K" style dollars.
 std::string FormatSci(double v);

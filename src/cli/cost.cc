@@ -2,7 +2,6 @@
 #include <CLI/CLI.hpp>
 
 #include <cstdio>
-#include <filesystem>
 
 #include <nlohmann/json.hpp>
 
@@ -11,7 +10,6 @@
 #include "dataset/dataset.h"
 #include "dataset/embodiment.h"
 #include "segment/segment.h"
-#include "sql/duck.h"
 #include "store/store.h"
 
 namespace {
@@ -72,42 +70,23 @@ int RunCost(int argc, char** argv) {
 
   if (!store.empty()) {
     // Read-only, so it works beside a viewer or a second reader.
-    auto con = demian::sql::Connection::Open(":memory:");
-    if (!con.ok()) return demian::cli::Fail("cost", con.status());
-    if (!std::filesystem::exists(store))
-      return demian::cli::Fail("cost", demian::Status::NotFound("store not found: " + store));
-    if (auto s = con->Execute("ATTACH " + demian::sql::Quote(store) + " AS st (READ_ONLY)"); !s.ok())
-      return demian::cli::Fail("cost", demian::Status::Corrupt("cannot read store " + store + ": " + s.message()));
-    if (auto s = con->Execute("USE st"); !s.ok()) return demian::cli::Fail("cost", s);
-    auto t = con->Query(
-        "SELECT backend, model, count(*) AS annotations, count(DISTINCT segment_id) AS segments, "
-        "sum(CASE WHEN attempts > 0 AND tokens_in + tokens_out > 0 THEN 1 ELSE 0 END) AS calls, "
-        "COALESCE(sum(tokens_in), 0), COALESCE(sum(tokens_out), 0), sum(tokens_cached), "
-        "sum(CASE WHEN status = 'ok' THEN 1 ELSE 0 END), sum(CASE WHEN status = 'failed' THEN 1 ELSE 0 END) "
-        "FROM annotations GROUP BY backend, model ORDER BY backend, model");
-    if (!t.ok()) return demian::cli::Fail("cost", t.status());
+    auto st = demian::store::Store::OpenReadOnly(store);
+    if (!st.ok()) return demian::cli::Fail("cost", st.status());
+    auto measured = demian::annotate::MeasureStore(*st, *table);
+    if (!measured.ok()) return demian::cli::Fail("cost", measured.status());
     nlohmann::json out = nlohmann::json::array();
-    double total_flops = 0, total_dollars = 0;
-    for (size_t r = 0; r < t->rows(); ++r) {
-      const std::string m = t->String(1, r);
-      const auto* info = table->Find(m);
-      int64_t tin = t->Int(5, r), tout = t->Int(6, r);
-      nlohmann::json row = {{"backend", t->String(0, r)}, {"model", m}, {"annotations", t->Int(2, r)},
-                            {"segments", t->Int(3, r)}, {"calls", t->Int(4, r)}, {"tokens_in", tin},
-                            {"tokens_out", tout}, {"ok", t->Int(8, r)}, {"failed", t->Int(9, r)}};
-      row["tokens_cached"] = t->IsNull(7, r) ? nlohmann::json(nullptr) : nlohmann::json(t->Int(7, r));
-      if (info) {
-        auto e = demian::annotate::EstimateCalls(*info, 1, tin, tout);
-        row["flops"] = e.flops;
-        row["dollars"] = e.dollars;
-        total_flops += e.flops;
-        total_dollars += e.dollars;
-      } else {
-        row["flops"] = nullptr;  // unknown model: add it to presets/models.json
-        row["dollars"] = nullptr;
-      }
+    for (const auto& run : measured->runs) {
+      const auto& t = run.totals;
+      nlohmann::json row = {{"backend", t.backend}, {"model", t.model}, {"annotations", t.annotations},
+                            {"segments", t.segments}, {"calls", t.calls}, {"tokens_in", t.tokens_in},
+                            {"tokens_out", t.tokens_out}, {"ok", t.ok}, {"failed", t.failed}};
+      row["tokens_cached"] = t.tokens_cached ? nlohmann::json(*t.tokens_cached) : nlohmann::json(nullptr);
+      // null: an unknown model (add it to presets/models.json)
+      row["flops"] = run.flops ? nlohmann::json(*run.flops) : nlohmann::json(nullptr);
+      row["dollars"] = run.dollars ? nlohmann::json(*run.dollars) : nlohmann::json(nullptr);
       out.push_back(row);
     }
+    const double total_flops = measured->flops, total_dollars = measured->dollars;
     if (json) {
       std::printf("%s\n", nlohmann::json({{"store", store}, {"runs", out}, {"flops", total_flops},
                                           {"dollars", total_dollars}}).dump(2).c_str());

@@ -11,6 +11,7 @@ const char* CodeName(StatusCode c) {
     case StatusCode::kCorrupt: return "corrupt input";
     case StatusCode::kIo: return "i/o error";
     case StatusCode::kUnavailable: return "unavailable";
+    case StatusCode::kLocked: return "locked";
     case StatusCode::kInternal: return "internal error";
   }
   return "error";

@@ -22,6 +22,8 @@ enum class StatusCode {
   kCorrupt,           // input bytes that do not parse (bad JSON, truncated mp4, bad parquet)
   kIo,                // the operating system refused (permissions, disk full)
   kUnavailable,       // a remote peer is down, timed out or refused; may succeed on retry
+  kLocked,            // another process holds the file (a DuckDB store being written); may
+                      // succeed once that process ends
   kInternal,          // a bug in DeMiAn; the message says where
 };
 
@@ -36,6 +38,7 @@ class [[nodiscard]] Status {
   static Status Corrupt(std::string m) { return {StatusCode::kCorrupt, std::move(m)}; }
   static Status Io(std::string m) { return {StatusCode::kIo, std::move(m)}; }
   static Status Unavailable(std::string m) { return {StatusCode::kUnavailable, std::move(m)}; }
+  static Status Locked(std::string m) { return {StatusCode::kLocked, std::move(m)}; }
   static Status Internal(std::string m) { return {StatusCode::kInternal, std::move(m)}; }
 
   bool ok() const { return code_ == StatusCode::kOk; }

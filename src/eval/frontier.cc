@@ -8,7 +8,8 @@
 #include <map>
 #include <sstream>
 
-#include "sql/duck.h"
+#include "annotate/cost.h"
+#include "store/store.h"
 
 namespace demian::eval {
 namespace {
@@ -246,40 +247,26 @@ double CallFlops(double active_params, double tokens_in, double tokens_out) {
 
 Result<StoreFlops> AnnotationFlopsFromStore(const std::string& store_path, const std::string& models_json) {
   if (!std::filesystem::exists(store_path)) return Status::NotFound(store_path + ": no such annotation store");
-  std::ifstream in(models_json);
-  if (!in) return Status::NotFound(models_json + ": cannot open the model table (presets/models.json)");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  nlohmann::json models = nlohmann::json::parse(ss.str(), nullptr, false);
-  if (models.is_discarded() || !models.is_object() || !models.contains("models") || !models["models"].is_object())
-    return Status::Corrupt(models_json + ": expected {\"models\": {name: {\"active_params\": ...}}}");
-
-  DEMIAN_ASSIGN_OR_RETURN(sql::Connection con, sql::Connection::Open(store_path));
-  auto table = con.Query(
-      "SELECT coalesce(model, '') AS model, count(*)::BIGINT AS calls, "
-      "coalesce(sum(tokens_in), 0)::BIGINT AS tin, coalesce(sum(tokens_out), 0)::BIGINT AS tout "
-      "FROM annotations GROUP BY 1 ORDER BY 1");
-  if (!table.ok()) return Status::Corrupt(store_path + ": cannot read annotations(model, tokens_in, tokens_out): " + table.status().message());
+  DEMIAN_ASSIGN_OR_RETURN(auto models, annotate::LoadModelTable(models_json));
+  DEMIAN_ASSIGN_OR_RETURN(auto store, store::Store::OpenReadOnly(store_path));
+  DEMIAN_ASSIGN_OR_RETURN(auto runs, store.TokenTotals());
+  std::map<std::string, StoreFlops::PerModel> by_model;  // the same model under several backends adds up
+  for (const auto& run : runs) {
+    auto& m = by_model[run.model];
+    m.model = run.model;
+    m.calls += run.annotations;
+    m.tokens_in += run.tokens_in;
+    m.tokens_out += run.tokens_out;
+  }
   StoreFlops out;
-  for (size_t r = 0; r < table->rows(); ++r) {
-    StoreFlops::PerModel m;
-    m.model = table->String(0, r);
-    m.calls = table->Int(1, r);
-    m.tokens_in = table->Int(2, r);
-    m.tokens_out = table->Int(3, r);
+  for (auto& [name, m] : by_model) {
     if (m.tokens_in + m.tokens_out == 0) continue;  // e.g. the embedded kinematic backend spends no VLM tokens
     // A model is found by its key or one of its "aliases" (served names differ), case-insensitively.
-    const nlohmann::json* entry = nullptr;
-    for (auto it = models["models"].begin(); it != models["models"].end() && !entry; ++it) {
-      if (!it.value().is_object()) continue;
-      if (Lower(it.key()) == Lower(m.model)) entry = &it.value();
-      if (it.value().contains("aliases") && it.value()["aliases"].is_array())
-        for (const auto& a : it.value()["aliases"])
-          if (a.is_string() && Lower(a.get<std::string>()) == Lower(m.model)) entry = &it.value();
-    }
-    if (!entry || !entry->contains("active_params") || !(*entry)["active_params"].is_number())
-      return Status::InvalidArgument("model '" + m.model + "' used in " + store_path + " has no active_params in " + models_json);
-    m.active_params = (*entry)["active_params"].get<double>();
+    const annotate::ModelInfo* info = models.Find(m.model);
+    if (!info)
+      return Status::InvalidArgument("model '" + m.model + "' used in " + store_path + " has no active_params in " +
+                                     models_json);
+    m.active_params = info->active_params;
     m.flops = CallFlops(m.active_params, static_cast<double>(m.tokens_in), static_cast<double>(m.tokens_out));
     out.flops += m.flops;
     out.models.push_back(m);

@@ -97,8 +97,10 @@ struct StoreFlops {
   std::vector<PerModel> models;
 };
 
-// Sums the annotation FLOPs recorded in a DuckDB store (table annotations(model, tokens_in,
-// tokens_out, ...)), with active parameters from `models_json`. A model without an entry is
+// Sums the annotation FLOPs recorded in an annotation store (opened read-only, so it works while
+// `demian annotate` is not running on it; kLocked while it is), per model over every backend,
+// with active parameters from the model table at `models_json` (annotate::LoadModelTable; "" =
+// presets/models.json). Models that spent no tokens are left out; a model not in the table is
 // InvalidArgument naming it and the file.
 Result<StoreFlops> AnnotationFlopsFromStore(const std::string& store_path, const std::string& models_json);
 

@@ -4,7 +4,7 @@
 
 #include <cmath>
 
-#include "sql/duck.h"
+#include "store/store.h"
 #include "testing/testing.h"
 
 namespace demian::eval {
@@ -93,14 +93,26 @@ TEST(Frontier, MeasuresAnnotationFlopsFromAStore) {
   testing::TempDir dir;
   std::string store = dir / "store.duckdb";
   {
-    auto con = sql::Connection::Open(store);
-    ASSERT_TRUE(con.ok()) << con.status().ToString();
-    ASSERT_TRUE(con->Execute("CREATE TABLE annotations(segment_id VARCHAR, aspect VARCHAR, status VARCHAR, model VARCHAR, "
-                             "tokens_in BIGINT, tokens_out BIGINT);"
-                             "INSERT INTO annotations SELECT 's' || i, 'reasoning', 'ok', 'Qwen/Qwen3-VL-30B-A3B-Instruct', "
-                             "8200, 150 FROM range(1000) t(i);"
-                             "INSERT INTO annotations VALUES ('k', 'arm_pose', 'ok', 'kinematic-v1', 0, 0);")
-                    .ok());
+    auto st = store::Store::Open(store);
+    ASSERT_TRUE(st.ok()) << st.status().ToString();
+    std::vector<store::AnnotationRow> rows;
+    for (int i = 0; i < 1000; ++i) {
+      store::AnnotationRow a;
+      a.segment_id = "s" + std::to_string(i);
+      a.aspect = "reasoning";
+      a.status = "ok";
+      a.model = "Qwen/Qwen3-VL-30B-A3B-Instruct";
+      a.tokens_in = 8200;
+      a.tokens_out = 150;
+      rows.push_back(a);
+    }
+    store::AnnotationRow k;
+    k.segment_id = "k";
+    k.aspect = "arm_pose";
+    k.status = "ok";
+    k.model = "kinematic-v1";
+    rows.push_back(k);
+    ASSERT_TRUE(st->PutAnnotations(rows).ok());
   }
   testing::WriteFile(dir / "models.json",
                      R"({"models": {"qwen3-vl-30b-a3b": {"aliases": ["Qwen/Qwen3-VL-30B-A3B-Instruct"], "active_params": 3e9}}})");

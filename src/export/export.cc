@@ -17,15 +17,11 @@ using sql::Quote;
 namespace {
 
 // A view `chosen(segment_id, aspect, status, text, grounding, backend, model)` with one row per
-// (segment, aspect), following the preference rule in export.h.
+// (segment, aspect), following the store's rule (store::LatestAnnotationsSql; export.h).
 Status CreateChosenView(sql::Connection& con, const ExportOptions& o) {
-  std::string where = "TRUE";
-  if (!o.backend.empty()) where += " AND backend = " + Quote(o.backend);
-  if (!o.model.empty()) where += " AND model = " + Quote(o.model);
-  return con.Execute(
-      "CREATE OR REPLACE TEMP VIEW chosen AS SELECT segment_id, aspect, status, text, grounding, backend, model "
-      "FROM (SELECT *, row_number() OVER (PARTITION BY segment_id, aspect ORDER BY (status = 'ok') DESC, "
-      "created_at DESC, backend, model, prompt_hash) AS rn FROM st.annotations WHERE " + where + ") WHERE rn = 1");
+  return con.Execute("CREATE OR REPLACE TEMP VIEW chosen AS SELECT segment_id, aspect, status, text, grounding, "
+                     "backend, model FROM (" +
+                     store::LatestAnnotationsSql({o.backend, o.model}, "st.annotations") + ")");
 }
 
 std::string AspectStructSql() {
@@ -39,20 +35,9 @@ std::string AspectStructSql() {
   return "{" + fields + "}";
 }
 
-Result<sql::Connection> OpenStore(const std::string& path) {
-  std::error_code ec;
-  if (!fs::exists(path, ec)) return Status::NotFound("store not found: " + path);
-  DEMIAN_ASSIGN_OR_RETURN(auto con, sql::Connection::Open(":memory:"));
-  Status s = con.Execute("ATTACH " + Quote(path) + " AS st (READ_ONLY)");
-  if (!s.ok()) return Status::Corrupt("cannot read store " + path + ": " + s.message());
-  auto tables = con.Query("SELECT count(*) FROM duckdb_tables() WHERE database_name = 'st' AND "
-                          "table_name IN ('segments', 'annotations')");
-  if (!tables.ok() || tables->Int(0, 0) != 2) return Status::Corrupt(path + ": not a DeMiAn annotation store");
-  return con;
-}
-
 Result<ExportSummary> ExportRecords(const ExportOptions& o) {
-  DEMIAN_ASSIGN_OR_RETURN(auto con, OpenStore(o.store));
+  DEMIAN_ASSIGN_OR_RETURN(auto st, store::Store::OpenReadOnly(o.store));
+  auto& con = st.connection();
   DEMIAN_RETURN_IF_ERROR(CreateChosenView(con, o));
   std::string select =
       "SELECT s.segment_id, s.dataset_id, s.episode_index, s.from_frame, s.to_frame, s.task, s.label, " +
@@ -72,7 +57,8 @@ Result<ExportSummary> ExportRecords(const ExportOptions& o) {
 }
 
 Result<ExportSummary> ExportLeRobot(const ExportOptions& o) {
-  DEMIAN_ASSIGN_OR_RETURN(auto con, OpenStore(o.store));
+  DEMIAN_ASSIGN_OR_RETURN(auto st, store::Store::OpenReadOnly(o.store));
+  auto& con = st.connection();
   DEMIAN_RETURN_IF_ERROR(CreateChosenView(con, o));
   std::string source = o.dataset;
   if (source.empty()) {

@@ -9,25 +9,9 @@
 
 namespace demian::instruct {
 
-namespace {
-
-Result<sql::Connection> AttachStore(const std::string& path) {
-  std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) return Status::NotFound("store not found: " + path);
-  {
-    auto probe = store::Store::Open(path);  // validates the schema, then releases the file
-    if (!probe.ok()) return probe.status();
-  }
-  DEMIAN_ASSIGN_OR_RETURN(auto con, sql::Connection::Open(":memory:"));
-  DEMIAN_RETURN_IF_ERROR(con.Execute("ATTACH " + sql::Quote(path) + " AS st (READ_ONLY)"));
-  return con;
-}
-
-}  // namespace
-
 Result<std::string> StoreDatasetRoot(const std::string& store_path) {
-  DEMIAN_ASSIGN_OR_RETURN(auto con, AttachStore(store_path));
-  DEMIAN_ASSIGN_OR_RETURN(auto roots, con.Query("SELECT DISTINCT dataset_root FROM st.segments"));
+  DEMIAN_ASSIGN_OR_RETURN(auto st, store::Store::OpenReadOnly(store_path));
+  DEMIAN_ASSIGN_OR_RETURN(auto roots, st.connection().Query("SELECT DISTINCT dataset_root FROM st.segments"));
   if (roots.rows() != 1)
     return Status::InvalidArgument(store_path + " holds " + std::to_string(roots.rows()) +
                                    " datasets; pass --dataset to choose one");
@@ -35,13 +19,13 @@ Result<std::string> StoreDatasetRoot(const std::string& store_path) {
 }
 
 Result<std::vector<CorpusEpisode>> LoadCorpus(const std::string& store_path, const dataset::Dataset& ds) {
-  DEMIAN_ASSIGN_OR_RETURN(auto con, AttachStore(store_path));
+  DEMIAN_ASSIGN_OR_RETURN(auto st, store::Store::OpenReadOnly(store_path));
   DEMIAN_ASSIGN_OR_RETURN(
-      auto t, con.Query("SELECT s.segment_id, s.episode_index, s.from_frame, s.to_frame, s.task, c.aspect, c.text "
-                        "FROM st.segments s LEFT JOIN (SELECT segment_id, aspect, text FROM (SELECT *, row_number() "
-                        "OVER (PARTITION BY segment_id, aspect ORDER BY (status = 'ok') DESC, created_at DESC, "
-                        "backend, model, prompt_hash) AS rn FROM st.annotations) WHERE rn = 1 AND status = 'ok' "
-                        "AND text IS NOT NULL AND length(trim(text)) > 0) c ON c.segment_id = s.segment_id "
+      auto t, st.connection().Query(
+                  "SELECT s.segment_id, s.episode_index, s.from_frame, s.to_frame, s.task, c.aspect, c.text "
+                  "FROM st.segments s LEFT JOIN (SELECT segment_id, aspect, text FROM (" +
+                  store::LatestAnnotationsSql({}, "st.annotations") +
+                  ") WHERE status = 'ok' AND text IS NOT NULL AND length(trim(text)) > 0) c ON c.segment_id = s.segment_id "
                         "WHERE s.dataset_id = " + sql::Quote(ds.id()) +
                         " ORDER BY s.episode_index, s.from_frame, c.aspect"));
   if (t.rows() == 0)

@@ -107,6 +107,32 @@ std::string StringAt(const void* data, idx_t i) {
   return std::string(p, len);
 }
 
+// DuckDB reports a file held by another process as an IO error naming the lock; the C API has
+// no finer type for it, so the text is read here, once, and nowhere else in the tree.
+bool IsLockConflict(std::string_view message) {
+  return message.find("Could not set lock") != std::string_view::npos ||
+         message.find("Conflicting lock") != std::string_view::npos;
+}
+
+// The Status of a failed statement (see the table in duck.h).
+Status StatementError(duckdb_result* res, const char* fallback) {
+  const char* e = duckdb_result_error(res);
+  std::string message = e ? e : fallback;
+  switch (duckdb_result_error_type(res)) {
+    case DUCKDB_ERROR_IO:
+      if (IsLockConflict(message)) return Status::Locked(std::move(message));
+      break;
+    case DUCKDB_ERROR_PERMISSION:
+    case DUCKDB_ERROR_OUT_OF_MEMORY:
+      return Status::Io(std::move(message));
+    case DUCKDB_ERROR_INTERRUPT:
+      return Status::Unavailable(std::move(message));
+    default:
+      break;
+  }
+  return Status::Corrupt(std::move(message));
+}
+
 bool RowValid(uint64_t* validity, idx_t row) {
   return validity == nullptr || duckdb_validity_row_is_valid(validity, row);
 }
@@ -278,7 +304,8 @@ Result<Connection> Connection::Open(const std::string& path) {
   if (st == DuckDBError) {
     std::string msg = err ? err : "unknown error";
     if (err) duckdb_free(err);
-    return Status::Io("cannot open DuckDB database '" + path + "': " + msg);
+    std::string what = "cannot open DuckDB database '" + path + "': " + msg;
+    return IsLockConflict(msg) ? Status::Locked(std::move(what)) : Status::Io(std::move(what));
   }
   Connection c;
   c.db_ = std::make_shared<Database>(db);
@@ -325,10 +352,7 @@ Status Connection::Execute(const std::string& sql) {
   duckdb_result res;
   duckdb_state st = duckdb_query(static_cast<duckdb_connection>(con_), sql.c_str(), &res);
   Status s;
-  if (st == DuckDBError) {
-    const char* e = duckdb_result_error(&res);
-    s = Status::Corrupt(e ? e : "query failed");
-  }
+  if (st == DuckDBError) s = StatementError(&res, "query failed");
   duckdb_destroy_result(&res);
   return s;
 }
@@ -337,8 +361,7 @@ Result<Table> Connection::Query(const std::string& sql) {
   duckdb_result res;
   duckdb_state st = duckdb_query(static_cast<duckdb_connection>(con_), sql.c_str(), &res);
   if (st == DuckDBError) {
-    const char* e = duckdb_result_error(&res);
-    Status s = Status::Corrupt(e ? e : "query failed");
+    Status s = StatementError(&res, "query failed");
     duckdb_destroy_result(&res);
     return s;
   }
@@ -413,10 +436,7 @@ Status Prepared::Execute() {
   duckdb_result res;
   duckdb_state st = duckdb_execute_prepared(static_cast<duckdb_prepared_statement>(stmt_), &res);
   Status s;
-  if (st == DuckDBError) {
-    const char* e = duckdb_result_error(&res);
-    s = Status::Corrupt(e ? e : "statement failed");
-  }
+  if (st == DuckDBError) s = StatementError(&res, "statement failed");
   duckdb_destroy_result(&res);
   return s;
 }
@@ -425,8 +445,7 @@ Result<Table> Prepared::ExecuteQuery() {
   duckdb_result res;
   duckdb_state st = duckdb_execute_prepared(static_cast<duckdb_prepared_statement>(stmt_), &res);
   if (st == DuckDBError) {
-    const char* e = duckdb_result_error(&res);
-    Status s = Status::Corrupt(e ? e : "statement failed");
+    Status s = StatementError(&res, "statement failed");
     duckdb_destroy_result(&res);
     return s;
   }

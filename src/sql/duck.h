@@ -10,6 +10,14 @@
 //
 // Thread-safety: a Database may be shared by threads, each with its own Connection. A
 // Connection, and a Prepared statement, must be used by one thread at a time.
+//
+// Errors: DuckDB failures become these codes (the message is DuckDB's, prefixed as noted):
+//   opening a file another process holds ("Could not set lock"), or ATTACHing one  kLocked
+//   opening a file that cannot be opened otherwise                                kIo
+//   a statement failing on I/O permissions or memory                              kIo
+//   a statement interrupted                                                       kUnavailable
+//   a statement that cannot be prepared (bad SQL), a parameter that cannot be bound kInvalidArgument
+//   any other failing statement (bad data, a missing table or file, constraint)   kCorrupt
 #pragma once
 
 #include <cstdint>

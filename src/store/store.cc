@@ -149,7 +149,7 @@ Result<std::set<std::pair<std::string, std::string>>> Store::DoneKeys(
 
 Result<std::vector<SegmentRow>> Store::Segments() const {
   DEMIAN_ASSIGN_OR_RETURN(auto t, con_.Query(std::string("SELECT ") + kSegmentColumns +
-                                             " FROM segments ORDER BY dataset_id, episode_index, from_frame"));
+                                             " FROM segments ORDER BY dataset_id, episode_index, from_frame, segment_id"));
   std::vector<SegmentRow> out;
   out.reserve(t.rows());
   for (size_t r = 0; r < t.rows(); ++r) {
@@ -174,31 +174,42 @@ Result<std::vector<SegmentRow>> Store::Segments() const {
   return out;
 }
 
+namespace {
+
+// What readers select: kAnnotationColumns without created_at (a TIMESTAMP Table does not hold).
+constexpr const char* kReadAnnotationColumns =
+    "segment_id, aspect, status, text, backend, model, prompt_hash, tokens_in, tokens_out, "
+    "tokens_cached, latency_ms, attempts, error, grounding";
+
+// Columns 0..13 of `t` in the order of kReadAnnotationColumns.
+AnnotationRow AnnotationAt(const sql::Table& t, size_t r) {
+  AnnotationRow a;
+  a.segment_id = t.String(0, r);
+  a.aspect = t.String(1, r);
+  a.status = t.String(2, r);
+  a.text = t.String(3, r);
+  a.backend = t.String(4, r);
+  a.model = t.String(5, r);
+  a.prompt_hash = t.String(6, r);
+  a.tokens_in = t.Int(7, r);
+  a.tokens_out = t.Int(8, r);
+  if (!t.IsNull(9, r)) a.tokens_cached = t.Int(9, r);
+  a.latency_ms = t.IsNull(10, r) ? 0 : t.Double(10, r);
+  a.attempts = static_cast<int>(t.Int(11, r));
+  a.error = t.String(12, r);
+  a.grounding = t.String(13, r);
+  return a;
+}
+
+}  // namespace
+
 Result<std::vector<AnnotationRow>> Store::Annotations() const {
   DEMIAN_ASSIGN_OR_RETURN(
-      auto t, con_.Query("SELECT segment_id, aspect, status, text, backend, model, prompt_hash, tokens_in, "
-                         "tokens_out, tokens_cached, latency_ms, attempts, error, grounding FROM annotations "
-                         "ORDER BY segment_id, aspect, backend, model, prompt_hash"));
+      auto t, con_.Query(std::string("SELECT ") + kReadAnnotationColumns +
+                         " FROM annotations ORDER BY segment_id, aspect, backend, model, prompt_hash"));
   std::vector<AnnotationRow> out;
   out.reserve(t.rows());
-  for (size_t r = 0; r < t.rows(); ++r) {
-    AnnotationRow a;
-    a.segment_id = t.String(0, r);
-    a.aspect = t.String(1, r);
-    a.status = t.String(2, r);
-    a.text = t.String(3, r);
-    a.backend = t.String(4, r);
-    a.model = t.String(5, r);
-    a.prompt_hash = t.String(6, r);
-    a.tokens_in = t.Int(7, r);
-    a.tokens_out = t.Int(8, r);
-    if (!t.IsNull(9, r)) a.tokens_cached = t.Int(9, r);
-    a.latency_ms = t.Double(10, r);
-    a.attempts = static_cast<int>(t.Int(11, r));
-    a.error = t.String(12, r);
-    a.grounding = t.String(13, r);
-    out.push_back(std::move(a));
-  }
+  for (size_t r = 0; r < t.rows(); ++r) out.push_back(AnnotationAt(t, r));
   return out;
 }
 
@@ -220,6 +231,76 @@ Status Store::MergeFrom(const std::string& other) {
   Status d = con_.Execute("DETACH merge_src");
   if (!s.ok()) return s.WithContext("merging " + other);
   return d;
+}
+
+// --- readers ---------------------------------------------------------------------------------
+
+std::string LatestAnnotationsSql(const AnnotationFilter& filter, const std::string& table) {
+  std::string where = "TRUE";
+  if (!filter.backend.empty()) where += " AND backend = " + sql::Quote(filter.backend);
+  if (!filter.model.empty()) where += " AND model = " + sql::Quote(filter.model);
+  return "SELECT * EXCLUDE (rn) FROM (SELECT *, count(*) OVER (PARTITION BY segment_id, aspect) AS versions, "
+         "row_number() OVER (PARTITION BY segment_id, aspect ORDER BY (status = 'ok') DESC, created_at DESC, "
+         "backend, model, prompt_hash) AS rn FROM " + table + " WHERE " + where + ") WHERE rn = 1";
+}
+
+Result<Store> Store::OpenReadOnly(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) return Status::NotFound("store not found: " + path);
+  if (std::filesystem::is_directory(path, ec))
+    return Status::InvalidArgument(path + ": is a directory, not a store file");
+  DEMIAN_ASSIGN_OR_RETURN(auto con, sql::Connection::Open(":memory:"));
+  Status s = con.Execute("ATTACH " + sql::Quote(path) + " AS st (READ_ONLY)");
+  if (s.code() == StatusCode::kLocked)
+    return Status::Locked(path + ": the store is locked by another process (a running demian annotate?); read it "
+                          "when that process ends (" + s.message() + ")");
+  if (!s.ok()) return Status::Corrupt("cannot read store " + path + ": " + s.message());
+  auto tables = con.Query("SELECT count(*) FROM duckdb_tables() WHERE database_name = 'st' AND "
+                          "table_name IN ('segments', 'annotations')");
+  if (!tables.ok() || tables->Int(0, 0) != 2) return Status::Corrupt(path + ": not a DeMiAn annotation store");
+  auto version = con.Query("SELECT value FROM st.meta WHERE key = 'schema_version'");
+  if (version.ok() && version->rows() > 0 && version->String(0, 0) != kSchemaVersion)
+    return Status::Corrupt(path + ": store schema version " + version->String(0, 0) + ", this DeMiAn reads version " +
+                           kSchemaVersion);
+  DEMIAN_RETURN_IF_ERROR(con.Execute("USE st"));
+  Store store(std::move(con), path);
+  store.read_only_ = true;
+  return store;
+}
+
+Result<std::vector<LatestAnnotation>> Store::LatestAnnotations(const AnnotationFilter& filter) const {
+  DEMIAN_ASSIGN_OR_RETURN(auto t, con_.Query(std::string("SELECT ") + kReadAnnotationColumns + ", versions FROM (" +
+                                             LatestAnnotationsSql(filter) + ") ORDER BY segment_id, aspect"));
+  std::vector<LatestAnnotation> out;
+  out.reserve(t.rows());
+  for (size_t r = 0; r < t.rows(); ++r) out.push_back({AnnotationAt(t, r), static_cast<int>(t.Int(14, r))});
+  return out;
+}
+
+Result<std::vector<RunTotals>> Store::TokenTotals() const {
+  DEMIAN_ASSIGN_OR_RETURN(
+      auto t, con_.Query("SELECT coalesce(backend, ''), coalesce(model, ''), count(*), count(DISTINCT segment_id), "
+                         "sum(CASE WHEN attempts > 0 AND tokens_in + tokens_out > 0 THEN 1 ELSE 0 END), "
+                         "COALESCE(sum(tokens_in), 0), COALESCE(sum(tokens_out), 0), sum(tokens_cached), "
+                         "sum(CASE WHEN status = 'ok' THEN 1 ELSE 0 END), "
+                         "sum(CASE WHEN status = 'failed' THEN 1 ELSE 0 END) "
+                         "FROM annotations GROUP BY 1, 2 ORDER BY 1, 2"));
+  std::vector<RunTotals> out;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    RunTotals run;
+    run.backend = t.String(0, r);
+    run.model = t.String(1, r);
+    run.annotations = t.Int(2, r);
+    run.segments = t.Int(3, r);
+    run.calls = t.Int(4, r);
+    run.tokens_in = t.Int(5, r);
+    run.tokens_out = t.Int(6, r);
+    if (!t.IsNull(7, r)) run.tokens_cached = t.Int(7, r);
+    run.ok = t.Int(8, r);
+    run.failed = t.Int(9, r);
+    out.push_back(std::move(run));
+  }
+  return out;
 }
 
 }  // namespace demian::store

@@ -17,6 +17,11 @@
 // DuckDB's write-ahead log replays committed transactions on the next open. Rows are upserts
 // keyed by the primary key, so a rerun never duplicates an annotation.
 //
+// Readers: OpenReadOnly opens an existing store without writing it (view, export, cost, sft,
+// mix, the embedded instructor, frontier); LatestAnnotations applies the one rule for which of
+// several annotations of a (segment, aspect) a reader shows — an `ok` one first, then the most
+// recent — and TokenTotals sums what a run spent, per backend and model.
+//
 // Ownership: Store owns its DuckDB connection. Thread-safety: one thread at a time (the job
 // runner funnels writes through a single writer thread).
 #pragma once
@@ -57,6 +62,40 @@ struct SegmentRow {
   std::string dataset_root;
 };
 
+// Restricts the annotations a reader considers; "" = any.
+struct AnnotationFilter {
+  std::string backend;
+  std::string model;
+};
+
+// The annotation LatestAnnotations chose for one (segment, aspect), and how many the store
+// holds for it (passing the filter), the chosen one included.
+struct LatestAnnotation {
+  AnnotationRow row;
+  int versions = 1;
+};
+
+// What one (backend, model) spent, summed over the store's annotations.
+struct RunTotals {
+  std::string backend;
+  std::string model;
+  int64_t annotations = 0;
+  int64_t segments = 0;   // distinct segments annotated
+  int64_t calls = 0;      // annotations that made at least one attempt and spent tokens
+  int64_t tokens_in = 0;
+  int64_t tokens_out = 0;
+  std::optional<int64_t> tokens_cached;  // nullopt when no row reported it
+  int64_t ok = 0;
+  int64_t failed = 0;
+};
+
+// A SELECT over `table` (the annotations table, qualified as the caller's connection names it)
+// yielding one row per (segment_id, aspect) passing `filter`: every annotations column plus
+// `versions` (the count of candidates). The chosen row is an ok one first, then the most recent
+// (created_at), then by backend, model, prompt_hash. Readers that build their own SQL over the
+// store (export, the instructor corpus) select FROM (this).
+std::string LatestAnnotationsSql(const AnnotationFilter& filter, const std::string& table = "annotations");
+
 // Identifies one annotation configuration: a (backend, model, prompt_hash) triple.
 struct RunKey {
   std::string backend;
@@ -70,6 +109,14 @@ class Store {
   // cannot be opened (e.g. locked by another process); kCorrupt when it is not a DeMiAn store.
   static Result<Store> Open(const std::string& path);
 
+  // Opens an existing store for reading; never creates or modifies the file. The store is
+  // attached to an in-memory database as `st` (and made the default), so callers' own SQL may
+  // name st.segments / st.annotations and create TEMP views beside it. Errors: kNotFound (no
+  // file), kInvalidArgument (a directory), kLocked (another process has it open for writing,
+  // e.g. a running `demian annotate`), kCorrupt (not a DeMiAn store, or another schema version).
+  // Put*, MergeFrom fail on a read-only store.
+  static Result<Store> OpenReadOnly(const std::string& path);
+
   Status PutSegments(const std::vector<SegmentRow>& rows);
   Status PutAnnotations(const std::vector<AnnotationRow>& rows);
 
@@ -81,19 +128,26 @@ class Store {
       const std::vector<std::pair<std::string, std::string>>& aspect_prompt_hashes,
       bool include_failed) const;
 
+  // Ordered by dataset_id, episode_index, from_frame, segment_id.
   Result<std::vector<SegmentRow>> Segments() const;
   Result<std::vector<AnnotationRow>> Annotations() const;
+  // One annotation per (segment, aspect), see LatestAnnotationsSql; ordered by segment_id, aspect.
+  Result<std::vector<LatestAnnotation>> LatestAnnotations(const AnnotationFilter& filter = {}) const;
+  // Per (backend, model), ordered by backend, model.
+  Result<std::vector<RunTotals>> TokenTotals() const;
 
   // Copies every segment and annotation of the store file at `other` into this one (upsert).
   Status MergeFrom(const std::string& other);
 
   sql::Connection& connection() { return con_; }
   const std::string& path() const { return path_; }
+  bool read_only() const { return read_only_; }
 
  private:
   Store(sql::Connection con, std::string path) : con_(std::move(con)), path_(std::move(path)) {}
   mutable sql::Connection con_;
   std::string path_;
+  bool read_only_ = false;
 };
 
 }  // namespace demian::store

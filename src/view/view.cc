@@ -11,13 +11,12 @@
 #include <sstream>
 
 #include "dataset/dataset.h"
-#include "sql/duck.h"
+#include "store/store.h"
 #include "video/frames.h"
 
 namespace demian::view {
 
 namespace fs = std::filesystem;
-using sql::Quote;
 
 namespace {
 
@@ -34,22 +33,6 @@ const std::vector<std::string>& States() {
 }
 
 bool IsProblem(const std::string& state) { return state == "failed" || state == "contradicted"; }
-
-Result<sql::Connection> OpenStoreReadOnly(const std::string& path) {
-  std::error_code ec;
-  if (!fs::exists(path, ec)) return Status::NotFound("store not found: " + path);
-  if (fs::is_directory(path, ec)) return Status::InvalidArgument(path + ": is a directory, not a store file");
-  DEMIAN_ASSIGN_OR_RETURN(auto con, sql::Connection::Open(":memory:"));
-  Status s = con.Execute("ATTACH " + Quote(path) + " AS st (READ_ONLY)");
-  if (!s.ok() && s.message().find("lock") != std::string::npos)
-    return Status::Io(path + ": the store is locked by another process (a running demian annotate?); view it "
-                      "when that process ends (" + s.message() + ")");
-  if (!s.ok()) return Status::Corrupt("cannot read store " + path + ": " + s.message());
-  auto tables = con.Query("SELECT count(*) FROM duckdb_tables() WHERE database_name = 'st' AND "
-                          "table_name IN ('segments', 'annotations')");
-  if (!tables.ok() || tables->Int(0, 0) != 2) return Status::Corrupt(path + ": not a DeMiAn annotation store");
-  return con;
-}
 
 std::string Fixed(double v, const char* fmt) {
   char buf[64];
@@ -210,50 +193,23 @@ Result<ViewData> LoadView(const ViewOptions& o) {
   if (o.thumb_width < 16 || o.thumb_width > 1024)
     return Status::InvalidArgument("--thumb-width must be between 16 and 1024");
   if (o.limit < -1) return Status::InvalidArgument("--limit must be at least 0");
-  DEMIAN_ASSIGN_OR_RETURN(auto con, OpenStoreReadOnly(o.store));
+  DEMIAN_ASSIGN_OR_RETURN(auto st, store::Store::OpenReadOnly(o.store));
 
   ViewData data;
   data.store_path = o.store;
-  DEMIAN_ASSIGN_OR_RETURN(
-      auto segs, con.Query("SELECT segment_id, dataset_id, dataset_root, episode_index, from_frame, to_frame, task, "
-                           "label, prev_label, next_label, primitive_index, primitive_count, strategy "
-                           "FROM st.segments ORDER BY dataset_id, episode_index, from_frame, segment_id"));
-  data.segments_in_store = static_cast<int64_t>(segs.rows());
-
-  std::string where = "TRUE";
-  if (!o.backend.empty()) where += " AND backend = " + Quote(o.backend);
-  if (!o.model.empty()) where += " AND model = " + Quote(o.model);
-  DEMIAN_ASSIGN_OR_RETURN(
-      auto anns,
-      con.Query("SELECT segment_id, aspect, status, text, backend, model, prompt_hash, tokens_in, tokens_out, "
-                "tokens_cached, latency_ms, attempts, error, grounding, versions FROM (SELECT *, "
-                "count(*) OVER (PARTITION BY segment_id, aspect) AS versions, row_number() OVER (PARTITION BY "
-                "segment_id, aspect ORDER BY (status = 'ok') DESC, created_at DESC, backend, model, prompt_hash) "
-                "AS rn FROM st.annotations WHERE " + where + ") WHERE rn = 1 ORDER BY segment_id, aspect"));
+  DEMIAN_ASSIGN_OR_RETURN(auto segs, st.Segments());
+  data.segments_in_store = static_cast<int64_t>(segs.size());
+  DEMIAN_ASSIGN_OR_RETURN(auto anns, st.LatestAnnotations({o.backend, o.model}));
 
   std::map<std::string, std::map<std::string, AspectView>> by_segment;
   std::set<std::string> extra_aspects;
   const auto& known = KnownAspects();
-  for (size_t r = 0; r < anns.rows(); ++r) {
-    store::AnnotationRow a;
-    a.segment_id = anns.String(0, r);
-    a.aspect = anns.String(1, r);
-    a.status = anns.String(2, r);
-    a.text = anns.String(3, r);
-    a.backend = anns.String(4, r);
-    a.model = anns.String(5, r);
-    a.prompt_hash = anns.String(6, r);
-    a.tokens_in = anns.Int(7, r);
-    a.tokens_out = anns.Int(8, r);
-    if (!anns.IsNull(9, r)) a.tokens_cached = anns.Int(9, r);
-    a.latency_ms = anns.IsNull(10, r) ? 0 : anns.Double(10, r);
-    a.attempts = static_cast<int>(anns.Int(11, r));
-    a.error = anns.String(12, r);
-    a.grounding = anns.String(13, r);
+  for (auto& latest : anns) {
+    store::AnnotationRow& a = latest.row;
     AspectView v;
     v.aspect = a.aspect;
     v.state = a.status == "ok" && a.grounding == "contradicted" ? "contradicted" : a.status;
-    v.other_versions = static_cast<int>(anns.Int(14, r)) - 1;
+    v.other_versions = latest.versions - 1;
     if (std::find(known.begin(), known.end(), a.aspect) == known.end()) extra_aspects.insert(a.aspect);
     v.row = std::move(a);
     by_segment[v.row->segment_id][v.aspect] = std::move(v);
@@ -262,24 +218,10 @@ Result<ViewData> LoadView(const ViewOptions& o) {
   aspects.insert(aspects.end(), extra_aspects.begin(), extra_aspects.end());
 
   int64_t skipped_ok = 0;
-  for (size_t r = 0; r < segs.rows(); ++r) {
+  for (auto& seg : segs) {
     SegmentView sv;
-    auto& row = sv.segment;
-    auto& s = row.segment;
-    s.id = segs.String(0, r);
-    row.dataset_id = segs.String(1, r);
-    row.dataset_root = segs.String(2, r);
-    s.episode = segs.Int(3, r);
-    s.from = segs.Int(4, r);
-    s.to = segs.Int(5, r);
-    s.task = segs.String(6, r);
-    s.label = segs.String(7, r);
-    s.prev_label = segs.String(8, r);
-    s.next_label = segs.String(9, r);
-    s.primitive_index = static_cast<int>(segs.Int(10, r));
-    s.primitive_count = static_cast<int>(segs.Int(11, r));
-    auto strategy = segment::ParseStrategy(segs.String(12, r));
-    s.strategy = strategy.ok() ? *strategy : segment::Strategy::kEpisode;
+    sv.segment = std::move(seg);
+    const auto& s = sv.segment.segment;
     auto found = by_segment.find(s.id);
     bool problem = false;
     for (const auto& a : aspects) {

@@ -37,7 +37,8 @@
 // Thread-safety: WriteView opens its own connection; functions are reentrant. Do not write two
 // views into one directory at once.
 //
-// Errors: kNotFound — the store file is missing; kCorrupt — it is not a DeMiAn store;
+// Errors: kNotFound — the store file is missing; kCorrupt — it is not a DeMiAn store; kLocked —
+// another process is writing it (store::Store::OpenReadOnly);
 // kInvalidArgument — bad options; kIo — the output cannot be written (the message names the
 // path). Dataset and video problems are not errors (see above).
 #pragma once
