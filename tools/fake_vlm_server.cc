@@ -68,6 +68,8 @@
 #include <unordered_set>
 #include <vector>
 
+#include "common/base64.h"
+
 namespace asio = boost::asio;
 namespace beast = boost::beast;
 namespace http = beast::http;
@@ -148,42 +150,6 @@ struct Plan {
   int delay_ms = 0;
   bool drop = false;
 };
-
-int B64Value(unsigned char c) {
-  if (c >= 'A' && c <= 'Z') return c - 'A';
-  if (c >= 'a' && c <= 'z') return c - 'a' + 26;
-  if (c >= '0' && c <= '9') return c - '0' + 52;
-  if (c == '+') return 62;
-  if (c == '/') return 63;
-  return -1;
-}
-
-// Decodes strict base64 (padding allowed only at the end); nullopt when malformed.
-std::optional<std::string> Base64Decode(std::string_view s) {
-  if (s.size() % 4 != 0) return std::nullopt;
-  std::string out;
-  out.reserve(s.size() / 4 * 3);
-  for (size_t i = 0; i < s.size(); i += 4) {
-    int v[4];
-    int pad = 0;
-    for (int k = 0; k < 4; ++k) {
-      unsigned char c = static_cast<unsigned char>(s[i + k]);
-      if (c == '=' && i + 4 == s.size() && k >= 2) {
-        v[k] = 0;
-        pad++;
-        continue;
-      }
-      if (pad) return std::nullopt;
-      v[k] = B64Value(c);
-      if (v[k] < 0) return std::nullopt;
-    }
-    uint32_t x = (v[0] << 18) | (v[1] << 12) | (v[2] << 6) | v[3];
-    out += static_cast<char>((x >> 16) & 0xFF);
-    if (pad < 2) out += static_cast<char>((x >> 8) & 0xFF);
-    if (pad < 1) out += static_cast<char>(x & 0xFF);
-  }
-  return out;
-}
 
 std::string ErrorBody(const std::string& message, const std::string& type) {
   return json{{"error", {{"message", message}, {"type", type}}}}.dump();
@@ -312,8 +278,8 @@ class Server {
         }
         static const std::string kPrefix = "data:image/jpeg;base64,";
         if (url.rfind(kPrefix, 0) != 0) return Violation("image " + std::to_string(images) + " is not a JPEG data URL");
-        auto bytes = Base64Decode(std::string_view(url).substr(kPrefix.size()));
-        if (!bytes) return Violation("image " + std::to_string(images) + " is not valid base64");
+        auto bytes = demian::Base64Decode(std::string_view(url).substr(kPrefix.size()), demian::Base64Padding::kStrict);
+        if (!bytes.ok()) return Violation("image " + std::to_string(images) + " is not valid base64");
         if (bytes->size() < 4 || static_cast<unsigned char>((*bytes)[0]) != 0xFF ||
             static_cast<unsigned char>((*bytes)[1]) != 0xD8 ||
             static_cast<unsigned char>((*bytes)[bytes->size() - 2]) != 0xFF ||

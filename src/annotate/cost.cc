@@ -9,15 +9,9 @@
 #include <nlohmann/json.hpp>
 
 #include "common/paths.h"
+#include "common/text.h"
 
 namespace demian::annotate {
-
-namespace {
-std::string Lower(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
-  return s;
-}
-}  // namespace
 
 const ModelInfo* ModelTable::Find(const std::string& name) const {
   std::string key = Lower(name);

@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "common/aspects.h"
 #include "common/status.h"
 #include "dataset/dataset.h"
 #include "dataset/embodiment.h"
@@ -27,11 +28,8 @@
 
 namespace demian::backend {
 
-// The four DeMiAn aspects, in canonical order.
-inline const std::vector<std::string>& AllAspects() {
-  static const std::vector<std::string> a{"physical_motion", "scene_composition", "arm_pose", "reasoning"};
-  return a;
-}
+// The four DeMiAn aspects, in canonical order (common/aspects.h).
+using ::demian::AllAspects;
 
 enum class AnnotationStatus { kOk, kFailed, kAbstained, kUnavailable };
 const char* StatusName(AnnotationStatus s);  // "ok" | "failed" | "abstained" | "unavailable"

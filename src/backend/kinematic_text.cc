@@ -10,6 +10,7 @@
 
 #include "backend/kinematic.h"
 #include "backend/kinematic_internal.h"
+#include "common/text.h"
 
 namespace demian::backend {
 namespace kinematic {
@@ -17,11 +18,6 @@ namespace {
 
 bool IsTerminator(char c) { return c == '.' || c == '!' || c == '?'; }
 bool IsAsciiSpace(char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\f' || c == '\v'; }
-
-std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
 
 std::vector<std::string> Words(const std::string& s) {
   std::vector<std::string> out;

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "cli/command.h"
+#include "common/file.h"
 #include "dataset/dataset.h"
 #include "video/frames.h"
 
@@ -45,21 +46,6 @@ Status ParseSize(const std::string& text, demian::video::SampleOptions& opt) {
     return Status::InvalidArgument("--size: '" + text + "' is not WxH (e.g. 224x224; 0 on one side keeps the aspect)");
   opt.width = w;
   opt.height = h;
-  return Status::Ok();
-}
-
-Status WriteFileAtomically(const std::filesystem::path& path, const std::string& bytes) {
-  std::filesystem::path tmp = path;
-  tmp += ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) return Status::Io(tmp.string() + ": cannot create");
-    f.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    if (!f.good()) return Status::Io(tmp.string() + ": write failed");
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) return Status::Io(path.string() + ": " + ec.message());
   return Status::Ok();
 }
 

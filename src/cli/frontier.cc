@@ -10,6 +10,7 @@
 #include <string>
 
 #include "cli/command.h"
+#include "common/file.h"
 #include "common/paths.h"
 #include "eval/frontier.h"
 #include "eval/svg.h"
@@ -60,9 +61,7 @@ int RunFrontier(int argc, char** argv) {
   auto result = eval::ComputeFrontier(*curves, options);
   if (!result.ok()) return Fail("frontier", result.status().WithContext(curves_path));
   if (!svg_path.empty()) {
-    std::ofstream out(svg_path, std::ios::binary | std::ios::trunc);
-    out << eval::FrontierSvg(*result);
-    if (!out.good()) return Fail("frontier", Status::Io(svg_path + ": cannot write"));
+    if (Status s = WriteFileAtomically(svg_path, eval::FrontierSvg(*result)); !s.ok()) return Fail("frontier", s);
   }
   if (json) {
     std::printf("%s\n", eval::FrontierToJson(*result).dump(2).c_str());

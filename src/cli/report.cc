@@ -8,18 +8,12 @@
 #include <string>
 
 #include "cli/command.h"
+#include "common/file.h"
 #include "eval/report.h"
 #include "eval/svg.h"
 
 namespace demian::cli {
 namespace {
-
-Status WriteText(const std::filesystem::path& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out << text;
-  if (!out.good()) return Status::Io(path.string() + ": cannot write");
-  return Status::Ok();
-}
 
 std::string FileSafe(const std::string& s) {
   std::string out;
@@ -69,7 +63,7 @@ int RunReport(int argc, char** argv) {
     for (const auto& w : report->warnings) std::fprintf(stderr, "demian report: warning: %s\n", w.c_str());
     for (size_t b = 0; !svg_dir.empty() && b < report->blocks.size(); ++b) {
       auto path = std::filesystem::path(svg_dir) / ("composite_" + FileSafe(report->blocks[b].architecture) + ".svg");
-      Status s = WriteText(path, eval::CompositeSvg(*report, b));
+      Status s = WriteFileAtomically(path, eval::CompositeSvg(*report, b));
       if (!s.ok()) return Fail("report", s);
       std::fprintf(stderr, "demian report: wrote %s\n", path.string().c_str());
     }
@@ -89,12 +83,12 @@ int RunReport(int argc, char** argv) {
   if (!svg_dir.empty()) {
     for (size_t b = 0; b < report->blocks.size(); ++b) {
       auto path = std::filesystem::path(svg_dir) / ("heatmap_" + FileSafe(report->blocks[b].architecture) + ".svg");
-      Status s = WriteText(path, eval::HeatmapSvg(*report, b));
+      Status s = WriteFileAtomically(path, eval::HeatmapSvg(*report, b));
       if (!s.ok()) return Fail("report", s);
       std::fprintf(stderr, "demian report: wrote %s\n", path.string().c_str());
     }
     auto path = std::filesystem::path(svg_dir) / "averages.svg";
-    Status s = WriteText(path, eval::AveragesSvg(*report));
+    Status s = WriteFileAtomically(path, eval::AveragesSvg(*report));
     if (!s.ok()) return Fail("report", s);
     std::fprintf(stderr, "demian report: wrote %s\n", path.string().c_str());
   }

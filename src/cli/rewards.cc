@@ -7,6 +7,7 @@
 #include <string>
 
 #include "cli/command.h"
+#include "common/file.h"
 #include "eval/rewards.h"
 
 namespace demian::cli {
@@ -32,9 +33,7 @@ int RunRewards(int argc, char** argv) {
   for (const auto& w : table->warnings) std::fprintf(stderr, "demian rewards: warning: %s\n", w.c_str());
   std::string json_text = eval::RewardsToJson(*table).dump(2) + "\n";
   if (!out_path.empty()) {
-    std::ofstream out(out_path, std::ios::binary | std::ios::trunc);
-    out << json_text;
-    if (!out.good()) return Fail("rewards", Status::Io(out_path + ": cannot write"));
+    if (Status s = WriteFileAtomically(out_path, json_text); !s.ok()) return Fail("rewards", s);
   }
   std::fputs(json ? json_text.c_str() : eval::RewardsToMarkdown(*table).c_str(), stdout);
   return 0;

@@ -24,6 +24,14 @@ const char* FormatName(Format f) {
   return "unknown";
 }
 
+Result<size_t> Dataset::Position(int64_t episode_index) const {
+  int64_t at = Find(episode_index);
+  if (at < 0)
+    return Status::NotFound(info().root + ": no episode " + std::to_string(episode_index) + " (the dataset has " +
+                            std::to_string(episodes().size()) + ")");
+  return static_cast<size_t>(at);
+}
+
 int64_t Dataset::Find(int64_t episode_index) const {
   const auto& eps = episodes();
   // Episodes are sorted by index; most datasets number them 0..n-1, so try the direct slot.

@@ -144,6 +144,9 @@ class Dataset {
 
   // Index into episodes() of the episode with this index, or -1.
   int64_t Find(int64_t episode_index) const;
+  // The same as a Result: kNotFound "<root>: no episode N (the dataset has K)" when absent. The
+  // readers' per-episode calls start with it.
+  Result<size_t> Position(int64_t episode_index) const;
 };
 
 }  // namespace demian::dataset

@@ -260,9 +260,8 @@ class EgoVerseDataset final : public Dataset {
 
  private:
   Result<const EpisodeGroup*> Group(int64_t episode_index) const {
-    int64_t at = Find(episode_index);
-    if (at < 0) return Status::NotFound(info_.root + ": no episode " + std::to_string(episode_index));
-    return &groups_[static_cast<size_t>(at)];
+    DEMIAN_ASSIGN_OR_RETURN(size_t at, Position(episode_index));
+    return &groups_[at];
   }
 
   Info info_;

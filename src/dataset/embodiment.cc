@@ -13,6 +13,7 @@
 
 #include "common/log.h"
 #include "common/paths.h"
+#include "common/text.h"
 
 namespace demian::dataset {
 namespace {
@@ -36,11 +37,6 @@ struct Preset {
   MatchRules match;
   bool joints_from_names = false;  // generic: one joint per state name (except the gripper)
 };
-
-std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
 
 // Typed access to a JSON object with errors that name the file and the dotted key.
 class Reader {

@@ -108,11 +108,6 @@ class Hdf5Dataset final : public Dataset {
   static Result<std::unique_ptr<Dataset>> Open(const std::string& path);
 
  private:
-  Result<size_t> Position(int64_t episode_index) const {
-    int64_t at = Find(episode_index);
-    if (at < 0) return Status::NotFound(info_.root + ": no episode " + std::to_string(episode_index));
-    return static_cast<size_t>(at);
-  }
   Status CheckDemo(hid_t demo, const std::string& where, hsize_t frames, bool first);
 
   Info info_;

@@ -199,7 +199,6 @@ class LeRobotDataset final : public Dataset {
   // names the templated path when neither exists.
   Result<std::string> ResolvePath(const std::string& tmpl, const char* what, size_t pos,
                                   const std::string& video_key = "") const;
-  Result<size_t> Position(int64_t episode_index) const;
   // The SQL source and filter of one episode's frames.
   std::string FramesFrom(const std::string& file, const Schema& schema, int64_t episode_index) const;
 
@@ -578,14 +577,6 @@ Result<std::string> LeRobotDataset::ResolvePath(const std::string& tmpl, const c
     }
   }
   return Status::NotFound(path + ": missing (" + what + " template '" + tmpl + "' in " + info_path + ")");
-}
-
-Result<size_t> LeRobotDataset::Position(int64_t episode_index) const {
-  int64_t pos = Find(episode_index);
-  if (pos < 0)
-    return Status::NotFound(info_.root + ": no episode " + std::to_string(episode_index) + " (the dataset has " +
-                            std::to_string(episodes_.size()) + ")");
-  return static_cast<size_t>(pos);
 }
 
 std::string LeRobotDataset::FramesFrom(const std::string& file, const Schema& schema, int64_t episode_index) const {

@@ -290,11 +290,6 @@ class MolmoBotDataset final : public Dataset {
   Status AddFile(uint32_t file_index, std::set<std::string>* tasks, bool* warned_fps);
   Status CheckTrajectory(hid_t traj, const std::string& where, hsize_t steps, bool first);
 
-  Result<size_t> Position(int64_t episode_index) const {
-    int64_t at = Find(episode_index);
-    if (at < 0) return Status::NotFound(info_.root + ": no episode " + std::to_string(episode_index));
-    return static_cast<size_t>(at);
-  }
   // Opens the trajectory of episodes_[at]; `where` gets "<file>: /traj_<i>".
   struct OpenTraj {
     Hid file;

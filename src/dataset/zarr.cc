@@ -18,6 +18,8 @@
 #include <cstring>
 #include <limits>
 
+#include "common/base64.h"
+
 namespace demian::dataset::zarr {
 namespace {
 
@@ -241,32 +243,6 @@ Result<std::string> Zstd(std::string_view in, size_t max_out, const std::string&
   return out;
 }
 
-Result<std::string> Base64Decode(const std::string& s, const std::string& where) {
-  auto value = [](char c) -> int {
-    if (c >= 'A' && c <= 'Z') return c - 'A';
-    if (c >= 'a' && c <= 'z') return c - 'a' + 26;
-    if (c >= '0' && c <= '9') return c - '0' + 52;
-    if (c == '+') return 62;
-    if (c == '/') return 63;
-    return -1;
-  };
-  std::string out;
-  uint32_t acc = 0;
-  int bits = 0;
-  for (char c : s) {
-    if (c == '=') break;
-    int v = value(c);
-    if (v < 0) return Bad(where, "fill_value is not base64");
-    acc = acc << 6 | static_cast<uint32_t>(v);
-    bits += 6;
-    if (bits >= 8) {
-      bits -= 8;
-      out.push_back(static_cast<char>((acc >> bits) & 0xFF));
-    }
-  }
-  return out;
-}
-
 Result<double> FillDouble(const ArrayMeta& m, const std::string& where) {
   const json& f = m.fill_value;
   if (f.is_null()) return 0.0;
@@ -302,7 +278,7 @@ Result<double> FillDouble(const ArrayMeta& m, const std::string& where) {
 Result<std::string> FillBytes(const ArrayMeta& m, const std::string& where) {
   const json& f = m.fill_value;
   if (f.is_null()) return std::string();
-  if (f.is_string()) return Base64Decode(f.get<std::string>(), where);
+  if (f.is_string()) return Base64Decode(f.get<std::string>(), Base64Padding::kLenient, where + ": fill_value");
   if (f.is_array()) {
     std::string out;
     for (const auto& e : f) {

@@ -9,15 +9,11 @@
 #include <sstream>
 
 #include "annotate/cost.h"
+#include "common/text.h"
 #include "store/store.h"
 
 namespace demian::eval {
 namespace {
-
-std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
 
 Result<double> ParseNumber(const std::string& text, const std::string& what) {
   // FLOPs span 1e15..1e25: a double, not an exact Ratio (whose range ends near 9e18).

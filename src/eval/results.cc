@@ -10,14 +10,10 @@
 
 #include <nlohmann/json.hpp>
 
+#include "common/text.h"
+
 namespace demian::eval {
 namespace {
-
-std::string Lower(std::string_view s) {
-  std::string out(s);
-  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return out;
-}
 
 std::string Trim(std::string_view s) {
   size_t b = 0, e = s.size();
@@ -93,7 +89,6 @@ std::string DisplayCondition(std::string_view c) {
 bool IsTrainingCondition(std::string_view c) {
   return std::find(std::begin(kTrainingConditions), std::end(kTrainingConditions), c) != std::end(kTrainingConditions);
 }
-bool IsAspect(std::string_view c) { return std::find(std::begin(kAspects), std::end(kAspects), c) != std::end(kAspects); }
 
 std::vector<std::string> Results::Architectures() const {
   std::vector<std::string> out;

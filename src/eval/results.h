@@ -39,13 +39,14 @@
 #include <string_view>
 #include <vector>
 
+#include "common/aspects.h"
 #include "common/status.h"
 #include "eval/ratio.h"
 
 namespace demian::eval {
 
-// The four annotation aspects, in the paper's row order.
-inline constexpr std::string_view kAspects[] = {"physical_motion", "scene_composition", "arm_pose", "reasoning"};
+// The four annotation aspects, in the paper's row order (common/aspects.h).
+using ::demian::kAspects;
 // The five training-time conditions (baseline + aspects), in row order.
 inline constexpr std::string_view kTrainingConditions[] = {"baseline", "physical_motion", "scene_composition",
                                                            "arm_pose", "reasoning"};
@@ -56,7 +57,7 @@ std::string CanonicalCondition(std::string_view name);
 // The paper's row label for a canonical condition ("Physical Motion"); others unchanged.
 std::string DisplayCondition(std::string_view canonical);
 bool IsTrainingCondition(std::string_view canonical);
-bool IsAspect(std::string_view canonical);
+using ::demian::IsAspect;  // common/aspects.h
 
 enum class Units { kFraction, kPercent };
 

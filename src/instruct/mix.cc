@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "common/file.h"
 #include "dataset/dataset.h"
 #include "eval/results.h"
 #include "instruct/corpus.h"
@@ -239,10 +240,7 @@ Result<MixSummary> BuildMix(const MixOptions& o) {
   nlohmann::json j = nlohmann::json::parse(ss.str(), nullptr, false);
   if (j.is_discarded() || !j.is_object()) return Status::Corrupt(info_path.string() + ": not a JSON object");
   j["total_tasks"] = prompts.size();
-  std::ofstream w(info_path, std::ios::binary | std::ios::trunc);
-  w << j.dump(4) << "\n";
-  w.close();
-  if (!w) return Status::Io("cannot write " + info_path.string());
+  DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(info_path, j.dump(4) + "\n"));
   sum.tasks = static_cast<int64_t>(prompts.size());
   return sum;
 }

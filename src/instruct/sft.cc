@@ -7,6 +7,7 @@
 #include <map>
 #include <set>
 
+#include "common/file.h"
 #include "common/log.h"
 #include "instruct/corpus.h"
 #include "video/frames.h"
@@ -16,14 +17,6 @@ namespace demian::instruct {
 namespace fs = std::filesystem;
 
 namespace {
-
-Status WriteText(const fs::path& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out << text;
-  out.close();
-  if (!out) return Status::Io("cannot write " + path.string());
-  return Status::Ok();
-}
 
 nlohmann::json LengthStats(std::vector<size_t> v) {
   if (v.empty()) return {{"count", 0}};
@@ -129,7 +122,7 @@ Result<SftSummary> BuildSft(const SftOptions& o) {
         std::snprintf(name, sizeof name, "images/ep%06lld_f%06lld_%zu.jpg", static_cast<long long>(ep.episode),
                       static_cast<long long>(seg.from), k);
         DEMIAN_ASSIGN_OR_RETURN(auto jpeg, video::EncodeJpeg(frames[k], o.jpeg_quality));
-        DEMIAN_RETURN_IF_ERROR(WriteText(out / name, jpeg));
+        DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / name, jpeg));
         ex.images.push_back(name);
       }
       if (o.recipe != Recipe::kDpo) {
@@ -186,20 +179,20 @@ Result<SftSummary> BuildSft(const SftOptions& o) {
 
   nlohmann::json info;
   if (o.recipe == Recipe::kDpo) {
-    DEMIAN_RETURN_IF_ERROR(WriteText(out / "dpo_trl.jsonl", trl_jsonl));
-    DEMIAN_RETURN_IF_ERROR(WriteText(out / "dpo_sharegpt.json", dpo_sharegpt.dump(1) + "\n"));
+    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "dpo_trl.jsonl", trl_jsonl));
+    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "dpo_sharegpt.json", dpo_sharegpt.dump(1) + "\n"));
     info["demian_instructor_dpo"] = {
         {"file_name", "dpo_sharegpt.json"}, {"formatting", "sharegpt"}, {"ranking", true},
         {"columns", {{"messages", "conversations"}, {"chosen", "chosen"}, {"rejected", "rejected"}, {"images", "images"}}}};
   } else {
-    DEMIAN_RETURN_IF_ERROR(WriteText(out / "messages.jsonl", messages_jsonl));
-    DEMIAN_RETURN_IF_ERROR(WriteText(out / "sharegpt.json", sharegpt.dump(1) + "\n"));
+    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "messages.jsonl", messages_jsonl));
+    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "sharegpt.json", sharegpt.dump(1) + "\n"));
     info["demian_instructor"] = {
         {"file_name", "sharegpt.json"}, {"formatting", "sharegpt"},
         {"columns", {{"messages", "messages"}, {"images", "images"}}},
         {"tags", {{"role_tag", "role"}, {"content_tag", "content"}, {"user_tag", "user"}, {"assistant_tag", "assistant"}}}};
   }
-  DEMIAN_RETURN_IF_ERROR(WriteText(out / "dataset_info.json", info.dump(2) + "\n"));
+  DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "dataset_info.json", info.dump(2) + "\n"));
 
   const char* recipe = o.recipe == Recipe::kDpo ? "dpo" : o.recipe == Recipe::kTop1 ? "top1" : "softmax";
   nlohmann::json stats = {{"recipe", recipe}, {"temperature", target.temperature}, {"top_k", target.top_k},
@@ -229,7 +222,7 @@ Result<SftSummary> BuildSft(const SftOptions& o) {
     stats["chosen_length"] = LengthStats(chosen_len);
     stats["rejected_length"] = LengthStats(rejected_len);
   }
-  DEMIAN_RETURN_IF_ERROR(WriteText(out / "stats.json", stats.dump(2) + "\n"));
+  DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "stats.json", stats.dump(2) + "\n"));
   SftSummary s;
   s.examples = examples;
   s.abstains = abstains;

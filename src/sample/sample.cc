@@ -11,6 +11,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "common/file.h"
 #include "common/log.h"
 #include "sample/render.h"
 #include "sample/scene.h"
@@ -40,14 +41,7 @@ Status Validate(const SampleOptions& o) {
   return Status::Ok();
 }
 
-Status WriteText(const fs::path& path, const std::string& text) {
-  std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  if (!f) return Status::Io(path.string() + ": cannot create file");
-  f << text;
-  f.close();
-  if (!f) return Status::Io(path.string() + ": write failed");
-  return Status::Ok();
-}
+Status WriteText(const fs::path& path, const std::string& text) { return WriteFileAtomically(path, text); }
 
 Status MakeDirs(const fs::path& dir) {
   std::error_code ec;

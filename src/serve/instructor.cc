@@ -16,6 +16,7 @@
 #include <spdlog/spdlog.h>
 
 #include "backend/openai_request.h"
+#include "common/aspects.h"
 #include "eval/rewards.h"
 #include "instruct/instructor.h"
 #include "video/frames.h"
@@ -227,7 +228,7 @@ class StoreSource : public InstructionSource {
     std::string aspect = aspect_;
     if (kind_ == Kind::kRandom) {
       std::lock_guard lock(mu_);
-      aspect = std::string(eval::kAspects[((rng_() >> 32) * 4) >> 32]);
+      aspect = std::string(kAspects[((rng_() >> 32) * 4) >> 32]);
       spdlog::info("random instructor: question {} ('{}') -> {}", asked_++, input.task, aspect);
     }
     auto shared = std::make_shared<InstructorCallback>(std::move(done));
@@ -287,10 +288,6 @@ std::map<std::string, InstructionSourceFactory>& Registry() {
   return registry;
 }
 
-bool IsKnownAspect(const std::string& a) {
-  return a == "physical_motion" || a == "scene_composition" || a == "arm_pose" || a == "reasoning";
-}
-
 }  // namespace
 
 void RegisterInstructionSourceFactory(const std::string& name, InstructionSourceFactory factory) {
@@ -325,7 +322,7 @@ Result<std::unique_ptr<InstructionSource>> MakeInstructionSource(const std::stri
     return std::unique_ptr<InstructionSource>(std::make_unique<OpenAiSource>(options));
   }
   if (name == "fixed") {
-    if (!IsKnownAspect(arg)) {
+    if (!IsAspect(arg)) {
       return Status::InvalidArgument("--instructor fixed:ASPECT needs one of physical_motion, scene_composition, "
                                      "arm_pose, reasoning (got '" + arg + "'); for a constant text use text:TEXT");
     }

@@ -10,6 +10,8 @@
 #include <set>
 #include <sstream>
 
+#include "common/aspects.h"
+#include "common/file.h"
 #include "dataset/dataset.h"
 #include "store/store.h"
 #include "video/frames.h"
@@ -19,13 +21,6 @@ namespace demian::view {
 namespace fs = std::filesystem;
 
 namespace {
-
-// The paper's four aspects, in its order; the page lists any other aspect found after them.
-// (backend::AllAspects() names the same four; the viewer does not link the backends.)
-const std::vector<std::string>& KnownAspects() {
-  static const std::vector<std::string> k = {"physical_motion", "scene_composition", "arm_pose", "reasoning"};
-  return k;
-}
 
 const std::vector<std::string>& States() {
   static const std::vector<std::string> k = {"ok", "contradicted", "failed", "abstained", "unavailable", "pending"};
@@ -44,14 +39,6 @@ std::string FileSafe(const std::string& s) {
   std::string out;
   for (char c : s) out += std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' ? c : '_';
   return out.empty() ? "_" : out;
-}
-
-Status WriteBytes(const fs::path& path, const std::string& bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  out.close();
-  if (!out.good()) return Status::Io(path.string() + ": cannot write");
-  return Status::Ok();
 }
 
 std::string Nonce() {
@@ -172,7 +159,7 @@ void WriteThumbnails(const ViewOptions& o, const fs::path& out, ViewData& data, 
         const Image& img = (*images)[i][k];
         auto jpeg = video::EncodeJpeg(img, 80);
         std::string name = FileSafe(s->segment.segment.id) + "_" + std::to_string(k) + ".jpg";
-        Status w = jpeg.ok() ? WriteBytes(dir / name, *jpeg) : jpeg.status();
+        Status w = jpeg.ok() ? WriteFileAtomically(dir / name, *jpeg) : jpeg.status();
         if (!w.ok()) {
           s->thumbs_note = "thumbnail " + std::to_string(k) + " unavailable: " + w.ToString();
           page_notes.insert("Some thumbnails could not be written: " + w.ToString());
@@ -203,7 +190,7 @@ Result<ViewData> LoadView(const ViewOptions& o) {
 
   std::map<std::string, std::map<std::string, AspectView>> by_segment;
   std::set<std::string> extra_aspects;
-  const auto& known = KnownAspects();
+  const auto& known = AllAspects();  // the page lists any other aspect found after them
   for (auto& latest : anns) {
     store::AnnotationRow& a = latest.row;
     AspectView v;
@@ -271,7 +258,7 @@ std::string RenderHtml(const ViewData& data, const std::string& nonce) {
     }
     problem_segments += problem ? 1 : 0;
   }
-  if (aspects.empty()) aspects = KnownAspects();
+  if (aspects.empty()) aspects = AllAspects();
   auto E = HtmlEscape;
 
   std::ostringstream h;
@@ -520,7 +507,7 @@ Result<ViewSummary> WriteView(const ViewOptions& o) {
   ViewSummary sum;
   WriteThumbnails(o, out, data, &sum.thumbnails);
   fs::path index = out / "index.html";
-  DEMIAN_RETURN_IF_ERROR(WriteBytes(index, RenderHtml(data, Nonce())));
+  DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(index, RenderHtml(data, Nonce())));
   sum.index = index.string();
   sum.segments = static_cast<int64_t>(data.segments.size());
   for (const auto& s : data.segments)
