@@ -126,6 +126,15 @@ demian_module(instruct DEPS common sql dataset video store backend eval)
 demian_module(serve    DEPS common video backend instruct LIBS Boost::boost msgpackc-cxx PkgConfig::CURL)
 demian_module(eval     DEPS common sql store annotate)
 demian_module(view     DEPS common sql dataset video segment store)
+# The viewer's page style and script: data files compiled into demian_view (cmake/embed.cmake).
+add_custom_command(OUTPUT ${CMAKE_BINARY_DIR}/generated/view_assets.cc
+  COMMAND ${CMAKE_COMMAND} -DOUT=${CMAKE_BINARY_DIR}/generated/view_assets.cc -DNAMESPACE=demian::view
+          -DINCLUDE=view/assets.h
+          "-DFILES=PageCss=${CMAKE_SOURCE_DIR}/src/view/page.css|PageJs=${CMAKE_SOURCE_DIR}/src/view/page.js"
+          -P ${CMAKE_SOURCE_DIR}/cmake/embed.cmake
+  DEPENDS ${CMAKE_SOURCE_DIR}/src/view/page.css ${CMAKE_SOURCE_DIR}/src/view/page.js ${CMAKE_SOURCE_DIR}/cmake/embed.cmake
+  VERBATIM)
+target_sources(demian_view PRIVATE ${CMAKE_BINARY_DIR}/generated/view_assets.cc)
 
 # The source tree's absolute path is compiled into one file only (common/paths.cc, the
 # DataDir() default), so every other object is independent of where the tree is checked out.

@@ -10,6 +10,9 @@
 
 #include "common/paths.h"
 #include "common/text.h"
+#include "dataset/dataset.h"
+#include "dataset/embodiment.h"
+#include "segment/segment.h"
 
 namespace demian::annotate {
 
@@ -80,6 +83,22 @@ CostEstimate EstimateCalls(const ModelInfo& m, int64_t calls, int64_t in_per_cal
   e.dollars = static_cast<double>(e.tokens_in) * m.price_in_per_m / 1e6 +
               static_cast<double>(e.tokens_out) * m.price_out_per_m / 1e6;
   return e;
+}
+
+Result<DatasetShape> MeasureDataset(const std::string& dataset_path, const std::string& strategy) {
+  DEMIAN_ASSIGN_OR_RETURN(auto st, segment::ParseStrategy(strategy));
+  DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(dataset_path));
+  DatasetShape shape;
+  for (const auto& c : ds->info().cameras)
+    if (c.present) {
+      shape.width = c.width;
+      shape.height = c.height;
+      break;
+    }
+  DEMIAN_ASSIGN_OR_RETURN(auto emb, dataset::ResolveEmbodiment(ds->info(), ""));
+  DEMIAN_ASSIGN_OR_RETURN(auto segs, segment::SegmentDataset(*ds, st, emb));
+  shape.segments = static_cast<int64_t>(segs.size());
+  return shape;
 }
 
 Result<MeasuredCost> MeasureStore(const store::Store& store, const ModelTable& table) {

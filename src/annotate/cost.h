@@ -66,6 +66,16 @@ int64_t ImageTokens(const ModelInfo& m, int width, int height);
 // Totals for `calls` calls of tokens_in/out each.
 CostEstimate EstimateCalls(const ModelInfo& m, int64_t calls, int64_t tokens_in_per_call, int64_t tokens_out_per_call);
 
+// What an estimate needs from a dataset: its segment count under `strategy` (episode | labels |
+// gripper, with the dataset's resolved embodiment) and the first present camera's frame size
+// (0 x 0 when it has none). Errors: the dataset's, the embodiment's, kInvalidArgument for an
+// unknown strategy.
+struct DatasetShape {
+  int64_t segments = 0;
+  int width = 0, height = 0;
+};
+Result<DatasetShape> MeasureDataset(const std::string& dataset_path, const std::string& strategy);
+
 // What a finished run spent, from a store: per (backend, model), the store's token totals and,
 // when the model is in the table, FLOPs and dollars (EstimateCalls over the measured tokens).
 struct MeasuredRun {

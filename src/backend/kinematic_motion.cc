@@ -221,206 +221,197 @@ double AngleDegrees(const double q[4], const double r[4]) {
   return 2.0 * std::acos(std::min(1.0, dot)) * 180.0 / M_PI;
 }
 
-Result<Analysis> Analyse(const FrameData& f, int64_t from, int64_t to, const Embodiment& e, double fps,
-                         const KinematicOptions& opt) {
-  if (from < 0 || to > f.frames || from >= to) {
-    return Status::InvalidArgument("frame range [" + std::to_string(from) + ", " + std::to_string(to) +
-                                   ") is not inside the episode's " + std::to_string(f.frames) + " frames");
-  }
-  Analysis an;
-  an.from = from;
-  an.n = to - from;
-  if (!(fps > 0) || !std::isfinite(fps)) fps = opt.fallback_fps > 0 ? opt.fallback_fps : 30.0;
-  const double seconds = std::isfinite(e.smoothing_seconds) && e.smoothing_seconds > 0 ? e.smoothing_seconds : 0;
-  an.window = static_cast<int>(std::clamp<double>(std::lround(seconds * fps), 1.0, static_cast<double>(an.n)));
-  const double fraction = std::isfinite(e.motion_fraction) && e.motion_fraction > 0 ? e.motion_fraction : 0;
-  const double min_disp = std::isfinite(e.min_displacement) && e.min_displacement > 0 ? e.min_displacement : 0;
-  auto threshold_for = [&](double range, double floor) {
-    // Never zero: a flat channel must not produce strokes from rounding noise.
-    return std::max({fraction * range, floor, 1e-9});
-  };
+// Motion thresholds of one segment: a fraction of a channel's range, never below a floor.
+struct Thresholds {
+  double fraction = 0;
+  double min_displacement = 0;
+  // Never zero: a flat channel must not produce strokes from rounding noise.
+  double For(double range, double floor) const { return std::max({fraction * range, floor, 1e-9}); }
+};
 
-  if (e.eef_pos) {
-    const auto& ref = *e.eef_pos;
-    if (ref.indices.size() != 3) {
-      return Status::InvalidArgument(PresetName(e) + ": eef_pos needs 3 indices, has " + std::to_string(ref.indices.size()));
-    }
-    const std::string words[3][2] = {{e.pos_x, e.neg_x}, {e.pos_y, e.neg_y}, {e.pos_z, e.neg_z}};
-    for (int axis = 0; axis < 3; ++axis) {
-      DEMIAN_RETURN_IF_ERROR(CheckIndex(e, f, "eef_pos", ref.source, ref.indices[axis]));
-      Channel c;
-      c.pos_word = words[axis][0];
-      c.neg_word = words[axis][1];
-      std::vector<double> raw = Column(f, ref.source, ref.indices[axis], from, an.n);
-      if (raw.empty()) raw.assign(an.n, 0.0);  // no finite sample: the axis does not move
-      c.signal = Smooth(raw, an.window);
-      c.range = Range(c.signal);
-      c.threshold = threshold_for(c.range, min_disp);
-      an.channels.push_back(std::move(c));
-    }
-    if (e.eef_quat) {
-      const auto& q = *e.eef_quat;
-      if (q.indices.size() != 4) {
-        return Status::InvalidArgument(PresetName(e) + ": eef_quat needs 4 indices, has " + std::to_string(q.indices.size()));
-      }
-      std::vector<double> comp[4];
-      bool usable = true;
-      for (int k = 0; k < 4; ++k) {
-        DEMIAN_RETURN_IF_ERROR(CheckIndex(e, f, "eef_quat", q.source, q.indices[k]));
-        comp[k] = Column(f, q.source, q.indices[k], from, an.n);
-        usable = usable && !comp[k].empty();
-      }
-      if (usable) {
-        // Smooth the components, then measure the angle from the segment's first orientation.
-        // Sign flips (q and -q) are folded onto the first sample's hemisphere before smoothing.
-        for (int64_t i = 1; i < an.n; ++i) {
-          double dot = 0;
-          for (int k = 0; k < 4; ++k) dot += comp[k][i] * comp[k][0];
-          if (dot < 0) {
-            for (int k = 0; k < 4; ++k) comp[k][i] = -comp[k][i];
-          }
-        }
-        for (auto& c : comp) c = Smooth(c, an.window);
-        std::vector<double> angle(an.n, 0.0);
-        double q0[4] = {comp[0][0], comp[1][0], comp[2][0], comp[3][0]};
-        double norm0 = std::sqrt(q0[0] * q0[0] + q0[1] * q0[1] + q0[2] * q0[2] + q0[3] * q0[3]);
-        if (norm0 > 1e-9) {
-          for (double& x : q0) x /= norm0;
-          for (int64_t i = 0; i < an.n; ++i) {
-            double qi[4] = {comp[0][i], comp[1][i], comp[2][i], comp[3][i]};
-            double norm = std::sqrt(qi[0] * qi[0] + qi[1] * qi[1] + qi[2] * qi[2] + qi[3] * qi[3]);
-            if (norm <= 1e-9) {
-              angle[i] = i > 0 ? angle[i - 1] : 0;
-              continue;
-            }
-            for (double& x : qi) x /= norm;
-            angle[i] = AngleDegrees(q0, qi);
-          }
-          Channel c;
-          c.pos_word = c.neg_word = "rotates";
-          c.rotation = true;
-          c.signal = std::move(angle);
-          c.range = Range(c.signal);
-          c.threshold = threshold_for(c.range, std::max(opt.rotation_degrees, 1e-6));
-          an.channels.push_back(std::move(c));
-        }
-      }
-    }
-    an.source = MotionSource::kEndEffector;
-  } else if (!e.joints.empty()) {
-    for (const auto& j : e.joints) {
-      if (e.gripper && e.gripper->source == "state" && e.gripper->index == j.index) continue;  // said as the gripper
-      DEMIAN_RETURN_IF_ERROR(CheckIndex(e, f, "joint '" + j.name + "'", "state", j.index));
-      std::string pos = j.positive_word.empty() ? "moves" : kinematic::CleanPhrase(j.positive_word, 40);
-      std::string neg = j.negative_word.empty() ? "moves back" : kinematic::CleanPhrase(j.negative_word, 40);
-      std::string display = kinematic::JointDisplayName(j.name, pos);
-      std::string display_neg = kinematic::JointDisplayName(j.name, neg);
-      if (display_neg.size() < display.size()) display = display_neg;
-      Channel c;
-      c.display = display;
-      c.pos_verb = pos;
-      c.neg_verb = neg;
-      c.pos_word = display + " " + pos;
-      c.neg_word = display + " " + neg;
-      std::vector<double> raw = Column(f, "state", j.index, from, an.n);
-      if (raw.empty()) raw.assign(an.n, 0.0);
-      c.signal = Smooth(raw, an.window);
-      c.range = Range(c.signal);
-      c.threshold = threshold_for(c.range, min_disp);
-      an.channels.push_back(std::move(c));
-    }
-    an.source = MotionSource::kJoints;
-  }
+// --- Analyse, step 1: the channels (end-effector axes and rotation, or joints) --------------
 
-  // index < 0: a by-name gripper (generic preset) that this dataset's names did not resolve.
-  if (e.gripper && e.gripper->index >= 0) {
-    const auto& g = *e.gripper;
-    DEMIAN_RETURN_IF_ERROR(CheckIndex(e, f, "gripper", g.source, g.index));
-    if (!(g.close_below < g.open_above)) {
-      return Status::InvalidArgument(PresetName(e) + ": gripper close_below (" + std::to_string(g.close_below) +
-                                     ") must be below open_above (" + std::to_string(g.open_above) + ")");
+Status AddEndEffectorChannels(const FrameData& f, int64_t from, const Embodiment& e, const KinematicOptions& opt,
+                              const Thresholds& th, Analysis& an) {
+  const auto& ref = *e.eef_pos;
+  if (ref.indices.size() != 3) {
+    return Status::InvalidArgument(PresetName(e) + ": eef_pos needs 3 indices, has " + std::to_string(ref.indices.size()));
+  }
+  const std::string words[3][2] = {{e.pos_x, e.neg_x}, {e.pos_y, e.neg_y}, {e.pos_z, e.neg_z}};
+  for (int axis = 0; axis < 3; ++axis) {
+    DEMIAN_RETURN_IF_ERROR(CheckIndex(e, f, "eef_pos", ref.source, ref.indices[axis]));
+    Channel c;
+    c.pos_word = words[axis][0];
+    c.neg_word = words[axis][1];
+    std::vector<double> raw = Column(f, ref.source, ref.indices[axis], from, an.n);
+    if (raw.empty()) raw.assign(an.n, 0.0);  // no finite sample: the axis does not move
+    c.signal = Smooth(raw, an.window);
+    c.range = Range(c.signal);
+    c.threshold = th.For(c.range, th.min_displacement);
+    an.channels.push_back(std::move(c));
+  }
+  if (e.eef_quat) {
+    const auto& q = *e.eef_quat;
+    if (q.indices.size() != 4) {
+      return Status::InvalidArgument(PresetName(e) + ": eef_quat needs 4 indices, has " + std::to_string(q.indices.size()));
     }
-    // One pass over the episode: with episode-range normalisation a per-frame call would rescan
-    // it for every frame. Empty means the preset cannot read this episode's gripper at all.
-    std::vector<double> all = e.GripperOpenings(f);
-    if (all.empty() && !g.normalise_episode_range) {
-      // Fixed normalisation fails as a whole on one non-finite sample; per frame it does not.
-      all.assign(static_cast<size_t>(f.frames), std::numeric_limits<double>::quiet_NaN());
-      for (int64_t i = from; i < to; ++i) {
-        if (auto o = e.GripperOpening(f, i)) all[static_cast<size_t>(i)] = *o;
-      }
+    std::vector<double> comp[4];
+    bool usable = true;
+    for (int k = 0; k < 4; ++k) {
+      DEMIAN_RETURN_IF_ERROR(CheckIndex(e, f, "eef_quat", q.source, q.indices[k]));
+      comp[k] = Column(f, q.source, q.indices[k], from, an.n);
+      usable = usable && !comp[k].empty();
     }
-    std::vector<double> raw(an.n, std::numeric_limits<double>::quiet_NaN());
-    double last = std::numeric_limits<double>::quiet_NaN();
-    for (int64_t i = 0; i < an.n && static_cast<size_t>(from + i) < all.size(); ++i) {
-      double o = all[static_cast<size_t>(from + i)];
-      if (std::isfinite(o)) last = std::clamp(o, 0.0, 1.0);
-      raw[i] = last;
-    }
-    double first = std::numeric_limits<double>::quiet_NaN();
-    for (double x : raw) {
-      if (std::isfinite(x)) {
-        first = x;
-        break;
-      }
-    }
-    if (std::isfinite(first)) {
-      for (double& x : raw) {
-        if (!std::isfinite(x)) x = first;
-      }
-      an.has_gripper = true;
-      an.opening = Smooth(raw, an.window);
-      an.grip.resize(an.n);
-      int state = an.opening[0] > g.open_above ? 1 : an.opening[0] < g.close_below ? -1 : 0;
-      an.grip[0] = state;
+    if (usable) {
+      // Smooth the components, then measure the angle from the segment's first orientation.
+      // Sign flips (q and -q) are folded onto the first sample's hemisphere before smoothing.
       for (int64_t i = 1; i < an.n; ++i) {
-        if (state != -1 && an.opening[i] < g.close_below) {
-          state = -1;
-          an.events.push_back({i, GripperEvent::kCloses, false});
-        } else if (state != 1 && an.opening[i] > g.open_above) {
-          state = 1;
-          an.events.push_back({i, GripperEvent::kOpens, false});
+        double dot = 0;
+        for (int k = 0; k < 4; ++k) dot += comp[k][i] * comp[k][0];
+        if (dot < 0) {
+          for (int k = 0; k < 4; ++k) comp[k][i] = -comp[k][i];
         }
-        an.grip[i] = state;
       }
-      // Did a close stop on something? A measured opening that keeps the fingers apart (a cube
-      // reads ~0.3) says so; one that reaches empty_grip_below closed on nothing (a gripper
-      // closed to press a button). A commanded opening (source "action") cannot tell, so there
-      // a close counts as a grasp.
-      for (size_t k = 0; k < an.events.size(); ++k) {
-        if (an.events[k].event != GripperEvent::kCloses) continue;
-        if (g.source == "action") {
-          an.events[k].grasped = true;
-          continue;
+      for (auto& c : comp) c = Smooth(c, an.window);
+      std::vector<double> angle(an.n, 0.0);
+      double q0[4] = {comp[0][0], comp[1][0], comp[2][0], comp[3][0]};
+      double norm0 = std::sqrt(q0[0] * q0[0] + q0[1] * q0[1] + q0[2] * q0[2] + q0[3] * q0[3]);
+      if (norm0 > 1e-9) {
+        for (double& x : q0) x /= norm0;
+        for (int64_t i = 0; i < an.n; ++i) {
+          double qi[4] = {comp[0][i], comp[1][i], comp[2][i], comp[3][i]};
+          double norm = std::sqrt(qi[0] * qi[0] + qi[1] * qi[1] + qi[2] * qi[2] + qi[3] * qi[3]);
+          if (norm <= 1e-9) {
+            angle[i] = i > 0 ? angle[i - 1] : 0;
+            continue;
+          }
+          for (double& x : qi) x /= norm;
+          angle[i] = AngleDegrees(q0, qi);
         }
-        int64_t end = k + 1 < an.events.size() ? an.events[k + 1].frame : an.n;
-        double lowest = 1.0;
-        for (int64_t i = an.events[k].frame; i < end; ++i) lowest = std::min(lowest, an.opening[i]);
-        an.events[k].grasped = lowest >= opt.empty_grip_below;
-      }
-      auto first_open = std::find_if(an.events.begin(), an.events.end(),
-                                     [](const Analysis::Event& ev) { return ev.event == GripperEvent::kOpens; });
-      // Closed at the start, the first change can only be an opening.
-      if (an.grip[0] < 0 && first_open == an.events.begin() && first_open != an.events.end()) {
-        double lowest = *std::min_element(an.opening.begin(), an.opening.begin() + first_open->frame);
-        an.holding_at_start = g.source == "action" || lowest >= opt.empty_grip_below;
+        Channel c;
+        c.pos_word = c.neg_word = "rotates";
+        c.rotation = true;
+        c.signal = std::move(angle);
+        c.range = Range(c.signal);
+        c.threshold = th.For(c.range, std::max(opt.rotation_degrees, 1e-6));
+        an.channels.push_back(std::move(c));
       }
     }
   }
+  an.source = MotionSource::kEndEffector;
+  return Status::Ok();
+}
 
-  if (an.channels.empty()) {
-    if (an.has_gripper) {
-      an.source = MotionSource::kGripperOnly;
-    } else {
-      an.source = MotionSource::kNone;
-      an.reason = PresetName(e) +
-                  " names no end-effector, joints or gripper, so there is no proprioception to describe "
-                  "(a human or camera-only recording)";
-      return an;
+Status AddJointChannels(const FrameData& f, int64_t from, const Embodiment& e, const Thresholds& th, Analysis& an) {
+  for (const auto& j : e.joints) {
+    if (e.gripper && e.gripper->source == "state" && e.gripper->index == j.index) continue;  // said as the gripper
+    DEMIAN_RETURN_IF_ERROR(CheckIndex(e, f, "joint '" + j.name + "'", "state", j.index));
+    std::string pos = j.positive_word.empty() ? "moves" : kinematic::CleanPhrase(j.positive_word, 40);
+    std::string neg = j.negative_word.empty() ? "moves back" : kinematic::CleanPhrase(j.negative_word, 40);
+    std::string display = kinematic::JointDisplayName(j.name, pos);
+    std::string display_neg = kinematic::JointDisplayName(j.name, neg);
+    if (display_neg.size() < display.size()) display = display_neg;
+    Channel c;
+    c.display = display;
+    c.pos_verb = pos;
+    c.neg_verb = neg;
+    c.pos_word = display + " " + pos;
+    c.neg_word = display + " " + neg;
+    std::vector<double> raw = Column(f, "state", j.index, from, an.n);
+    if (raw.empty()) raw.assign(an.n, 0.0);
+    c.signal = Smooth(raw, an.window);
+    c.range = Range(c.signal);
+    c.threshold = th.For(c.range, th.min_displacement);
+    an.channels.push_back(std::move(c));
+  }
+  an.source = MotionSource::kJoints;
+  return Status::Ok();
+}
+
+// --- Analyse, step 2: the gripper's opening, state and events -------------------------------
+
+// index < 0: a by-name gripper (generic preset) that this dataset's names did not resolve.
+Status AnalyseGripper(const FrameData& f, int64_t from, int64_t to, const Embodiment& e, const KinematicOptions& opt,
+                      Analysis& an) {
+  if (!e.gripper || e.gripper->index < 0) return Status::Ok();
+  const auto& g = *e.gripper;
+  DEMIAN_RETURN_IF_ERROR(CheckIndex(e, f, "gripper", g.source, g.index));
+  if (!(g.close_below < g.open_above)) {
+    return Status::InvalidArgument(PresetName(e) + ": gripper close_below (" + std::to_string(g.close_below) +
+                                   ") must be below open_above (" + std::to_string(g.open_above) + ")");
+  }
+  // One pass over the episode: with episode-range normalisation a per-frame call would rescan
+  // it for every frame. Empty means the preset cannot read this episode's gripper at all.
+  std::vector<double> all = e.GripperOpenings(f);
+  if (all.empty() && !g.normalise_episode_range) {
+    // Fixed normalisation fails as a whole on one non-finite sample; per frame it does not.
+    all.assign(static_cast<size_t>(f.frames), std::numeric_limits<double>::quiet_NaN());
+    for (int64_t i = from; i < to; ++i) {
+      if (auto o = e.GripperOpening(f, i)) all[static_cast<size_t>(i)] = *o;
     }
   }
+  std::vector<double> raw(an.n, std::numeric_limits<double>::quiet_NaN());
+  double last = std::numeric_limits<double>::quiet_NaN();
+  for (int64_t i = 0; i < an.n && static_cast<size_t>(from + i) < all.size(); ++i) {
+    double o = all[static_cast<size_t>(from + i)];
+    if (std::isfinite(o)) last = std::clamp(o, 0.0, 1.0);
+    raw[i] = last;
+  }
+  double first = std::numeric_limits<double>::quiet_NaN();
+  for (double x : raw) {
+    if (std::isfinite(x)) {
+      first = x;
+      break;
+    }
+  }
+  if (std::isfinite(first)) {
+    for (double& x : raw) {
+      if (!std::isfinite(x)) x = first;
+    }
+    an.has_gripper = true;
+    an.opening = Smooth(raw, an.window);
+    an.grip.resize(an.n);
+    int state = an.opening[0] > g.open_above ? 1 : an.opening[0] < g.close_below ? -1 : 0;
+    an.grip[0] = state;
+    for (int64_t i = 1; i < an.n; ++i) {
+      if (state != -1 && an.opening[i] < g.close_below) {
+        state = -1;
+        an.events.push_back({i, GripperEvent::kCloses, false});
+      } else if (state != 1 && an.opening[i] > g.open_above) {
+        state = 1;
+        an.events.push_back({i, GripperEvent::kOpens, false});
+      }
+      an.grip[i] = state;
+    }
+    // Did a close stop on something? A measured opening that keeps the fingers apart (a cube
+    // reads ~0.3) says so; one that reaches empty_grip_below closed on nothing (a gripper
+    // closed to press a button). A commanded opening (source "action") cannot tell, so there
+    // a close counts as a grasp.
+    for (size_t k = 0; k < an.events.size(); ++k) {
+      if (an.events[k].event != GripperEvent::kCloses) continue;
+      if (g.source == "action") {
+        an.events[k].grasped = true;
+        continue;
+      }
+      int64_t end = k + 1 < an.events.size() ? an.events[k + 1].frame : an.n;
+      double lowest = 1.0;
+      for (int64_t i = an.events[k].frame; i < end; ++i) lowest = std::min(lowest, an.opening[i]);
+      an.events[k].grasped = lowest >= opt.empty_grip_below;
+    }
+    auto first_open = std::find_if(an.events.begin(), an.events.end(),
+                                   [](const Analysis::Event& ev) { return ev.event == GripperEvent::kOpens; });
+    // Closed at the start, the first change can only be an opening.
+    if (an.grip[0] < 0 && first_open == an.events.begin() && first_open != an.events.end()) {
+      double lowest = *std::min_element(an.opening.begin(), an.opening.begin() + first_open->frame);
+      an.holding_at_start = g.source == "action" || lowest >= opt.empty_grip_below;
+    }
+  }
+  return Status::Ok();
+}
 
-  // Strokes of every channel.
+// --- Analyse, step 3: strokes per channel, grouped into movements ---------------------------
+
+std::vector<Stroke> ChannelStrokes(const Analysis& an, const KinematicOptions& opt) {
   std::vector<Stroke> strokes;
   for (size_t c = 0; c < an.channels.size(); ++c) {
     auto s = FindStrokes(an.channels[c].signal, an.channels[c].threshold, static_cast<int>(c));
@@ -436,8 +427,10 @@ Result<Analysis> Analyse(const FrameData& f, int64_t from, int64_t to, const Emb
   std::sort(strokes.begin(), strokes.end(), [](const Stroke& x, const Stroke& y) {
     return x.a != y.a ? x.a < y.a : x.channel < y.channel;
   });
+  return strokes;
+}
 
-  // Group overlapping strokes into movements.
+std::vector<std::vector<Stroke>> GroupStrokes(const std::vector<Stroke>& strokes, const Analysis& an) {
   std::vector<std::vector<Stroke>> groups;
   int64_t group_a = 0, group_b = 0;
   for (const Stroke& s : strokes) {
@@ -461,14 +454,20 @@ Result<Analysis> Analyse(const FrameData& f, int64_t from, int64_t to, const Emb
       group_b = s.b;
     }
   }
+  return groups;
+}
 
+// --- Analyse, step 4: movements and gripper events in time order, as phases -----------------
+
+void OrderPhases(const std::vector<std::vector<Stroke>>& groups, int64_t from, const KinematicOptions& opt,
+                 Analysis& an) {
   struct Timed {
     int64_t key;
     int order;  // movements before gripper events at the same frame
     MotionPhase phase;
   };
   std::vector<Timed> timed;
-  for (auto& g : groups) {
+  for (const auto& g : groups) {
     double largest = 0;
     for (const auto& s : g) {
       if (!an.channels[s.channel].rotation) largest = std::max(largest, s.amplitude / (an.source == MotionSource::kJoints ? std::max(an.channels[s.channel].range, 1e-12) : 1.0));
@@ -519,6 +518,44 @@ Result<Analysis> Analyse(const FrameData& f, int64_t from, int64_t to, const Emb
     }
     an.phases.push_back(std::move(t.phase));
   }
+}
+
+Result<Analysis> Analyse(const FrameData& f, int64_t from, int64_t to, const Embodiment& e, double fps,
+                         const KinematicOptions& opt) {
+  if (from < 0 || to > f.frames || from >= to) {
+    return Status::InvalidArgument("frame range [" + std::to_string(from) + ", " + std::to_string(to) +
+                                   ") is not inside the episode's " + std::to_string(f.frames) + " frames");
+  }
+  Analysis an;
+  an.from = from;
+  an.n = to - from;
+  if (!(fps > 0) || !std::isfinite(fps)) fps = opt.fallback_fps > 0 ? opt.fallback_fps : 30.0;
+  const double seconds = std::isfinite(e.smoothing_seconds) && e.smoothing_seconds > 0 ? e.smoothing_seconds : 0;
+  an.window = static_cast<int>(std::clamp<double>(std::lround(seconds * fps), 1.0, static_cast<double>(an.n)));
+  Thresholds th;
+  th.fraction = std::isfinite(e.motion_fraction) && e.motion_fraction > 0 ? e.motion_fraction : 0;
+  th.min_displacement = std::isfinite(e.min_displacement) && e.min_displacement > 0 ? e.min_displacement : 0;
+
+  if (e.eef_pos) {
+    DEMIAN_RETURN_IF_ERROR(AddEndEffectorChannels(f, from, e, opt, th, an));
+  } else if (!e.joints.empty()) {
+    DEMIAN_RETURN_IF_ERROR(AddJointChannels(f, from, e, th, an));
+  }
+  DEMIAN_RETURN_IF_ERROR(AnalyseGripper(f, from, to, e, opt, an));
+
+  if (an.channels.empty()) {
+    if (an.has_gripper) {
+      an.source = MotionSource::kGripperOnly;
+    } else {
+      an.source = MotionSource::kNone;
+      an.reason = PresetName(e) +
+                  " names no end-effector, joints or gripper, so there is no proprioception to describe "
+                  "(a human or camera-only recording)";
+      return an;
+    }
+  }
+
+  OrderPhases(GroupStrokes(ChannelStrokes(an, opt), an), from, opt, an);
   return an;
 }
 

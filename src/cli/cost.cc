@@ -7,9 +7,6 @@
 
 #include "annotate/cost.h"
 #include "cli/command.h"
-#include "dataset/dataset.h"
-#include "dataset/embodiment.h"
-#include "segment/segment.h"
 #include "store/store.h"
 
 namespace {
@@ -25,6 +22,22 @@ nlohmann::json ToJson(const CostEstimate& e, int64_t segments, int aspects) {
           {"flops", e.flops}, {"flops_per_aspect", aspects > 0 ? e.flops / aspects : e.flops},
           {"dollars", e.dollars}, {"dollars_per_aspect", aspects > 0 ? e.dollars / aspects : e.dollars},
           {"flops_known", e.flops_known}};
+}
+
+// `demian cost --store S --json`: one object per (backend, model); flops/dollars null for a model
+// not in the table (add it to presets/models.json).
+nlohmann::json MeasuredToJson(const std::string& store, const demian::annotate::MeasuredCost& m) {
+  nlohmann::json runs = nlohmann::json::array();
+  for (const auto& run : m.runs) {
+    const auto& t = run.totals;
+    auto or_null = [](const auto& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); };
+    runs.push_back({{"backend", t.backend}, {"model", t.model}, {"annotations", t.annotations},
+                    {"segments", t.segments}, {"calls", t.calls}, {"tokens_in", t.tokens_in},
+                    {"tokens_out", t.tokens_out}, {"ok", t.ok}, {"failed", t.failed},
+                    {"tokens_cached", or_null(t.tokens_cached)}, {"flops", or_null(run.flops)},
+                    {"dollars", or_null(run.dollars)}});
+  }
+  return {{"store", store}, {"runs", runs}, {"flops", m.flops}, {"dollars", m.dollars}};
 }
 
 void PrintHuman(const CostEstimate& e, int64_t segments, int aspects, const char* what) {
@@ -74,39 +87,21 @@ int RunCost(int argc, char** argv) {
     if (!st.ok()) return demian::cli::Fail("cost", st.status());
     auto measured = demian::annotate::MeasureStore(*st, *table);
     if (!measured.ok()) return demian::cli::Fail("cost", measured.status());
-    nlohmann::json out = nlohmann::json::array();
+    if (json) {
+      std::printf("%s\n", MeasuredToJson(store, *measured).dump(2).c_str());
+      return 0;
+    }
     for (const auto& run : measured->runs) {
       const auto& t = run.totals;
-      nlohmann::json row = {{"backend", t.backend}, {"model", t.model}, {"annotations", t.annotations},
-                            {"segments", t.segments}, {"calls", t.calls}, {"tokens_in", t.tokens_in},
-                            {"tokens_out", t.tokens_out}, {"ok", t.ok}, {"failed", t.failed}};
-      row["tokens_cached"] = t.tokens_cached ? nlohmann::json(*t.tokens_cached) : nlohmann::json(nullptr);
-      // null: an unknown model (add it to presets/models.json)
-      row["flops"] = run.flops ? nlohmann::json(*run.flops) : nlohmann::json(nullptr);
-      row["dollars"] = run.dollars ? nlohmann::json(*run.dollars) : nlohmann::json(nullptr);
-      out.push_back(row);
+      std::printf("%s / %s: %lld annotations (%lld ok, %lld failed) over %lld segments, tokens %lld in / %lld out",
+                  t.backend.c_str(), t.model.c_str(), static_cast<long long>(t.annotations),
+                  static_cast<long long>(t.ok), static_cast<long long>(t.failed), static_cast<long long>(t.segments),
+                  static_cast<long long>(t.tokens_in), static_cast<long long>(t.tokens_out));
+      if (t.tokens_cached) std::printf(" (%lld cached)", static_cast<long long>(*t.tokens_cached));
+      if (!run.flops) std::printf(", FLOPs unknown (model not in the table)\n");
+      else std::printf(", %s FLOPs, %s\n", FormatSci(*run.flops).c_str(), FormatDollars(*run.dollars).c_str());
     }
-    const double total_flops = measured->flops, total_dollars = measured->dollars;
-    if (json) {
-      std::printf("%s\n", nlohmann::json({{"store", store}, {"runs", out}, {"flops", total_flops},
-                                          {"dollars", total_dollars}}).dump(2).c_str());
-    } else {
-      for (const auto& row : out) {
-        std::printf("%s / %s: %lld annotations (%lld ok, %lld failed) over %lld segments, tokens %lld in / %lld out",
-                    row["backend"].get<std::string>().c_str(), row["model"].get<std::string>().c_str(),
-                    static_cast<long long>(row["annotations"].get<int64_t>()),
-                    static_cast<long long>(row["ok"].get<int64_t>()), static_cast<long long>(row["failed"].get<int64_t>()),
-                    static_cast<long long>(row["segments"].get<int64_t>()),
-                    static_cast<long long>(row["tokens_in"].get<int64_t>()),
-                    static_cast<long long>(row["tokens_out"].get<int64_t>()));
-        if (!row["tokens_cached"].is_null())
-          std::printf(" (%lld cached)", static_cast<long long>(row["tokens_cached"].get<int64_t>()));
-        if (row["flops"].is_null()) std::printf(", FLOPs unknown (model not in the table)\n");
-        else std::printf(", %s FLOPs, %s\n", FormatSci(row["flops"].get<double>()).c_str(),
-                         FormatDollars(row["dollars"].get<double>()).c_str());
-      }
-      std::printf("total: %s FLOPs, %s\n", FormatSci(total_flops).c_str(), FormatDollars(total_dollars).c_str());
-    }
+    std::printf("total: %s FLOPs, %s\n", FormatSci(measured->flops).c_str(), FormatDollars(measured->dollars).c_str());
     return 0;
   }
 
@@ -129,20 +124,13 @@ int RunCost(int argc, char** argv) {
       return demian::cli::Fail("cost", demian::Status::InvalidArgument("model '" + model +
                                                                        "' is not in the model table; add it to presets/models.json"));
     if (!dataset.empty()) {
-      auto ds = demian::dataset::Dataset::Open(dataset);
-      if (!ds.ok()) return demian::cli::Fail("cost", ds.status());
-      for (const auto& c : (*ds)->info().cameras)
-        if (c.present && app.count("--width") == 0 && app.count("--height") == 0) {
-          width = c.width;
-          height = c.height;
-          break;
-        }
-      auto emb = demian::dataset::ResolveEmbodiment((*ds)->info(), "");
-      auto st = demian::segment::ParseStrategy(strategy);
-      if (!emb.ok()) return demian::cli::Fail("cost", emb.status());
-      auto segs = demian::segment::SegmentDataset(**ds, *st, *emb);
-      if (!segs.ok()) return demian::cli::Fail("cost", segs.status());
-      segments = static_cast<int64_t>(segs->size());
+      auto shape = demian::annotate::MeasureDataset(dataset, strategy);
+      if (!shape.ok()) return demian::cli::Fail("cost", shape.status());
+      if (shape->width > 0 && app.count("--width") == 0 && app.count("--height") == 0) {
+        width = shape->width;
+        height = shape->height;
+      }
+      segments = shape->segments;
     }
     if (segments < 0)
       return demian::cli::Fail("cost", demian::Status::InvalidArgument("give --segments N, --dataset D or --preset NAME"));

@@ -53,46 +53,29 @@ Status CopyTree(const fs::path& src, const fs::path& out) {
   return Status::Ok();
 }
 
-}  // namespace
+// The prompt of every frame range, and the prompt table.
+struct PromptPlan {
+  std::vector<Range> ranges;
+  std::vector<std::string> prompts;                             // task_index -> prompt
+  std::map<int64_t, std::vector<std::string>> episode_tasks;    // episode -> its prompts
+};
 
-Result<MixSummary> BuildMix(const MixOptions& o) {
-  if (o.out.empty()) return Status::InvalidArgument("--out is required");
-  if (!o.condition.empty() && !eval::IsTrainingCondition(o.condition))
-    return Status::InvalidArgument("--condition must be baseline, physical_motion, scene_composition, arm_pose or "
-                                   "reasoning (got '" + o.condition + "')");
-  std::string root = o.dataset;
-  if (root.empty()) {
-    DEMIAN_ASSIGN_OR_RETURN(root, StoreDatasetRoot(o.store));
-  }
-  DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(root));
-  const auto& info = ds->info();
-  if (info.format != dataset::Format::kLeRobot || info.codebase_version != "v3.0")
-    return Status::InvalidArgument(root + ": demian mix writes LeRobot v3.0 and needs a v3.0 source (found " +
-                                   (info.codebase_version.empty() ? std::string(dataset::FormatName(info.format))
-                                                                  : info.codebase_version) + ")");
-  DEMIAN_ASSIGN_OR_RETURN(auto corpus, LoadCorpus(o.store, *ds));
-  fs::path src = info.root, out = o.out;
-  std::error_code ec;
-  if (fs::exists(out, ec) && !fs::is_empty(out, ec))
-    return Status::InvalidArgument("output directory exists and is not empty: " + out.string());
-  if (fs::exists(out, ec) && fs::equivalent(src, out, ec))
-    return Status::InvalidArgument("output must differ from the source dataset");
-
-  // Prompts per frame range; every listed episode is covered end to end.
+// Prompts per frame range; every listed episode is covered end to end. A segment's condition is
+// drawn uniformly (or is options.condition); a missing caption falls back to the baseline.
+PromptPlan PlanPrompts(const dataset::Dataset& ds, const std::vector<CorpusEpisode>& corpus, const MixOptions& o,
+                       MixSummary& sum) {
+  PromptPlan plan;
+  auto& [ranges, prompts, episode_tasks] = plan;
   std::map<int64_t, const CorpusEpisode*> by_episode;
   for (const auto& e : corpus) by_episode[e.episode] = &e;
   std::map<std::string, int64_t> prompt_index;
-  std::vector<std::string> prompts;
   auto index_of = [&](const std::string& p) {
     auto [it, inserted] = prompt_index.emplace(p, static_cast<int64_t>(prompts.size()));
     if (inserted) prompts.push_back(p);
     return it->second;
   };
-  std::vector<Range> ranges;
-  std::map<int64_t, std::vector<std::string>> episode_tasks;
-  MixSummary sum;
   std::mt19937_64 rng(o.seed);
-  for (const auto& ep : ds->episodes()) {
+  for (const auto& ep : ds.episodes()) {
     auto& tasks = episode_tasks[ep.index];
     auto use = [&](int64_t from, int64_t to, const std::string& prompt) {
       if (from >= to) return;
@@ -126,7 +109,12 @@ Result<MixSummary> BuildMix(const MixOptions& o) {
     }
     use(at, ep.length, ep.task);
   }
+  return plan;
+}
 
+// The output skeleton: meta/ and extras/ copied, videos linked file by file.
+Status CopySkeleton(const fs::path& src, const fs::path& out) {
+  std::error_code ec;
   fs::create_directories(out, ec);
   if (ec) return Status::Io("cannot create " + out.string() + ": " + ec.message());
   DEMIAN_RETURN_IF_ERROR(CopyTree(src / "meta", out / "meta"));
@@ -141,8 +129,10 @@ Result<MixSummary> BuildMix(const MixOptions& o) {
       if (ec) return Status::Io("linking " + it->path().string() + ": " + ec.message());
     }
   }
+  return Status::Ok();
+}
 
-  DEMIAN_ASSIGN_OR_RETURN(auto con, sql::Connection::Open(":memory:"));
+Status LoadRanges(sql::Connection& con, const std::vector<Range>& ranges) {
   DEMIAN_RETURN_IF_ERROR(con.Execute("CREATE TEMP TABLE ranges(episode_index BIGINT, from_frame BIGINT, "
                                      "to_frame BIGINT, task_index BIGINT)"));
   for (size_t i = 0; i < ranges.size(); i += 1000) {
@@ -154,8 +144,12 @@ Result<MixSummary> BuildMix(const MixOptions& o) {
     }
     DEMIAN_RETURN_IF_ERROR(con.Execute(sql));
   }
+  return Status::Ok();
+}
 
-  // meta/tasks.parquet, keeping the source's text column name and pandas metadata.
+// meta/tasks.parquet, keeping the source's text column name and pandas metadata.
+Status WriteTasks(sql::Connection& con, const fs::path& src, const fs::path& out, const std::vector<std::string>& prompts) {
+  std::error_code ec;
   const std::string src_tasks = (src / "meta" / "tasks.parquet").string();
   std::string text_col = "task", kv;
   if (fs::exists(src_tasks, ec)) {
@@ -175,8 +169,12 @@ Result<MixSummary> BuildMix(const MixOptions& o) {
                           " FROM new_tasks ORDER BY task_index) TO " + Quote(out_tasks) + " (FORMAT parquet" +
                           (kv.empty() ? "" : ", KV_METADATA {pandas: " + Quote(kv) + "}") + ")");
   if (!st.ok()) return st.WithContext("writing " + out_tasks);
+  return Status::Ok();
+}
 
-  // meta/episodes/*: the `tasks` lists.
+// meta/episodes/*: the `tasks` lists.
+Status WriteEpisodeTasks(sql::Connection& con, const fs::path& src, const fs::path& out,
+                         const std::map<int64_t, std::vector<std::string>>& episode_tasks) {
   DEMIAN_RETURN_IF_ERROR(con.Execute("CREATE TEMP TABLE ep_tasks(episode_index BIGINT, tasks VARCHAR[])"));
   for (const auto& [ep, tasks] : episode_tasks) {
     std::string list = "[";
@@ -198,8 +196,12 @@ Result<MixSummary> BuildMix(const MixOptions& o) {
                            Quote(target.string()) + " (FORMAT parquet)");
     if (!s.ok()) return s.WithContext("writing " + target.string());
   }
+  return Status::Ok();
+}
 
-  // Data files: only task_index changes.
+// Data files: only task_index changes.
+Status WriteDataFiles(sql::Connection& con, const fs::path& src, const fs::path& out, MixSummary& sum) {
+  std::error_code ec;
   for (const auto& f : ParquetFiles(src / "data")) {
     fs::path target = out / fs::relative(f, src);
     fs::create_directories(target.parent_path(), ec);
@@ -231,17 +233,56 @@ Result<MixSummary> BuildMix(const MixOptions& o) {
                              " frames lie outside every episode's length in the metadata");
     sum.data_files++;
   }
+  return Status::Ok();
+}
 
-  // meta/info.json: total_tasks.
+// meta/info.json: total_tasks.
+Status WriteTotalTasks(const fs::path& out, size_t total_tasks) {
   const fs::path info_path = out / "meta" / "info.json";
   std::ifstream in(info_path, std::ios::binary);
   std::stringstream ss;
   ss << in.rdbuf();
   nlohmann::json j = nlohmann::json::parse(ss.str(), nullptr, false);
   if (j.is_discarded() || !j.is_object()) return Status::Corrupt(info_path.string() + ": not a JSON object");
-  j["total_tasks"] = prompts.size();
-  DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(info_path, j.dump(4) + "\n"));
-  sum.tasks = static_cast<int64_t>(prompts.size());
+  j["total_tasks"] = total_tasks;
+  return WriteFileAtomically(info_path, j.dump(4) + "\n");
+}
+
+}  // namespace
+
+Result<MixSummary> BuildMix(const MixOptions& o) {
+  if (o.out.empty()) return Status::InvalidArgument("--out is required");
+  if (!o.condition.empty() && !eval::IsTrainingCondition(o.condition))
+    return Status::InvalidArgument("--condition must be baseline, physical_motion, scene_composition, arm_pose or "
+                                   "reasoning (got '" + o.condition + "')");
+  std::string root = o.dataset;
+  if (root.empty()) {
+    DEMIAN_ASSIGN_OR_RETURN(root, StoreDatasetRoot(o.store));
+  }
+  DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(root));
+  const auto& info = ds->info();
+  if (info.format != dataset::Format::kLeRobot || info.codebase_version != "v3.0")
+    return Status::InvalidArgument(root + ": demian mix writes LeRobot v3.0 and needs a v3.0 source (found " +
+                                   (info.codebase_version.empty() ? std::string(dataset::FormatName(info.format))
+                                                                  : info.codebase_version) + ")");
+  DEMIAN_ASSIGN_OR_RETURN(auto corpus, LoadCorpus(o.store, *ds));
+  fs::path src = info.root, out = o.out;
+  std::error_code ec;
+  if (fs::exists(out, ec) && !fs::is_empty(out, ec))
+    return Status::InvalidArgument("output directory exists and is not empty: " + out.string());
+  if (fs::exists(out, ec) && fs::equivalent(src, out, ec))
+    return Status::InvalidArgument("output must differ from the source dataset");
+
+  MixSummary sum;
+  PromptPlan plan = PlanPrompts(*ds, corpus, o, sum);
+  DEMIAN_RETURN_IF_ERROR(CopySkeleton(src, out));
+  DEMIAN_ASSIGN_OR_RETURN(auto con, sql::Connection::Open(":memory:"));
+  DEMIAN_RETURN_IF_ERROR(LoadRanges(con, plan.ranges));
+  DEMIAN_RETURN_IF_ERROR(WriteTasks(con, src, out, plan.prompts));
+  DEMIAN_RETURN_IF_ERROR(WriteEpisodeTasks(con, src, out, plan.episode_tasks));
+  DEMIAN_RETURN_IF_ERROR(WriteDataFiles(con, src, out, sum));
+  DEMIAN_RETURN_IF_ERROR(WriteTotalTasks(out, plan.prompts.size()));
+  sum.tasks = static_cast<int64_t>(plan.prompts.size());
   return sum;
 }
 

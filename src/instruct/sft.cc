@@ -45,6 +45,163 @@ std::string ImageTokens(const Example& e) {
   return s + e.task;
 }
 
+// What BuildSft accumulates over the corpus before writing the files.
+struct SftOutput {
+  std::string messages_jsonl, trl_jsonl;
+  nlohmann::json sharegpt = nlohmann::json::array(), dpo_sharegpt = nlohmann::json::array();
+  std::map<std::string, std::map<std::string, int64_t>> histogram;  // results task -> aspect|"" -> n
+  std::vector<size_t> chosen_len, rejected_len;
+  int64_t examples = 0, abstains = 0, missing = 0, pairs_dropped = 0;
+  std::string frames_note;
+};
+
+// Per-task distributions, computed once and shown to the user.
+Status TaskDistributions(const std::vector<CorpusEpisode>& corpus, const TaskMatcher& matcher,
+                         const TargetOptions& target, std::map<std::string, TargetDistribution>& dist,
+                         std::set<std::string>& unmatched) {
+  for (const auto& ep : corpus) {
+    const auto* tr = matcher.Match(ep.task);
+    if (!tr) {
+      unmatched.insert(ep.task);
+      continue;
+    }
+    if (!dist.count(tr->task)) {
+      DEMIAN_ASSIGN_OR_RETURN(dist[tr->task], Distribution(*tr, target));
+    }
+  }
+  return Status::Ok();
+}
+
+// The initial frames of one segment, written as JPEG under out/images.
+Result<Example> WriteImages(const dataset::Dataset& ds, const CorpusEpisode& ep, const CorpusSegment& seg,
+                            const SftOptions& o, const fs::path& out, std::string* frames_note) {
+  Example ex{ep.task, {}};
+  std::string note;
+  DEMIAN_ASSIGN_OR_RETURN(auto frames,
+                          InitialFrames(ds, ep.episode, seg.from, seg.to, o.frame_width, o.frame_height, &note));
+  if (frames_note->empty()) *frames_note = note;
+  for (size_t k = 0; k < frames.size(); ++k) {
+    char name[96];
+    std::snprintf(name, sizeof name, "images/ep%06lld_f%06lld_%zu.jpg", static_cast<long long>(ep.episode),
+                  static_cast<long long>(seg.from), k);
+    DEMIAN_ASSIGN_OR_RETURN(auto jpeg, video::EncodeJpeg(frames[k], o.jpeg_quality));
+    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / name, jpeg));
+    ex.images.push_back(name);
+  }
+  return ex;
+}
+
+// One SFT example: the user turn and the caption of `aspect` ("" = abstain).
+void AddSftExample(SftOutput& acc, const Example& ex, const eval::TaskRewards* tr, const CorpusSegment& seg,
+                   const std::string& aspect) {
+  const std::string text = aspect.empty() ? "" : seg.captions.at(aspect);
+  nlohmann::json msgs = {OpenAiUser(ex), {{"role", "assistant"}, {"content", text}}};
+  acc.messages_jsonl += nlohmann::json{{"messages", msgs}}.dump() + "\n";
+  acc.sharegpt.push_back({{"messages", {{{"role", "user"}, {"content", ImageTokens(ex)}},
+                                        {{"role", "assistant"}, {"content", text}}}},
+                          {"images", ex.images}});
+  acc.histogram[tr->task][aspect]++;
+  ++acc.examples;
+  if (aspect.empty()) ++acc.abstains;
+}
+
+// DPO: ordered pairs by w; abstain tasks prefer silence over any caption.
+void AddDpoPairs(SftOutput& acc, const Example& ex, const eval::TaskRewards* tr, const CorpusSegment& seg,
+                 const SftOptions& o) {
+  std::vector<std::pair<std::string, std::string>> pairs;  // chosen text, rejected text
+  if (tr->abstain) {
+    for (const auto& [a, text] : seg.captions) pairs.emplace_back("", text);
+  } else {
+    for (const auto& [a, ta] : seg.captions)
+      for (const auto& [b, tb] : seg.captions) {
+        auto wa = tr->aspects.find(a), wb = tr->aspects.find(b);
+        if (wa == tr->aspects.end() || wb == tr->aspects.end()) continue;
+        if (wa->second > wb->second) pairs.emplace_back(ta, tb);
+      }
+  }
+  for (const auto& [chosen, rejected] : pairs) {
+    double lc = std::max<size_t>(1, chosen.size()), lr = std::max<size_t>(1, rejected.size());
+    if (o.length_balance >= 1 && std::max(lc, lr) / std::min(lc, lr) > o.length_balance) {
+      ++acc.pairs_dropped;
+      continue;
+    }
+    acc.chosen_len.push_back(chosen.size());
+    acc.rejected_len.push_back(rejected.size());
+    nlohmann::json prompt_parts = nlohmann::json::array();
+    for (size_t k = 0; k < ex.images.size(); ++k) prompt_parts.push_back({{"type", "image"}});
+    prompt_parts.push_back({{"type", "text"}, {"text", ex.task}});
+    acc.trl_jsonl += nlohmann::json{
+        {"images", ex.images},
+        {"prompt", {{{"role", "user"}, {"content", prompt_parts}}}},
+        {"chosen", {{{"role", "assistant"}, {"content", {{{"type", "text"}, {"text", chosen}}}}}}},
+        {"rejected", {{{"role", "assistant"}, {"content", {{{"type", "text"}, {"text", rejected}}}}}}}}
+                     .dump() + "\n";
+    acc.dpo_sharegpt.push_back({{"conversations", {{{"from", "human"}, {"value", ImageTokens(ex)}}}},
+                                {"chosen", {{"from", "gpt"}, {"value", chosen}}},
+                                {"rejected", {{"from", "gpt"}, {"value", rejected}}},
+                                {"images", ex.images}});
+    acc.histogram[tr->task][chosen.empty() ? "" : "pairs"]++;
+    ++acc.examples;
+    if (chosen.empty()) ++acc.abstains;
+  }
+}
+
+// The training files and dataset_info.json (LLaMA-Factory's registry) for the recipe.
+Status WriteTrainingFiles(const fs::path& out, const SftOptions& o, const SftOutput& acc) {
+  nlohmann::json info;
+  if (o.recipe == Recipe::kDpo) {
+    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "dpo_trl.jsonl", acc.trl_jsonl));
+    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "dpo_sharegpt.json", acc.dpo_sharegpt.dump(1) + "\n"));
+    info["demian_instructor_dpo"] = {
+        {"file_name", "dpo_sharegpt.json"}, {"formatting", "sharegpt"}, {"ranking", true},
+        {"columns", {{"messages", "conversations"}, {"chosen", "chosen"}, {"rejected", "rejected"}, {"images", "images"}}}};
+  } else {
+    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "messages.jsonl", acc.messages_jsonl));
+    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "sharegpt.json", acc.sharegpt.dump(1) + "\n"));
+    info["demian_instructor"] = {
+        {"file_name", "sharegpt.json"}, {"formatting", "sharegpt"},
+        {"columns", {{"messages", "messages"}, {"images", "images"}}},
+        {"tags", {{"role_tag", "role"}, {"content_tag", "content"}, {"user_tag", "user"}, {"assistant_tag", "assistant"}}}};
+  }
+  return WriteFileAtomically(out / "dataset_info.json", info.dump(2) + "\n");
+}
+
+// stats.json's content; `dist_table` gets the human-readable distribution table.
+nlohmann::json SftStats(const SftOptions& o, const TargetOptions& target, const SftOutput& acc,
+                        const std::map<std::string, TargetDistribution>& dist, const std::set<std::string>& unmatched,
+                        std::string* dist_table) {
+  *dist_table = "task | abstain | target distribution (aspect p)\n";
+  const char* recipe = o.recipe == Recipe::kDpo ? "dpo" : o.recipe == Recipe::kTop1 ? "top1" : "softmax";
+  nlohmann::json stats = {{"recipe", recipe}, {"temperature", target.temperature}, {"top_k", target.top_k},
+                          {"reward_units", target.units == RewardUnits::kPercent ? "percent" : "fraction"},
+                          {"seed", o.seed}, {"examples", acc.examples}, {"abstains", acc.abstains},
+                          {"missing_caption", acc.missing}, {"frames", acc.frames_note},
+                          {"unmatched_tasks", std::vector<std::string>(unmatched.begin(), unmatched.end())}};
+  for (const auto& [task, d] : dist) {
+    nlohmann::json probs = nlohmann::json::object();
+    std::string row = task + " | " + (d.abstain ? "yes" : "no") + " |";
+    for (const auto& a : d.aspects) {
+      probs[a.aspect] = a.probability;
+      char cell[96];
+      std::snprintf(cell, sizeof cell, " %s %.3f", a.aspect.c_str(), a.probability);
+      row += cell;
+    }
+    if (d.tie_at_cut) row += " (tie at the top-k cut, broken by aspect order)";
+    *dist_table += row + "\n";
+    nlohmann::json hist = nlohmann::json::object();
+    if (auto h = acc.histogram.find(task); h != acc.histogram.end())
+      for (const auto& [a, n] : h->second) hist[a.empty() ? "(abstain)" : a] = n;
+    stats["tasks"][task] = {{"abstain", d.abstain}, {"distribution", probs}, {"histogram", hist}};
+  }
+  if (o.recipe == Recipe::kDpo) {
+    stats["pairs_dropped_by_length_balance"] = acc.pairs_dropped;
+    stats["length_balance"] = o.length_balance;
+    stats["chosen_length"] = LengthStats(acc.chosen_len);
+    stats["rejected_length"] = LengthStats(acc.rejected_len);
+  }
+  return stats;
+}
+
 }  // namespace
 
 Result<SftSummary> BuildSft(const SftOptions& o) {
@@ -72,31 +229,16 @@ Result<SftSummary> BuildSft(const SftOptions& o) {
   fs::create_directories(out / "images", ec);
   if (ec) return Status::Io("cannot create " + (out / "images").string() + ": " + ec.message());
 
-  // Per-task distributions, computed once and shown to the user.
   std::map<std::string, TargetDistribution> dist;  // results task -> distribution
   std::set<std::string> unmatched;
-  for (const auto& ep : corpus) {
-    const auto* tr = matcher.Match(ep.task);
-    if (!tr) {
-      unmatched.insert(ep.task);
-      continue;
-    }
-    if (!dist.count(tr->task)) {
-      DEMIAN_ASSIGN_OR_RETURN(dist[tr->task], Distribution(*tr, target));
-    }
-  }
+  DEMIAN_RETURN_IF_ERROR(TaskDistributions(corpus, matcher, target, dist, unmatched));
   if (dist.empty())
     return Status::InvalidArgument("no task of " + root + " matches a task of " + o.rewards +
                                    " (exact or case-insensitive); pass --task-map FILE");
   for (const auto& t : unmatched) spdlog::warn("sft: task '{}' has no rewards; its episodes are skipped", t);
 
   std::mt19937_64 rng(o.seed);
-  std::string messages_jsonl, trl_jsonl;
-  nlohmann::json sharegpt = nlohmann::json::array(), dpo_sharegpt = nlohmann::json::array();
-  std::map<std::string, std::map<std::string, int64_t>> histogram;  // results task -> aspect|"" -> n
-  std::vector<size_t> chosen_len, rejected_len, kept_pair_ratio;
-  int64_t examples = 0, abstains = 0, missing = 0, pairs_dropped = 0;
-  std::string frames_note;
+  SftOutput acc;
   for (const auto& ep : corpus) {
     const auto* tr = matcher.Match(ep.task);
     if (!tr) continue;
@@ -109,123 +251,21 @@ Result<SftSummary> BuildSft(const SftOptions& o) {
       std::string aspect;
       if (!d.abstain && o.recipe != Recipe::kDpo) aspect = SampleAspect(d, rng);
       if (!aspect.empty() && !seg.captions.count(aspect)) {
-        ++missing;
+        ++acc.missing;
         continue;
       }
-      Example ex{ep.task, {}};
-      std::string note;
-      DEMIAN_ASSIGN_OR_RETURN(auto frames,
-                              InitialFrames(*ds, ep.episode, seg.from, seg.to, o.frame_width, o.frame_height, &note));
-      if (frames_note.empty()) frames_note = note;
-      for (size_t k = 0; k < frames.size(); ++k) {
-        char name[96];
-        std::snprintf(name, sizeof name, "images/ep%06lld_f%06lld_%zu.jpg", static_cast<long long>(ep.episode),
-                      static_cast<long long>(seg.from), k);
-        DEMIAN_ASSIGN_OR_RETURN(auto jpeg, video::EncodeJpeg(frames[k], o.jpeg_quality));
-        DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / name, jpeg));
-        ex.images.push_back(name);
-      }
-      if (o.recipe != Recipe::kDpo) {
-        const std::string text = aspect.empty() ? "" : seg.captions.at(aspect);
-        nlohmann::json msgs = {OpenAiUser(ex), {{"role", "assistant"}, {"content", text}}};
-        messages_jsonl += nlohmann::json{{"messages", msgs}}.dump() + "\n";
-        sharegpt.push_back({{"messages", {{{"role", "user"}, {"content", ImageTokens(ex)}},
-                                          {{"role", "assistant"}, {"content", text}}}},
-                            {"images", ex.images}});
-        histogram[tr->task][aspect]++;
-        ++examples;
-        if (aspect.empty()) ++abstains;
-        continue;
-      }
-      // DPO: ordered pairs by w; abstain tasks prefer silence over any caption.
-      std::vector<std::pair<std::string, std::string>> pairs;  // chosen text, rejected text
-      if (tr->abstain) {
-        for (const auto& [a, text] : seg.captions) pairs.emplace_back("", text);
-      } else {
-        for (const auto& [a, ta] : seg.captions)
-          for (const auto& [b, tb] : seg.captions) {
-            auto wa = tr->aspects.find(a), wb = tr->aspects.find(b);
-            if (wa == tr->aspects.end() || wb == tr->aspects.end()) continue;
-            if (wa->second > wb->second) pairs.emplace_back(ta, tb);
-          }
-      }
-      for (const auto& [chosen, rejected] : pairs) {
-        double lc = std::max<size_t>(1, chosen.size()), lr = std::max<size_t>(1, rejected.size());
-        if (o.length_balance >= 1 && std::max(lc, lr) / std::min(lc, lr) > o.length_balance) {
-          ++pairs_dropped;
-          continue;
-        }
-        chosen_len.push_back(chosen.size());
-        rejected_len.push_back(rejected.size());
-        nlohmann::json prompt_parts = nlohmann::json::array();
-        for (size_t k = 0; k < ex.images.size(); ++k) prompt_parts.push_back({{"type", "image"}});
-        prompt_parts.push_back({{"type", "text"}, {"text", ex.task}});
-        trl_jsonl += nlohmann::json{
-            {"images", ex.images},
-            {"prompt", {{{"role", "user"}, {"content", prompt_parts}}}},
-            {"chosen", {{{"role", "assistant"}, {"content", {{{"type", "text"}, {"text", chosen}}}}}}},
-            {"rejected", {{{"role", "assistant"}, {"content", {{{"type", "text"}, {"text", rejected}}}}}}}}
-                         .dump() + "\n";
-        dpo_sharegpt.push_back({{"conversations", {{{"from", "human"}, {"value", ImageTokens(ex)}}}},
-                                {"chosen", {{"from", "gpt"}, {"value", chosen}}},
-                                {"rejected", {{"from", "gpt"}, {"value", rejected}}},
-                                {"images", ex.images}});
-        histogram[tr->task][chosen.empty() ? "" : "pairs"]++;
-        ++examples;
-        if (chosen.empty()) ++abstains;
-      }
+      DEMIAN_ASSIGN_OR_RETURN(Example ex, WriteImages(*ds, ep, seg, o, out, &acc.frames_note));
+      if (o.recipe == Recipe::kDpo) AddDpoPairs(acc, ex, tr, seg, o);
+      else AddSftExample(acc, ex, tr, seg, aspect);
     }
   }
-
-  nlohmann::json info;
-  if (o.recipe == Recipe::kDpo) {
-    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "dpo_trl.jsonl", trl_jsonl));
-    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "dpo_sharegpt.json", dpo_sharegpt.dump(1) + "\n"));
-    info["demian_instructor_dpo"] = {
-        {"file_name", "dpo_sharegpt.json"}, {"formatting", "sharegpt"}, {"ranking", true},
-        {"columns", {{"messages", "conversations"}, {"chosen", "chosen"}, {"rejected", "rejected"}, {"images", "images"}}}};
-  } else {
-    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "messages.jsonl", messages_jsonl));
-    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "sharegpt.json", sharegpt.dump(1) + "\n"));
-    info["demian_instructor"] = {
-        {"file_name", "sharegpt.json"}, {"formatting", "sharegpt"},
-        {"columns", {{"messages", "messages"}, {"images", "images"}}},
-        {"tags", {{"role_tag", "role"}, {"content_tag", "content"}, {"user_tag", "user"}, {"assistant_tag", "assistant"}}}};
-  }
-  DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "dataset_info.json", info.dump(2) + "\n"));
-
-  const char* recipe = o.recipe == Recipe::kDpo ? "dpo" : o.recipe == Recipe::kTop1 ? "top1" : "softmax";
-  nlohmann::json stats = {{"recipe", recipe}, {"temperature", target.temperature}, {"top_k", target.top_k},
-                          {"reward_units", target.units == RewardUnits::kPercent ? "percent" : "fraction"},
-                          {"seed", o.seed}, {"examples", examples}, {"abstains", abstains},
-                          {"missing_caption", missing}, {"frames", frames_note},
-                          {"unmatched_tasks", std::vector<std::string>(unmatched.begin(), unmatched.end())}};
-  std::string dist_table = "task | abstain | target distribution (aspect p)\n";
-  for (const auto& [task, d] : dist) {
-    nlohmann::json probs = nlohmann::json::object();
-    std::string row = task + " | " + (d.abstain ? "yes" : "no") + " |";
-    for (const auto& a : d.aspects) {
-      probs[a.aspect] = a.probability;
-      char cell[96];
-      std::snprintf(cell, sizeof cell, " %s %.3f", a.aspect.c_str(), a.probability);
-      row += cell;
-    }
-    if (d.tie_at_cut) row += " (tie at the top-k cut, broken by aspect order)";
-    dist_table += row + "\n";
-    nlohmann::json hist = nlohmann::json::object();
-    for (const auto& [a, n] : histogram[task]) hist[a.empty() ? "(abstain)" : a] = n;
-    stats["tasks"][task] = {{"abstain", d.abstain}, {"distribution", probs}, {"histogram", hist}};
-  }
-  if (o.recipe == Recipe::kDpo) {
-    stats["pairs_dropped_by_length_balance"] = pairs_dropped;
-    stats["length_balance"] = o.length_balance;
-    stats["chosen_length"] = LengthStats(chosen_len);
-    stats["rejected_length"] = LengthStats(rejected_len);
-  }
+  DEMIAN_RETURN_IF_ERROR(WriteTrainingFiles(out, o, acc));
+  std::string dist_table;
+  nlohmann::json stats = SftStats(o, target, acc, dist, unmatched, &dist_table);
   DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "stats.json", stats.dump(2) + "\n"));
   SftSummary s;
-  s.examples = examples;
-  s.abstains = abstains;
+  s.examples = acc.examples;
+  s.abstains = acc.abstains;
   s.stats = std::move(stats);
   s.distribution_table = std::move(dist_table);
   return s;

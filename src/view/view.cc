@@ -15,6 +15,7 @@
 #include "dataset/dataset.h"
 #include "store/store.h"
 #include "video/frames.h"
+#include "view/assets.h"
 
 namespace demian::view {
 
@@ -242,12 +243,19 @@ Result<ViewData> LoadView(const ViewOptions& o) {
   return data;
 }
 
-std::string RenderHtml(const ViewData& data, const std::string& nonce) {
-  // Counts and option lists.
+namespace {
+
+// What the header shows: counts per state, the filter options.
+struct PageSummary {
   std::map<std::string, int64_t> state_counts;
   std::set<std::string> tasks;
   std::vector<std::string> aspects;
   int64_t problem_segments = 0;
+};
+
+PageSummary Summarise(const ViewData& data) {
+  PageSummary sum;
+  auto& [state_counts, tasks, aspects, problem_segments] = sum;
   for (const auto& s : data.segments) {
     tasks.insert(s.segment.segment.task);
     bool problem = false;
@@ -259,69 +267,23 @@ std::string RenderHtml(const ViewData& data, const std::string& nonce) {
     problem_segments += problem ? 1 : 0;
   }
   if (aspects.empty()) aspects = AllAspects();
+  return sum;
+}
+
+// --- RenderHtml: the header (summary, notes, filters) ---------------------------------------
+
+void RenderHeader(std::ostringstream& h, const ViewData& data, const PageSummary& sum) {
   auto E = HtmlEscape;
-
-  std::ostringstream h;
-  h << "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-    << "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; img-src 'self' file: data:; "
-       "style-src 'unsafe-inline'; script-src 'nonce-" << nonce << "'; base-uri 'none'; form-action 'none'\">\n"
-    << "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
-    << "<title>DeMiAn annotations — " << E(fs::path(data.store_path).filename().string()) << "</title>\n";
-  h << R"css(<style>
-body { font: 14px/1.4 system-ui, "DejaVu Sans", Helvetica, Arial, sans-serif; margin: 0; color: #1d2430; background: #f3f5f8; }
-header { position: sticky; top: 0; z-index: 1; background: #ffffff; border-bottom: 1px solid #cfd6e0; padding: 10px 18px; }
-h1 { font-size: 18px; margin: 0 0 4px; }
-h1 code { font-size: 15px; }
-.summary { margin: 2px 0 6px; color: #4a5568; }
-.note { margin: 2px 0; padding: 4px 8px; background: #fff7e0; border-left: 4px solid #e0a800; }
-#filters { display: flex; flex-wrap: wrap; gap: 10px; align-items: center; }
-#filters select, #filters button { font: inherit; padding: 3px 6px; }
-#filters select { max-width: 26em; }
-#only-problems { background: #c53030; color: #ffffff; border: 1px solid #9b2c2c; border-radius: 4px; cursor: pointer; }
-#reset { border-radius: 4px; cursor: pointer; }
-#shown { color: #4a5568; }
-main { padding: 12px 18px; display: grid; gap: 12px; }
-article.seg { background: #ffffff; border: 1px solid #d5dbe3; border-left: 6px solid #4c72b0; border-radius: 6px; padding: 10px 14px; }
-article.seg.problem { border-left-color: #c53030; }
-article.seg h2 { font-size: 15px; margin: 0; }
-article.seg h2 .label { color: #2b6cb0; font-weight: normal; margin-left: 6px; }
-article.seg h2 .flag { color: #c53030; margin-left: 8px; font-size: 13px; }
-.meta { margin: 2px 0 8px; color: #4a5568; font-size: 12.5px; }
-.meta code { font-size: 11.5px; }
-.thumbs { display: flex; gap: 6px; overflow-x: auto; margin-bottom: 8px; }
-.thumbs figure { margin: 0; text-align: center; font-size: 11px; color: #4a5568; }
-.thumbs img { display: block; border-radius: 3px; background: #dde3ea; }
-.thumbs-note { color: #8a5a00; font-size: 12.5px; margin: 0 0 8px; }
-.aspects { display: grid; grid-template-columns: repeat(auto-fit, minmax(260px, 1fr)); gap: 8px; }
-section.asp { border: 1px solid #e2e8f0; border-radius: 5px; padding: 6px 9px; background: #fbfcfd; }
-section.asp h3 { font-size: 13px; margin: 0 0 3px; font-family: ui-monospace, "DejaVu Sans Mono", monospace; }
-.badge { display: inline-block; font: 11px/1.6 system-ui, sans-serif; padding: 0 6px; border-radius: 8px; margin-left: 4px; background: #e2e8f0; color: #2d3748; }
-.state-ok .badge { background: #c6f6d5; color: #22543d; }
-.state-failed { background: #fff5f5; border-color: #feb2b2; }
-.state-failed .badge { background: #c53030; color: #ffffff; }
-.state-contradicted { background: #fffaf0; border-color: #f6ad55; }
-.state-contradicted .badge { background: #dd6b20; color: #ffffff; }
-.state-pending .badge, .state-unavailable .badge { background: #edf2f7; color: #718096; }
-.state-abstained .badge { background: #e9d8fd; color: #44337a; }
-.grounding { font: 11px system-ui, sans-serif; color: #4a5568; margin-left: 6px; }
-.caption { margin: 2px 0; white-space: pre-wrap; }
-.error { margin: 2px 0; color: #9b2c2c; white-space: pre-wrap; font-size: 12.5px; }
-.reason { margin: 2px 0; color: #718096; white-space: pre-wrap; font-size: 12.5px; }
-.empty { margin: 2px 0; color: #a0aec0; font-style: italic; }
-.stats { margin: 3px 0 0; color: #718096; font-size: 11.5px; }
-[hidden] { display: none !important; }
-</style>
-</head>
-<body>
-)css";
-
+  const auto& [state_counts, tasks, aspects, problem_segments] = sum;
   h << "<header>\n<h1>Annotations of <code>" << E(data.store_path) << "</code></h1>\n";
   h << "<p class=\"summary\" id=\"summary\">" << data.segments.size() << " segments listed";
   if (static_cast<int64_t>(data.segments.size()) != data.segments_in_store)
     h << " (of " << data.segments_in_store << " in the store)";
   h << "; annotations:";
-  for (const auto& st : States())
-    h << " <span class=\"count-" << st << "\">" << st << " " << state_counts[st] << "</span>";
+  for (const auto& st : States()) {
+    auto n = state_counts.find(st);
+    h << " <span class=\"count-" << st << "\">" << st << " " << (n == state_counts.end() ? 0 : n->second) << "</span>";
+  }
   h << "</p>\n";
   for (const auto& n : data.notes) h << "<p class=\"note\">" << E(n) << "</p>\n";
   h << "<form id=\"filters\" autocomplete=\"off\">\n<label>Task <select id=\"f-task\"><option value=\"\">all tasks</option>";
@@ -333,160 +295,115 @@ section.asp h3 { font-size: 13px; margin: 0 0 3px; font-family: ui-monospace, "D
   for (const auto& st : States()) h << "<option value=\"" << st << "\">" << st << "</option>";
   h << "</select></label>\n<button type=\"button\" id=\"only-problems\">Only failed / contradicted (" << problem_segments
     << ")</button>\n<button type=\"button\" id=\"reset\">Show all</button>\n<span id=\"shown\"></span>\n</form>\n</header>\n";
+}
 
+// --- RenderHtml: one aspect row of a card ---------------------------------------------------
+
+void RenderAspect(std::ostringstream& h, const AspectView& a) {
+  auto E = HtmlEscape;
+  h << "<section class=\"asp state-" << E(a.state) << "\" data-aspect=\"" << E(a.aspect) << "\" data-state=\""
+    << E(a.state) << "\" data-visible=\"1\">\n<h3>" << E(a.aspect) << " <span class=\"badge\">" << E(a.state)
+    << "</span>";
+  if (a.row && !a.row->grounding.empty())
+    h << "<span class=\"grounding\">grounding: " << E(a.row->grounding) << "</span>";
+  h << "</h3>\n";
+  if (!a.row) {
+    h << "<p class=\"empty\">not annotated yet</p>\n";
+  } else {
+    const auto& r = *a.row;
+    if (r.status == "ok" || r.status == "abstained") {
+      if (r.text.empty()) h << "<p class=\"empty\">(empty)</p>\n";
+      else h << "<p class=\"caption\">" << E(r.text) << "</p>\n";
+    }
+    // Only a failure's message is an error; an unavailable/abstained aspect's is a reason.
+    const char* cls = r.status == "failed" ? "error" : "reason";
+    if (!r.error.empty()) h << "<p class=\"" << cls << "\">" << E(r.error) << "</p>\n";
+    else if (r.status != "ok" && r.status != "abstained") h << "<p class=\"error\">no error recorded</p>\n";
+    h << "<p class=\"stats\">tokens <span class=\"tokens-in\">" << r.tokens_in << "</span> in / <span "
+      << "class=\"tokens-out\">" << r.tokens_out << "</span> out / "
+      << (r.tokens_cached ? std::to_string(*r.tokens_cached) : std::string("?")) << " cached · " << r.attempts
+      << (r.attempts == 1 ? " attempt" : " attempts") << " · " << Fixed(r.latency_ms, "%.0f") << " ms · "
+      << E(r.backend) << (r.model.empty() ? "" : " / " + E(r.model));
+    if (a.other_versions > 0)
+      h << " · +" << a.other_versions << (a.other_versions == 1 ? " other version" : " other versions");
+    h << "</p>\n";
+  }
+  h << "</section>\n";
+}
+
+// --- RenderHtml: one segment card -----------------------------------------------------------
+
+void RenderCard(std::ostringstream& h, const SegmentView& sv) {
+  auto E = HtmlEscape;
+  const auto& row = sv.segment;
+  const auto& s = row.segment;
+  std::set<std::string> states;
+  bool problem = false;
+  for (const auto& a : sv.aspects) {
+    states.insert(a.state);
+    problem = problem || IsProblem(a.state);
+  }
+  std::string states_attr;
+  for (const auto& st : states) states_attr += (states_attr.empty() ? "" : " ") + st;
+  h << "<article class=\"seg" << (problem ? " problem" : "") << "\" id=\"seg-" << E(s.id) << "\" data-segment=\""
+    << E(s.id) << "\" data-task=\"" << E(s.task) << "\" data-states=\"" << E(states_attr)
+    << "\" data-visible=\"1\">\n";
+  h << "<h2>episode " << s.episode << " · frames " << s.from << "–" << s.to;
+  if (!s.label.empty()) h << "<span class=\"label\">" << E(s.label) << "</span>";
+  if (problem) {
+    int failed = 0, contradicted = 0;
+    for (const auto& a : sv.aspects) {
+      failed += a.state == "failed";
+      contradicted += a.state == "contradicted";
+    }
+    h << "<span class=\"flag\">⚠ ";
+    if (failed) h << failed << " failed";
+    if (failed && contradicted) h << ", ";
+    if (contradicted) h << contradicted << " contradicted";
+    h << "</span>";
+  }
+  h << "</h2>\n<p class=\"meta\">task: <span class=\"task\">" << E(s.task.empty() ? "(none)" : s.task)
+    << "</span> · dataset <code>" << E(row.dataset_id) << "</code> · primitive " << (s.primitive_index + 1) << "/"
+    << s.primitive_count << " (" << segment::StrategyName(s.strategy) << ")";
+  if (!s.prev_label.empty() || !s.next_label.empty())
+    h << " · between “" << E(s.prev_label) << "” and “" << E(s.next_label) << "”";
+  h << " · segment <code>" << E(s.id) << "</code></p>\n";
+  if (!sv.thumbs.empty()) {
+    h << "<div class=\"thumbs\">";
+    for (const auto& t : sv.thumbs)
+      h << "<figure><img src=\"" << E(t.path) << "\" width=\"" << t.width << "\" height=\"" << t.height
+        << "\" alt=\"frame " << t.frame << "\" loading=\"lazy\"><figcaption>frame " << t.frame
+        << "</figcaption></figure>";
+    h << "</div>\n";
+  }
+  if (!sv.thumbs_note.empty()) h << "<p class=\"thumbs-note\">" << E(sv.thumbs_note) << "</p>\n";
+  h << "<div class=\"aspects\">\n";
+  for (const auto& a : sv.aspects) RenderAspect(h, a);
+  h << "</div>\n</article>\n";
+}
+
+}  // namespace
+
+std::string RenderHtml(const ViewData& data, const std::string& nonce) {
+  const PageSummary sum = Summarise(data);
+  auto E = HtmlEscape;
+
+  std::ostringstream h;
+  h << "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+    << "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; img-src 'self' file: data:; "
+       "style-src 'unsafe-inline'; script-src 'nonce-" << nonce << "'; base-uri 'none'; form-action 'none'\">\n"
+    << "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
+    << "<title>DeMiAn annotations — " << E(fs::path(data.store_path).filename().string()) << "</title>\n";
+  h << "<style>\n" << PageCss() << "</style>\n</head>\n<body>\n";
+
+  RenderHeader(h, data, sum);
   h << "<main id=\"segments\">\n";
   if (data.segments.empty()) h << "<p class=\"empty\" id=\"no-segments\">The store lists no segments.</p>\n";
-  for (const auto& sv : data.segments) {
-    const auto& row = sv.segment;
-    const auto& s = row.segment;
-    std::set<std::string> states;
-    bool problem = false;
-    for (const auto& a : sv.aspects) {
-      states.insert(a.state);
-      problem = problem || IsProblem(a.state);
-    }
-    std::string states_attr;
-    for (const auto& st : states) states_attr += (states_attr.empty() ? "" : " ") + st;
-    h << "<article class=\"seg" << (problem ? " problem" : "") << "\" id=\"seg-" << E(s.id) << "\" data-segment=\""
-      << E(s.id) << "\" data-task=\"" << E(s.task) << "\" data-states=\"" << E(states_attr)
-      << "\" data-visible=\"1\">\n";
-    h << "<h2>episode " << s.episode << " · frames " << s.from << "–" << s.to;
-    if (!s.label.empty()) h << "<span class=\"label\">" << E(s.label) << "</span>";
-    if (problem) {
-      int failed = 0, contradicted = 0;
-      for (const auto& a : sv.aspects) {
-        failed += a.state == "failed";
-        contradicted += a.state == "contradicted";
-      }
-      h << "<span class=\"flag\">⚠ ";
-      if (failed) h << failed << " failed";
-      if (failed && contradicted) h << ", ";
-      if (contradicted) h << contradicted << " contradicted";
-      h << "</span>";
-    }
-    h << "</h2>\n<p class=\"meta\">task: <span class=\"task\">" << E(s.task.empty() ? "(none)" : s.task)
-      << "</span> · dataset <code>" << E(row.dataset_id) << "</code> · primitive " << (s.primitive_index + 1) << "/"
-      << s.primitive_count << " (" << segment::StrategyName(s.strategy) << ")";
-    if (!s.prev_label.empty() || !s.next_label.empty())
-      h << " · between “" << E(s.prev_label) << "” and “" << E(s.next_label) << "”";
-    h << " · segment <code>" << E(s.id) << "</code></p>\n";
-    if (!sv.thumbs.empty()) {
-      h << "<div class=\"thumbs\">";
-      for (const auto& t : sv.thumbs)
-        h << "<figure><img src=\"" << E(t.path) << "\" width=\"" << t.width << "\" height=\"" << t.height
-          << "\" alt=\"frame " << t.frame << "\" loading=\"lazy\"><figcaption>frame " << t.frame
-          << "</figcaption></figure>";
-      h << "</div>\n";
-    }
-    if (!sv.thumbs_note.empty()) h << "<p class=\"thumbs-note\">" << E(sv.thumbs_note) << "</p>\n";
-    h << "<div class=\"aspects\">\n";
-    for (const auto& a : sv.aspects) {
-      h << "<section class=\"asp state-" << E(a.state) << "\" data-aspect=\"" << E(a.aspect) << "\" data-state=\""
-        << E(a.state) << "\" data-visible=\"1\">\n<h3>" << E(a.aspect) << " <span class=\"badge\">" << E(a.state)
-        << "</span>";
-      if (a.row && !a.row->grounding.empty())
-        h << "<span class=\"grounding\">grounding: " << E(a.row->grounding) << "</span>";
-      h << "</h3>\n";
-      if (!a.row) {
-        h << "<p class=\"empty\">not annotated yet</p>\n";
-      } else {
-        const auto& r = *a.row;
-        if (r.status == "ok" || r.status == "abstained") {
-          if (r.text.empty()) h << "<p class=\"empty\">(empty)</p>\n";
-          else h << "<p class=\"caption\">" << E(r.text) << "</p>\n";
-        }
-        // Only a failure's message is an error; an unavailable/abstained aspect's is a reason.
-        const char* cls = r.status == "failed" ? "error" : "reason";
-        if (!r.error.empty()) h << "<p class=\"" << cls << "\">" << E(r.error) << "</p>\n";
-        else if (r.status != "ok" && r.status != "abstained") h << "<p class=\"error\">no error recorded</p>\n";
-        h << "<p class=\"stats\">tokens <span class=\"tokens-in\">" << r.tokens_in << "</span> in / <span "
-          << "class=\"tokens-out\">" << r.tokens_out << "</span> out / "
-          << (r.tokens_cached ? std::to_string(*r.tokens_cached) : std::string("?")) << " cached · " << r.attempts
-          << (r.attempts == 1 ? " attempt" : " attempts") << " · " << Fixed(r.latency_ms, "%.0f") << " ms · "
-          << E(r.backend) << (r.model.empty() ? "" : " / " + E(r.model));
-        if (a.other_versions > 0)
-          h << " · +" << a.other_versions << (a.other_versions == 1 ? " other version" : " other versions");
-        h << "</p>\n";
-      }
-      h << "</section>\n";
-    }
-    h << "</div>\n</article>\n";
-  }
+  for (const auto& sv : data.segments) RenderCard(h, sv);
   h << "</main>\n";
 
-  // The page's only script; it reads nothing but the DOM and the URL fragment.
-  h << "<script nonce=\"" << nonce << "\">\n" << R"js((function () {
-  'use strict';
-  var sel = { task: document.getElementById('f-task'), aspect: document.getElementById('f-aspect'),
-              status: document.getElementById('f-status') };
-  var cards = Array.prototype.slice.call(document.querySelectorAll('article.seg'));
-  function stateMatches(state, want) {
-    if (!want) return true;
-    if (want === 'problem') return state === 'failed' || state === 'contradicted';
-    return state === want;
-  }
-  function choose(select, value) {
-    var found = false;
-    for (var i = 0; i < select.options.length; i++) found = found || select.options[i].value === value;
-    if (!found) {
-      var o = document.createElement('option');
-      o.value = value;
-      o.textContent = value + ' (from the link)';
-      select.appendChild(o);
-    }
-    select.value = value;
-  }
-  function apply() {
-    var f = { task: sel.task.value, aspect: sel.aspect.value, status: sel.status.value };
-    var shown = 0;
-    cards.forEach(function (card) {
-      var visible = !f.task || card.getAttribute('data-task') === f.task;
-      var stateHit = false;
-      card.querySelectorAll('section.asp').forEach(function (row) {
-        var rowVisible = !f.aspect || row.getAttribute('data-aspect') === f.aspect;
-        row.hidden = !rowVisible;
-        row.setAttribute('data-visible', rowVisible ? '1' : '0');
-        if (rowVisible && stateMatches(row.getAttribute('data-state'), f.status)) stateHit = true;
-      });
-      visible = visible && stateHit;
-      card.hidden = !visible;
-      card.setAttribute('data-visible', visible ? '1' : '0');
-      if (visible) shown++;
-    });
-    var text = shown + ' of ' + cards.length + ' segments shown';
-    document.getElementById('shown').textContent = text;
-    document.body.setAttribute('data-shown', String(shown));
-    document.body.setAttribute('data-filter', new URLSearchParams(current()).toString());
-  }
-  function current() {
-    var p = {};
-    ['task', 'aspect', 'status'].forEach(function (k) { if (sel[k].value) p[k] = sel[k].value; });
-    return p;
-  }
-  function fromHash() {
-    var p = new URLSearchParams(location.hash.replace(/^#/, ''));
-    ['task', 'aspect', 'status'].forEach(function (k) { choose(sel[k], p.get(k) || ''); });
-    apply();
-  }
-  function toHash() {
-    var q = new URLSearchParams(current()).toString();
-    if (q !== location.hash.replace(/^#/, '')) history.replaceState(null, '', q ? '#' + q : location.pathname);
-    apply();
-  }
-  ['task', 'aspect', 'status'].forEach(function (k) { sel[k].addEventListener('change', toHash); });
-  document.getElementById('only-problems').addEventListener('click', function () {
-    sel.aspect.value = '';
-    sel.status.value = 'problem';
-    toHash();
-  });
-  document.getElementById('reset').addEventListener('click', function () {
-    sel.task.value = ''; sel.aspect.value = ''; sel.status.value = '';
-    toHash();
-  });
-  window.addEventListener('hashchange', fromHash);
-  fromHash();
-})();
-)js" << "</script>\n</body>\n</html>\n";
+  // The page's only script (page.js); it reads nothing but the DOM and the URL fragment.
+  h << "<script nonce=\"" << nonce << "\">\n" << PageJs() << "</script>\n</body>\n</html>\n";
   return h.str();
 }
 
