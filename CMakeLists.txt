@@ -103,6 +103,7 @@ endfunction()
 if(DEMIAN_BUILD_TESTS)
   # Shared test helpers (temp dirs, running the binary, fixture lookup): tests/testing/*.cc
   file(GLOB testing_srcs CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/testing/*.cc)
+  list(FILTER testing_srcs EXCLUDE REGEX "fake_policy_server\\.cc$")  # its own library, below
   add_library(demian_testing STATIC ${testing_srcs})
   target_include_directories(demian_testing PUBLIC ${CMAKE_SOURCE_DIR}/src ${CMAKE_SOURCE_DIR}/tests)
   target_link_libraries(demian_testing PUBLIC GTest::gtest nlohmann_json::nlohmann_json Threads::Threads)
@@ -136,6 +137,15 @@ add_custom_command(OUTPUT ${CMAKE_BINARY_DIR}/generated/view_assets.cc
   VERBATIM)
 target_sources(demian_view PRIVATE ${CMAKE_BINARY_DIR}/generated/view_assets.cc)
 
+# The fake openpi policy server (serve tests, tools/fake_policy_server, the serve benchmark):
+# test code, so it lives in tests/testing/ and stays out of libdemian_serve.
+add_library(demian_fake_policy_server STATIC ${CMAKE_SOURCE_DIR}/tests/testing/fake_policy_server.cc)
+target_include_directories(demian_fake_policy_server PUBLIC ${CMAKE_SOURCE_DIR}/src ${CMAKE_SOURCE_DIR}/tests)
+target_link_libraries(demian_fake_policy_server PUBLIC demian_serve)
+if(TARGET demian_serve_test)
+  target_link_libraries(demian_serve_test PRIVATE demian_fake_policy_server)
+endif()
+
 # The source tree's absolute path is compiled into one file only (common/paths.cc, the
 # DataDir() default), so every other object is independent of where the tree is checked out.
 set_source_files_properties(${CMAKE_SOURCE_DIR}/src/common/paths.cc PROPERTIES
@@ -163,7 +173,7 @@ file(GLOB tool_srcs CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tools/*.cc)
 foreach(t ${tool_srcs})
   get_filename_component(tn ${t} NAME_WE)
   add_executable(${tn} ${t})
-  target_link_libraries(${tn} PRIVATE demian_core CLI11::CLI11)
+  target_link_libraries(${tn} PRIVATE demian_core demian_fake_policy_server CLI11::CLI11)
   foreach(m ${DEMIAN_MODULES})
     if(TARGET ${m}_test)
       add_dependencies(${m}_test ${tn})
@@ -178,7 +188,7 @@ if(DEMIAN_BUILD_BENCH)
     foreach(b ${bench_srcs})
       get_filename_component(bn ${b} NAME_WE)
       add_executable(${bn} ${b})
-      target_link_libraries(${bn} PRIVATE demian_core benchmark::benchmark CLI11::CLI11)
+      target_link_libraries(${bn} PRIVATE demian_core demian_fake_policy_server benchmark::benchmark CLI11::CLI11)
     endforeach()
   endif()
 endif()

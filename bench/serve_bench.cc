@@ -16,7 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/log.h"
-#include "serve/fake_policy_server.h"
+#include "testing/fake_policy_server.h"
 #include "serve/instructor.h"
 #include "serve/openpi_client.h"
 #include "serve/proxy.h"

@@ -9,7 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/log.h"
-#include "serve/fake_policy_server.h"
+#include "testing/fake_policy_server.h"
 
 int main(int argc, char** argv) {
   demian::serve::FakePolicyOptions o;

@@ -1,5 +1,7 @@
 // progress.h — progress on stderr for long jobs: a live bar on a terminal (done/total, rate,
 // ETA, tokens, cost so far), plain periodic lines otherwise (logs, CI, Slurm output files).
+// Ownership: a Progress holds only its settings and timestamps; it writes to the process's
+// stderr, which it does not own or close.
 // Thread-safety: Update() may be called from any thread; output is serialised.
 #pragma once
 

@@ -5,6 +5,10 @@
 // DEMIAN_COMMAND, so adding a command touches no shared file.
 //
 // Exit codes: 0 success, 1 runtime failure, 2 usage error.
+//
+// Ownership and threads: the registry is a process-wide vector filled by static initialisers
+// before main() and only read afterwards (main.cc); commands run one at a time on the main
+// thread.
 #pragma once
 
 #include <string>

@@ -1,5 +1,7 @@
 // paths.h — where DeMiAn finds its data files (prompts, presets, price tables).
 // DEMIAN_DATA_DIR overrides; otherwise the source tree the binary was built from.
+// Thread-safety: DataDir() reads the environment on each call and returns an owned string; safe
+// from any thread as long as nobody changes the environment meanwhile.
 #pragma once
 
 #include <string>

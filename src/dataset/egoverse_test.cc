@@ -10,7 +10,7 @@
 #include <filesystem>
 #include <string>
 
-#include "dataset/egoverse_test_corpus.h"
+#include "testing/egoverse_test_corpus.h"
 #include "dataset/embodiment.h"
 #include "testing/testing.h"
 

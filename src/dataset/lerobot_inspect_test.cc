@@ -8,7 +8,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "dataset/lerobot_test_dataset.h"
+#include "testing/lerobot_test_dataset.h"
 #include "testing/testing.h"
 
 namespace demian::dataset {

@@ -9,7 +9,7 @@
 #include <memory>
 
 #include "dataset/dataset.h"
-#include "dataset/lerobot_test_dataset.h"
+#include "testing/lerobot_test_dataset.h"
 #include "testing/testing.h"
 
 namespace demian::dataset {

@@ -9,7 +9,7 @@
 #include <functional>
 #include <string>
 
-#include "dataset/egoverse_test_writer.h"
+#include "testing/egoverse_test_writer.h"
 #include "testing/testing.h"
 
 namespace demian::dataset::zarr {

@@ -29,8 +29,9 @@
 // An "oracle" row is never used as data; reports compare it with the computed oracle.
 //
 // Errors: NotFound (file), Corrupt (unparseable CSV/JSON, with path:line), InvalidArgument (a
-// value out of range or a missing column, with path:line). Thread-safety: values; LoadResults is
-// reentrant.
+// value out of range or a missing column, with path:line). Ownership: Results owns its records;
+// the pointer Find returns is valid while the Results lives and is not added to.
+// Thread-safety: values; LoadResults is reentrant.
 #pragma once
 
 #include <cstdint>

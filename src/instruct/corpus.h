@@ -11,6 +11,8 @@
 // present cameras; otherwise the first three of ten uniformly sampled frames of the segment from
 // the first present camera (`*note` says which, for the user).
 //
+// Ownership: results are owned values; each call opens the store read-only
+// (store::Store::OpenReadOnly) and closes it before returning, so it works beside a reader.
 // Thread-safety: functions; each opens what it reads.
 #pragma once
 

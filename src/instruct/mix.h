@@ -17,7 +17,8 @@
 //
 // Errors: InvalidArgument for a non-LeRobot-v3.0 source, a non-empty `out`, an unknown condition;
 // those of the store and DuckDB otherwise (naming the file being written).
-// Thread-safety: one call at a time per `out`.
+// Ownership: BuildMix opens the store read-only and the source dataset itself, and closes both
+// before returning. Thread-safety: one call at a time per `out`.
 #pragma once
 
 #include <cstdint>

@@ -26,7 +26,9 @@
 //   dpo_sharegpt.json            LLaMA-Factory ranking rows; dataset_info.json names it (ranking)
 //   stats.json                   counts, per-task distribution and target histogram, lengths
 //
-// The same options and seed give byte-identical files. Thread-safety: one call at a time per DIR.
+// The same options and seed give byte-identical files. Ownership: BuildSft opens the store
+// (read-only), the rewards and the dataset itself and closes them before returning; the summary
+// is an owned value. Thread-safety: one call at a time per DIR.
 #pragma once
 
 #include <cstdint>

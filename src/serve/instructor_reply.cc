@@ -21,7 +21,8 @@ std::string StripThinking(std::string text) {
 
 Result<std::optional<std::string>> ValidateAnnotation(std::string_view raw) {
   std::string_view view = backend::Trim(raw);
-  if (view.size() >= 2 && ((view.front() == '"' && view.back() == '"') || (view.front() == '\'' && view.back() == '\''))) {
+  if (view.size() >= 2 &&
+      ((view.front() == '"' && view.back() == '"') || (view.front() == '\'' && view.back() == '\''))) {
     view = backend::Trim(view.substr(1, view.size() - 2));
   }
   std::string text(view);

@@ -12,6 +12,8 @@
 // caller can see whether anything delayed a control step, and the prompt each request reached the
 // policy with when the server echoes it (the fake policy server's "demian_fake/prompt" reply key).
 //
+// Ownership: an OpenpiClient owns its socket and websocket stream (closed on destruction);
+// RunRobotLoop owns the client it connects. Replies are returned as owned values.
 // Thread-safety: an OpenpiClient is used by one thread at a time.
 #pragma once
 

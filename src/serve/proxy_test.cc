@@ -15,7 +15,7 @@
 #include <boost/beast/websocket.hpp>
 #include <nlohmann/json.hpp>
 
-#include "serve/fake_policy_server.h"
+#include "testing/fake_policy_server.h"
 #include "serve/openpi_client.h"
 #include "serve/openpi_codec.h"
 #include "testing/testing.h"

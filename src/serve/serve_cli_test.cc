@@ -5,7 +5,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "serve/fake_policy_server.h"
+#include "testing/fake_policy_server.h"
 #include "serve/openpi_client.h"
 #include "testing/testing.h"
 

@@ -78,7 +78,8 @@ Result<ServeSetup> PrepareServe(const ServeSettings& s) {
   if (!s.upstream_key_env.empty()) {
     po.upstream_api_key = EnvOrEmpty(s.upstream_key_env);
     if (po.upstream_api_key.empty())
-      return Status::InvalidArgument("--upstream-api-key-env " + s.upstream_key_env + ": the variable is unset or empty");
+      return Status::InvalidArgument("--upstream-api-key-env " + s.upstream_key_env +
+                                     ": the variable is unset or empty");
   }
 
   if (po.episode.mode == InjectionMode::kOff) return setup;

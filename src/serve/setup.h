@@ -19,16 +19,16 @@ namespace demian::serve {
 
 // The command line of `demian serve`, defaults as documented in its --help.
 struct ServeSettings {
-  std::string upstream;                      // ws://HOST:PORT (required)
-  std::string listen = "127.0.0.1:8001";     // HOST:PORT, port 0 = any free port
-  std::string instructor;                    // source spec (required unless mode off)
+  std::string upstream;                        // ws://HOST:PORT (required)
+  std::string listen = "127.0.0.1:8001";       // HOST:PORT, port 0 = any free port
+  std::string instructor;                      // source spec (required unless mode off)
   std::string endpoint, model, system_prompt;  // openai source
-  std::string key_env = "OPENAI_API_KEY";    // openai source: variable holding the key (may be unset)
+  std::string key_env = "OPENAI_API_KEY";      // openai source: variable holding the key (may be unset)
   double instructor_timeout_s = 10.0;
-  int delay_ms = 0;                          // text source
-  std::string store, rewards;                // store-backed sources
+  int delay_ms = 0;            // text source
+  std::string store, rewards;  // store-backed sources
   uint64_t seed = 0;
-  std::string image_keys;                    // comma-separated, at most three
+  std::string image_keys;  // comma-separated, at most three
   std::string mode = "async";
   std::string phases_path;
   std::string composite = "fix";
@@ -39,8 +39,8 @@ struct ServeSettings {
   std::string metrics;
   size_t max_frame_bytes = 64u << 20;
   int threads = 2;
-  std::string api_key_env;                   // clients must send this variable's value
-  std::string upstream_key_env;              // sent upstream
+  std::string api_key_env;       // clients must send this variable's value
+  std::string upstream_key_env;  // sent upstream
   std::string reset_key = "demian/reset";
 };
 

@@ -4,6 +4,11 @@
 // Paths default to the build and source trees this test was built from; environment variables
 // override them: DEMIAN_BIN (the binary), DEMIAN_SOURCE_DIR, DEMIAN_FIXTURES (default
 // <source>/../shared/fixtures; may be absent in a clone without ../shared), DEMIAN_TEST_TMP.
+//
+// Ownership: a TempDir owns its directory (removed on destruction unless the test failed); a
+// Background owns its child process (killed and reaped on destruction) and the pipe of its
+// stdout. Thread-safety: helpers may be called from any test thread; one Background or TempDir
+// object is used by one thread at a time.
 #pragma once
 
 #include <gtest/gtest.h>

@@ -13,6 +13,8 @@
 //   a "plan" atom (not a subtask); episode 1 has an empty list; file-001 has no such column.
 //   extras/episode_000000/ep_meta.json: RoboCasa-style object_cfgs and fixture_refs.
 // Videos are made with the ffmpeg CLI (testsrc, 64x64, 10 fps, H.264).
+// Ownership: writes under the directory it is given and keeps nothing. Thread-safety: concurrent
+// calls must write to distinct directories.
 #pragma once
 
 #include <filesystem>

@@ -11,6 +11,8 @@
 //   * numeric arrays zero-padded, image arrays padded with copies of the last JPEG, to a multiple
 //     of 100 frames; annotations as one JSON string per element, one chunk of all N.
 // Header-only; the test binary links libzstd and libturbojpeg through demian_dataset.
+// Ownership: the functions write files under the directory they are given and keep nothing.
+// Thread-safety: free functions; concurrent calls must write to distinct directories.
 #pragma once
 
 #include <turbojpeg.h>

@@ -1,4 +1,4 @@
-#include "serve/fake_policy_server.h"
+#include "testing/fake_policy_server.h"
 
 #include <sys/socket.h>
 

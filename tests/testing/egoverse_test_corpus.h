@@ -12,11 +12,13 @@
 // Episode B "2026-03-15-14-25-00-000000.zarr": 100 frames (no padding), left hand lifts 0.9 ->
 //   1.2 m over frames 20-79, right hand never tracked (every row the sentinel); one span "raise
 //   the cup" 0-99.
+// Ownership: the specs are values; WriteCorpus writes both episodes under `root` and keeps
+// nothing. Thread-safety: free functions; concurrent WriteCorpus calls need distinct roots.
 #pragma once
 
 #include <string>
 
-#include "dataset/egoverse_test_writer.h"
+#include "testing/egoverse_test_writer.h"
 
 namespace demian::dataset::egoverse_test {
 
