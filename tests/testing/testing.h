@@ -8,7 +8,7 @@
 // Ownership: a TempDir owns its directory (removed on destruction unless the test failed); a
 // Background owns its child process (killed and reaped on destruction) and the pipe of its
 // stdout. Thread-safety: helpers may be called from any test thread; one Background or TempDir
-// object is used by one thread at a time.
+// object is used by one thread at a time. SampleDataset is safe across threads and processes.
 #pragma once
 
 #include <gtest/gtest.h>
@@ -78,6 +78,17 @@ std::string SourceDir();
 std::string ToolBin(const std::string& name);
 // Absolute path of ../shared/fixtures/<rel>, or "" when the fixtures are not present.
 std::string FixturePath(const std::string& rel);
+
+// The dataset `demian sample --out DIR <options...>` writes, generated once and shared: by every
+// test asking for the same options and `name`, in this process and in every other (ctest runs
+// each test case as its own process, often in parallel). The first caller generates it under
+// <DEMIAN_TEST_TMP>/fixtures/sample-<key>/<name> — under an flock, into a temporary directory
+// renamed into place, so others wait for it and never see half of it; later callers reuse it.
+// The key covers `options`, `name` and the demian binary's size and mtime, so a rebuilt binary
+// generates afresh. Its files are read-only: copy the dataset before changing it. Returns the
+// dataset's path, or "" with the reason in `*error`.
+std::string SampleDataset(const std::vector<std::string>& options, const std::string& name = "ds",
+                          std::string* error = nullptr);
 
 std::string ReadFile(const std::string& path);
 void WriteFile(const std::string& path, const std::string& content);
