@@ -5,6 +5,7 @@
 
 #include "cli/command.h"
 #include "export/export.h"
+#include "store/merge.h"
 #include "store/store.h"
 
 namespace {
@@ -30,23 +31,35 @@ int RunExport(int argc, char** argv) {
 }
 
 int RunMerge(int argc, char** argv) {
-  CLI::App app{"Merge shard stores into one (upsert by segment and annotation key).", "demian merge"};
+  CLI::App app{"Merge shard stores into one (upsert by segment and annotation key). Refuses stores of\n"
+               "different datasets, backends/models or prompt versions unless --allow-mixed.",
+               "demian merge"};
   std::string out;
   std::vector<std::string> inputs;
+  demian::store::MergeOptions o;
   app.add_option("out", out, "Merged store (created if absent)")->required();
   app.add_option("stores", inputs, "Shard stores")->required();
+  app.add_flag("--allow-mixed", o.allow_mixed,
+               "Merge stores of different datasets, backends/models or prompt versions anyway");
   DEMIAN_PARSE(app, argc, argv);
-  auto st = demian::store::Store::Open(out);
-  if (!st.ok()) return demian::cli::Fail("merge", st.status());
-  for (const auto& in : inputs) {
-    if (auto s = st->MergeFrom(in); !s.ok()) return demian::cli::Fail("merge", s);
+  auto report = demian::store::MergeStores(out, inputs, o);
+  if (!report.ok()) return demian::cli::Fail("merge", report.status());
+  for (const auto& p : report->inputs) {
+    std::string statuses;
+    for (const auto& [status, n] : p.by_status)
+      statuses += (statuses.empty() ? "" : ", ") + std::to_string(n) + " " + status;
+    std::fprintf(stderr, "merge: %s: %lld segments, %lld annotations%s%s%s\n", p.path.c_str(),
+                 static_cast<long long>(p.segments), static_cast<long long>(p.annotations),
+                 statuses.empty() ? "" : " (", statuses.c_str(), statuses.empty() ? "" : ")");
   }
-  auto segs = st->Segments();
-  auto anns = st->Annotations();
-  if (!segs.ok()) return demian::cli::Fail("merge", segs.status());
-  if (!anns.ok()) return demian::cli::Fail("merge", anns.status());
-  std::fprintf(stderr, "merge: %zu stores -> %s: %zu segments, %zu annotations\n", inputs.size(), out.c_str(),
-               segs->size(), anns->size());
+  std::fprintf(stderr, "merge: %zu stores -> %s: %lld segments, %lld annotations", inputs.size(), out.c_str(),
+               static_cast<long long>(report->segments), static_cast<long long>(report->annotations));
+  if (report->overlapping_segments > 0 || report->overlapping_annotations > 0)
+    std::fprintf(stderr, " (%lld segments and %lld annotations were in more than one store)",
+                 static_cast<long long>(report->overlapping_segments),
+                 static_cast<long long>(report->overlapping_annotations));
+  std::fprintf(stderr, "\n");
+  std::printf("%s\n", demian::store::MergeReportJson(*report).c_str());
   return 0;
 }
 

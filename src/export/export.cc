@@ -1,4 +1,5 @@
 #include "export/export.h"
+#include "export/lerobot_language.h"
 
 #include <filesystem>
 #include <set>
@@ -141,13 +142,15 @@ Result<ExportSummary> ExportLeRobot(const ExportOptions& o) {
     std::string sql =
         "COPY (SELECT d.* EXCLUDE (" + exclude + "), COALESCE((SELECT l.items FROM seg_lang l "
         "WHERE l.episode_index = d.episode_index AND d.__frame >= l.from_frame AND d.__frame < l.to_frame LIMIT 1), "
-        "[]) AS language_persistent FROM (SELECT *, " + frame_expr + " AS __frame FROM read_parquet(" +
+        "[]) AS language_persistent" + LanguageEventsColumn(names) + " FROM (SELECT *, " + frame_expr +
+        " AS __frame FROM read_parquet(" +
         Quote(it->path().string()) + ") d) d ORDER BY d.\"index\") TO " + Quote((out / rel).string()) +
         " (FORMAT parquet)";
     Status s = con.Execute(sql);
     if (!s.ok()) return s.WithContext("writing " + (out / rel).string());
     sum.files++;
   }
+  DEMIAN_RETURN_IF_ERROR(DeclareLanguageFeatures((out / "meta" / "info.json").string()));
   DEMIAN_ASSIGN_OR_RETURN(auto counts, con.Query("SELECT count(*), COALESCE(sum(len(items)), 0) FROM seg_lang"));
   sum.segments = counts.Int(0, 0);
   sum.annotations = counts.Int(1, 0);

@@ -10,8 +10,11 @@
 //     `language_persistent` column: for every frame row, the list of the annotations of the
 //     segment holding that frame, one struct per (segment, aspect) with role = "assistant",
 //     content = the text, style = the aspect, timestamp = the segment's start in seconds,
-//     camera = NULL, tool_calls = NULL. Every other column keeps its name and type; meta/ is
-//     copied; videos are symbolic links to the source files, not copies.
+//     camera = NULL, tool_calls = NULL; and a `language_events` column (an empty list per frame:
+//     DeMiAn writes no events; a source's own column is kept). meta/info.json declares both as
+//     features {"dtype": "language", "shape": [1], "names": null} (lerobot_language.h). Every
+//     other column keeps its name and type; meta/ is copied; videos are symbolic links to the
+//     source files, not copies.
 //
 // Thread-safety: functions open their own connections; do not export into a path another
 // process is writing.

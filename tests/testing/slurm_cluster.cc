@@ -1,0 +1,291 @@
+#include "testing/slurm_cluster.h"
+
+#include <dirent.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <thread>
+
+extern char** environ;
+
+namespace demian::testing {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+const char* const kBinaries[] = {"munged", "slurmctld", "slurmd", "sbatch", "scontrol", "scancel", "squeue", "sinfo"};
+
+// Absolute path of `name` on PATH or in the sbin directories (root's PATH may lack them).
+std::string FindBinary(const std::string& name) {
+  std::string path = std::getenv("PATH") ? std::getenv("PATH") : "";
+  path += ":/usr/sbin:/sbin:/usr/bin:/bin";
+  std::stringstream ss(path);
+  std::string dir;
+  while (std::getline(ss, dir, ':')) {
+    if (dir.empty()) continue;
+    fs::path p = fs::path(dir) / name;
+    if (access(p.c_str(), X_OK) == 0) return p.string();
+  }
+  return "";
+}
+
+int FreePort() {
+  int fd = socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return 0;
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof addr;
+  int port = 0;
+  if (bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0 &&
+      getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) == 0)
+    port = ntohs(addr.sin_port);
+  close(fd);
+  return port;
+}
+
+std::string ShortHostname() {
+  char buf[256] = {0};
+  if (gethostname(buf, sizeof buf - 1) != 0) return "localhost";
+  std::string h = buf;
+  return h.substr(0, h.find('.'));
+}
+
+bool Alive(int pid) { return pid > 0 && kill(pid, 0) == 0; }
+
+// Waits up to `timeout_s` for child `pid` to exit; true when it did (and was reaped).
+bool WaitChild(int pid, double timeout_s) {
+  auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  while (std::chrono::steady_clock::now() < deadline) {
+    int status = 0;
+    pid_t r = waitpid(pid, &status, WNOHANG);
+    if (r == pid || r < 0) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
+}
+
+std::string Tail(const std::string& path, size_t bytes) {
+  std::string s = ReadFile(path);
+  return s.size() > bytes ? s.substr(s.size() - bytes) : s;
+}
+
+}  // namespace
+
+std::string SlurmCluster::Unavailable() {
+  if (geteuid() != 0) return "not root (a private Slurm cluster runs with SlurmUser=root)";
+  for (const char* b : kBinaries)
+    if (FindBinary(b).empty()) return std::string(b) + " not installed (Debian packages munge, slurm-wlm)";
+  return "";
+}
+
+SlurmCluster::SlurmCluster(std::string dir) : dir_(std::move(dir)) {
+  conf_ = (fs::path(dir_) / "slurm.conf").string();
+  marker_ = "DEMIAN_SLURM_TEST_DIR=" + dir_;
+}
+
+SlurmCluster::~SlurmCluster() { Shutdown(); }
+
+int SlurmCluster::Spawn(const std::vector<std::string>& argv, const std::string& log) const {
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
+  posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+  posix_spawn_file_actions_adddup2(&fa, 1, 2);
+  std::vector<std::string> envs;
+  for (char** e = environ; *e; ++e)
+    if (std::string(*e).rfind("SLURM_CONF=", 0) != 0) envs.emplace_back(*e);
+  envs.push_back("SLURM_CONF=" + conf_);
+  envs.push_back(marker_);
+  std::vector<char*> envp, args;
+  for (auto& e : envs) envp.push_back(e.data());
+  envp.push_back(nullptr);
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  pid_t pid = -1;
+  int rc = posix_spawn(&pid, args[0], &fa, nullptr, args.data(), envp.data());
+  posix_spawn_file_actions_destroy(&fa);
+  return rc == 0 ? pid : -1;
+}
+
+bool SlurmCluster::Start(double timeout_s) {
+  if (std::string why = Unavailable(); !why.empty()) {
+    error_ = why;
+    return false;
+  }
+  const fs::path d(dir_);
+  for (const char* sub : {"state", "spool", "log"}) fs::create_directories(d / sub);
+  // munged refuses a key readable by others.
+  const std::string key = (d / "munge.key").string();
+  {
+    std::random_device rd;
+    std::string bytes(1024, '\0');
+    for (auto& c : bytes) c = static_cast<char>(rd());
+    WriteFile(key, bytes);
+    chmod(key.c_str(), 0400);
+  }
+  const std::string socket = (d / "munge.sock").string();
+  munged_ = Spawn({FindBinary("munged"), "--foreground", "--force", "--key-file", key, "--socket", socket,
+                   "--pid-file", (d / "munged.pid").string(), "--log-file", (d / "log/munged.log").string(),
+                   "--seed-file", (d / "munge.seed").string()},
+                  (d / "log/munged.out").string());
+  const int ctld_port = FreePort(), slurmd_port = FreePort();
+  const std::string host = ShortHostname();
+  std::ostringstream c;
+  c << "# generated by tests/testing/slurm_cluster.cc\n"
+    << "ClusterName=demiantest\n"
+    << "SlurmctldHost=" << host << "(127.0.0.1)\n"
+    << "SlurmUser=root\nSlurmdUser=root\n"
+    << "AuthType=auth/munge\nAuthInfo=socket=" << socket << "\nCredType=cred/munge\n"
+    << "SlurmctldPort=" << ctld_port << "\nSlurmdPort=" << slurmd_port << "\n"
+    << "StateSaveLocation=" << (d / "state").string() << "\n"
+    << "SlurmdSpoolDir=" << (d / "spool").string() << "\n"
+    << "SlurmctldPidFile=" << (d / "slurmctld.pid").string() << "\n"
+    << "SlurmdPidFile=" << (d / "slurmd.pid").string() << "\n"
+    << "SlurmctldLogFile=" << (d / "log/slurmctld.log").string() << "\n"
+    << "SlurmdLogFile=" << (d / "log/slurmd.log").string() << "\n"
+    << "ProctrackType=proctrack/linuxproc\nTaskPlugin=task/none\nJobAcctGatherType=jobacct_gather/none\n"
+    << "MpiDefault=none\n"
+    // CR_Core: memory is not consumed, so both CPUs run array tasks at once.
+    << "SelectType=select/cons_tres\nSelectTypeParameters=CR_Core\n"
+    << "ReturnToService=2\n"
+    // sbatch --wait polls every 2 s while MinJobAge/3 is below its next step (8 s).
+    << "MinJobAge=5\n"
+    << "NodeName=" << host << " NodeAddr=127.0.0.1 CPUs=2 State=UNKNOWN\n"
+    << "PartitionName=debug Nodes=" << host << " Default=YES MaxTime=INFINITE State=UP\n";
+  WriteFile(conf_, c.str());
+
+  auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  while (!fs::exists(socket) && std::chrono::steady_clock::now() < deadline && Alive(munged_))
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  if (!fs::exists(socket)) {
+    error_ = "munged did not start\n" + LogTails();
+    return false;
+  }
+  started_ = true;
+  slurmctld_ = Spawn({FindBinary("slurmctld"), "-D", "-f", conf_}, (d / "log/slurmctld.out").string());
+  slurmd_ = Spawn({FindBinary("slurmd"), "-D", "-f", conf_}, (d / "log/slurmd.out").string());
+  while (std::chrono::steady_clock::now() < deadline) {
+    auto r = Run({FindBinary("sinfo"), "-h", "-o", "%T"});
+    if (r.exit_code == 0 && r.out.rfind("idle", 0) == 0) return true;
+    if (!Alive(slurmctld_) || !Alive(slurmd_)) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+  error_ = "the Slurm node did not become idle\n" + LogTails();
+  return false;
+}
+
+std::vector<std::string> SlurmCluster::Env(const std::vector<std::string>& argv,
+                                           const std::vector<std::string>& extra_env) const {
+  std::vector<std::string> out = {"env", "SLURM_CONF=" + conf_, marker_};
+  out.insert(out.end(), extra_env.begin(), extra_env.end());
+  for (size_t i = 0; i < argv.size(); ++i) {
+    // Slurm's client binaries by absolute path (they may live outside the test's PATH).
+    std::string a = argv[i];
+    if (i == 0 && a.find('/') == std::string::npos) {
+      std::string found = FindBinary(a);
+      if (!found.empty()) a = found;
+    }
+    out.push_back(a);
+  }
+  return out;
+}
+
+RunResult SlurmCluster::Run(const std::vector<std::string>& argv, const std::vector<std::string>& extra_env) const {
+  return testing::Run(Env(argv, extra_env));
+}
+
+std::string SlurmCluster::JobState(const std::string& job_id) const {
+  auto r = Run({"squeue", "-h", "-j", job_id, "-o", "%T"});
+  std::string s = r.out;
+  while (!s.empty() && (s.back() == '\n' || s.back() == ' ')) s.pop_back();
+  return r.exit_code == 0 ? s : "";
+}
+
+std::vector<int> SlurmCluster::LeftoverPids() const {
+  std::vector<int> pids;
+  DIR* proc = opendir("/proc");
+  if (!proc) return pids;
+  const int self = getpid();
+  while (dirent* e = readdir(proc)) {
+    int pid = std::atoi(e->d_name);
+    if (pid <= 0 || pid == self) continue;
+    std::ifstream f(std::string("/proc/") + e->d_name + "/environ", std::ios::binary);
+    std::string var;
+    while (std::getline(f, var, '\0')) {
+      if (var == marker_) {
+        pids.push_back(pid);
+        break;
+      }
+    }
+  }
+  closedir(proc);
+  return pids;
+}
+
+bool SlurmCluster::Shutdown() {
+  bool clean = true;
+  if (started_) {
+    started_ = false;
+    if (Alive(slurmctld_)) {
+      (void)Run({"scancel", "--full", "--quiet", "--user=root"});
+      // Running tasks end within a second or two of the cancel; give them up to 10 s.
+      for (int i = 0; i < 50; ++i) {
+        auto q = Run({"squeue", "-h", "-o", "%i"});
+        if (q.exit_code != 0 || q.out.empty()) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      }
+      (void)Run({"scontrol", "shutdown"});
+    }
+    for (int* pid : {&slurmd_, &slurmctld_}) {
+      if (*pid <= 0) continue;
+      if (!WaitChild(*pid, 15)) {
+        clean = false;
+        kill(*pid, SIGKILL);
+        WaitChild(*pid, 5);
+      }
+      *pid = -1;
+    }
+  }
+  if (munged_ > 0) {
+    kill(munged_, SIGTERM);
+    if (!WaitChild(munged_, 10)) {
+      clean = false;
+      kill(munged_, SIGKILL);
+      WaitChild(munged_, 5);
+    }
+    munged_ = -1;
+  }
+  // Anything left (a slurmstepd or a job process that outlived its daemons) is killed by pid.
+  for (int round = 0; round < 20; ++round) {
+    auto left = LeftoverPids();
+    if (left.empty()) break;
+    clean = false;
+    for (int pid : left) kill(pid, SIGKILL);
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return clean;
+}
+
+std::string SlurmCluster::LogTails() const {
+  std::string out;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(fs::path(dir_) / "log", ec)) {
+    out += "--- " + e.path().filename().string() + " (tail)\n" + Tail(e.path().string(), 1500) + "\n";
+  }
+  return out;
+}
+
+}  // namespace demian::testing
