@@ -165,7 +165,7 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   if (o.frames < 1 || o.frames > 64) return Status::InvalidArgument("--frames must be between 1 and 64");
   if (o.max_sentences < 1) return Status::InvalidArgument("--max-sentences must be at least 1");
 
-  DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(o.dataset));
+  DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(o.dataset, o.open));
   const auto& info = ds->info();
   DEMIAN_ASSIGN_OR_RETURN(auto embodiment, dataset::ResolveEmbodiment(info, o.embodiment));
   const std::string prompt_set =

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "backend/backend.h"
+#include "dataset/dataset.h"
 #include "common/status.h"
 #include "segment/segment.h"
 
@@ -38,6 +39,7 @@ struct JobOptions {
   int frame_height = 0;
   segment::Strategy strategy = segment::Strategy::kLabels;
   std::string embodiment;  // "" = resolve from the dataset
+  dataset::OpenOptions open;  // --state-key / --action-key
   int max_sentences = 2;
   bool joint = false;  // one call per segment with all aspects
   int shard_index = 0;

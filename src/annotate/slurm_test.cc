@@ -206,7 +206,7 @@ TEST_F(SlurmShards, CancelledTaskResubmittedAloneCompletesTheMerge) {
   FakeVlm fast;
   ASSERT_GT(fast.port, 0);
   const StoreContent single = ReadContent(SingleRun(fast));
-  FakeVlm vlm({"--delay-ms", "150"});
+  FakeVlm vlm({"--delay-ms", "300"});
   ASSERT_GT(vlm.port, 0);
 
   const int victim = 1;
@@ -221,7 +221,7 @@ TEST_F(SlurmShards, CancelledTaskResubmittedAloneCompletesTheMerge) {
   while (!fs::exists(Shard(victim)) && std::chrono::steady_clock::now() < deadline)
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   ASSERT_TRUE(fs::exists(Shard(victim))) << cluster_->LogTails();
-  std::this_thread::sleep_for(std::chrono::milliseconds(800));
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
   ASSERT_EQ(cluster_->JobState(task), "RUNNING") << "task " << task << " finished before it could be cancelled";
   auto cancel = cluster_->Run({"scancel", task});
   ASSERT_EQ(cancel.exit_code, 0) << cancel.err;
@@ -286,6 +286,50 @@ TEST(SlurmScript, SubsetArrayWithoutShardCountIsRefused) {
                                   testing::SourceDir() + "/scripts/slurm/annotate.sbatch"});
   EXPECT_EQ(no_dataset.exit_code, 2);
   EXPECT_NE(no_dataset.err.find("DEMIAN_DATASET"), std::string::npos) << no_dataset.err;
+}
+
+
+// deploy/annotate-indexed-job.yaml parses as YAML (PyYAML, no kubectl) and is the indexed-Job
+// equivalent of the Slurm array: one shard per completion index into its own store, against the
+// VLM server of its own pod.
+TEST(Deploy, KubernetesIndexedJobManifestShardsByCompletionIndex) {
+  const std::string manifest = testing::SourceDir() + "/deploy/annotate-indexed-job.yaml";
+  auto r = testing::Run({"python3", "-c",
+                         "import json, sys, yaml\n"
+                         "json.dump(list(yaml.safe_load_all(open(sys.argv[1]))), sys.stdout)",
+                         manifest});
+  if (r.exit_code != 0 && (r.err.find("No module named") != std::string::npos || r.err.find("cannot spawn") == 0))
+    GTEST_SKIP() << "python3 with PyYAML (Debian python3-yaml) not installed";
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto docs = nlohmann::json::parse(r.out, nullptr, false);
+  ASSERT_TRUE(docs.is_array() && docs.size() == 1) << r.out;
+  const auto& job = docs[0];
+  EXPECT_EQ(job["apiVersion"], "batch/v1");
+  EXPECT_EQ(job["kind"], "Job");
+  const auto& spec = job["spec"];
+  EXPECT_EQ(spec["completionMode"], "Indexed");
+  ASSERT_TRUE(spec["completions"].is_number_integer());
+  const int n = spec["completions"].get<int>();
+  EXPECT_EQ(spec["parallelism"].get<int>(), n);
+  const auto& pod = spec["template"]["spec"];
+  EXPECT_EQ(pod["restartPolicy"], "Never");
+  // The VLM server is a native sidecar, so the pod completes when demian exits.
+  ASSERT_TRUE(pod["initContainers"].is_array());
+  EXPECT_EQ(pod["initContainers"][0]["restartPolicy"], "Always");
+  const nlohmann::json* annotate = nullptr;
+  for (const auto& c : pod["containers"])
+    if (c["name"] == "annotate") annotate = &c;
+  ASSERT_NE(annotate, nullptr);
+  std::string shards;
+  for (const auto& e : (*annotate)["env"])
+    if (e["name"] == "DEMIAN_SHARDS") shards = e["value"].get<std::string>();
+  EXPECT_EQ(shards, std::to_string(n)) << "DEMIAN_SHARDS must equal completions";
+  std::string script;
+  for (const auto& a : (*annotate)["args"]) script += a.get<std::string>();
+  for (const char* want : {"--shard $JOB_COMPLETION_INDEX/$DEMIAN_SHARDS", "shard-$JOB_COMPLETION_INDEX.duckdb",
+                           "--endpoint http://127.0.0.1:8000/v1", "pipefail"})
+    EXPECT_NE(script.find(want), std::string::npos) << want << " in\n" << script;
+  EXPECT_EQ(script.find("OPENAI_API_KEY="), std::string::npos) << "keys come from a Secret, not the manifest";
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 #include <string>
 #include <utility>
 
+#include "backend/kinematic_fk.h"
 #include "backend/kinematic_internal.h"
 #include "backend/reply.h"
 
@@ -49,7 +50,9 @@ class KinematicBackend final : public Backend {
     reply.model = kKinematicModel;
     reply.tokens_cached = 0;  // no model, no tokens: known zero, not unknown
     try {
-      Answer(request, &reply);
+      // Joint-space arms whose link geometry is known: describe the end-effector's path.
+      kinematic::FkView fk;
+      Answer(kinematic::ApplyForwardKinematics(request, &fk) ? fk.request : request, &reply);
     } catch (const std::exception& e) {
       // Nothing below throws by design; an allocation failure must still yield an answer.
       for (const auto& aspect : request.aspects) reply.results[aspect] = Failed(std::string("kinematic: ") + e.what());

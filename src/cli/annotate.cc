@@ -44,6 +44,8 @@ int RunAnnotate(int argc, char** argv) {
   app.add_option("--strategy", strategy, "Segmentation: episode | labels | gripper")
       ->check(CLI::IsMember({"episode", "labels", "gripper"}));
   app.add_option("--embodiment", o.embodiment, "Embodiment preset name or JSON file (default: auto)");
+  app.add_option("--state-key", o.open.state_key, "LeRobot feature to read as the state (default: detected)");
+  app.add_option("--action-key", o.open.action_key, "LeRobot feature to read as the action (default: detected)");
   app.add_option("--concurrency", oa.concurrency, "Requests in flight (openai)")->check(CLI::Range(1, 1024));
   app.add_option("--mode", mode, "per-aspect (one call per aspect) | joint (one call, four fields)")
       ->check(CLI::IsMember({"per-aspect", "joint"}));

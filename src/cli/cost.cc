@@ -54,6 +54,9 @@ int RunCost(int argc, char** argv) {
   app.add_option("--preset", preset, "Named preset from the model table (paper = the seed's figures)");
   app.add_option("--segments", segments, "Number of segments (clips)");
   app.add_option("--dataset", dataset, "Count segments (and frame size) from this dataset instead");
+  demian::dataset::OpenOptions open;
+  app.add_option("--state-key", open.state_key, "With --dataset: LeRobot feature read as the state (default: detected)");
+  app.add_option("--action-key", open.action_key, "With --dataset: LeRobot feature read as the action (default: detected)");
   app.add_option("--strategy", strategy, "Segmentation used with --dataset")->check(CLI::IsMember({"episode", "labels", "gripper"}));
   app.add_option("--frames", frames, "Frames per call")->check(CLI::Range(1, 64));
   app.add_option("--width", width, "Frame width in pixels")->check(CLI::Range(1, 8192));
@@ -150,7 +153,7 @@ int RunCost(int argc, char** argv) {
       return demian::cli::Fail("cost", demian::Status::InvalidArgument("model '" + model +
                                                                        "' is not in the model table; add it to presets/models.json"));
     if (!dataset.empty()) {
-      auto ds = demian::dataset::Dataset::Open(dataset);
+      auto ds = demian::dataset::Dataset::Open(dataset, open);
       if (!ds.ok()) return demian::cli::Fail("cost", ds.status());
       for (const auto& c : (*ds)->info().cameras)
         if (c.present && app.count("--width") == 0 && app.count("--height") == 0) {

@@ -60,7 +60,9 @@ nlohmann::json ToJson(const dataset::Dataset& ds) {
   j["cameras"] = nlohmann::json::array();
   for (const auto& c : info.cameras)
     j["cameras"].push_back({{"key", c.key}, {"codec", c.codec}, {"width", c.width}, {"height", c.height},
-                            {"present", c.present}});
+                            {"present", c.present}, {"missing_hint", c.missing_hint}});
+  j["state_key"] = info.state_key;
+  j["action_key"] = info.action_key;
   j["state_dim"] = info.state_dim;
   j["action_dim"] = info.action_dim;
   j["state_names"] = info.state_names;
@@ -87,10 +89,15 @@ void PrintHuman(const dataset::Dataset& ds) {
   if (auto declared = DeclaredFramesIfDifferent(info))
     std::printf("          (info.json declares total_frames %lld; the count above sums the episode lengths)\n",
                 static_cast<long long>(*declared));
-  std::printf("state     %d%s%s\n", info.state_dim, info.state_names.empty() ? "" : "  ",
-              Join(info.state_names, 8).c_str());
-  std::printf("action    %d%s%s\n", info.action_dim, info.action_names.empty() ? "" : "  ",
-              Join(info.action_names, 8).c_str());
+  // Which column each vector comes from, when the format has columns (LeRobot).
+  auto column = [&](const std::string& key) {
+    if (info.format != dataset::Format::kLeRobot) return std::string();
+    return key.empty() ? std::string("  (no usable column)") : "  (column " + key + ")";
+  };
+  std::printf("state     %d%s%s%s\n", info.state_dim, column(info.state_key).c_str(),
+              info.state_names.empty() ? "" : "  ", Join(info.state_names, 8).c_str());
+  std::printf("action    %d%s%s%s\n", info.action_dim, column(info.action_key).c_str(),
+              info.action_names.empty() ? "" : "  ", Join(info.action_names, 8).c_str());
   if (info.cameras.empty()) {
     std::printf("cameras   none\n");
   } else {
@@ -98,6 +105,8 @@ void PrintHuman(const dataset::Dataset& ds) {
     for (const auto& c : info.cameras)
       std::printf("  %-40s %-6s %dx%d  %s\n", c.key.c_str(), c.codec.empty() ? "?" : c.codec.c_str(), c.width,
                   c.height, c.present ? "present" : "NOT PRESENT (no files)");
+    for (const auto& c : info.cameras)
+      if (!c.present && !c.missing_hint.empty()) std::printf("    %s: %s\n", c.key.c_str(), c.missing_hint.c_str());
   }
   auto tasks = TaskSample(ds);
   if (!tasks.empty()) {
@@ -110,11 +119,14 @@ int RunInspect(int argc, char** argv) {
   CLI::App app{"Show what a dataset holds: format, episodes, frames, fps, tasks, cameras, state/action"};
   std::string path;
   bool json = false;
+  dataset::OpenOptions open;
   app.add_option("DATASET", path, "dataset directory (LeRobot) or file")->required();
+  app.add_option("--state-key", open.state_key, "LeRobot feature to read as the state (default: detected)");
+  app.add_option("--action-key", open.action_key, "LeRobot feature to read as the action (default: detected)");
   app.add_flag("--json", json, "print one JSON object instead of the summary");
   DEMIAN_PARSE(app, argc, argv);
 
-  auto ds = dataset::Dataset::Open(path);
+  auto ds = dataset::Dataset::Open(path, open);
   if (!ds.ok()) return Fail("inspect", ds.status());
   if (json) {
     std::printf("%s\n", ToJson(**ds).dump(2, ' ', false, nlohmann::json::error_handler_t::replace).c_str());

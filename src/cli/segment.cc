@@ -34,7 +34,10 @@ int RunSegment(int argc, char** argv) {
   std::string path, strategy_name = "gripper", embodiment_name;
   std::optional<int64_t> episode;
   bool json = false;
+  dataset::OpenOptions open;
   app.add_option("DATASET", path, "dataset directory (LeRobot) or file (HDF5)")->required();
+  app.add_option("--state-key", open.state_key, "LeRobot feature to read as the state (default: detected)");
+  app.add_option("--action-key", open.action_key, "LeRobot feature to read as the action (default: detected)");
   app.add_option("--strategy", strategy_name,
                  "episode (whole episodes), labels (the dataset's subtask spans) or gripper (split at "
                  "gripper releases)")
@@ -48,7 +51,7 @@ int RunSegment(int argc, char** argv) {
 
   auto strategy = segment::ParseStrategy(strategy_name);
   if (!strategy.ok()) return Fail("segment", strategy.status());
-  auto ds = dataset::Dataset::Open(path);
+  auto ds = dataset::Dataset::Open(path, open);
   if (!ds.ok()) return Fail("segment", ds.status());
   auto embodiment = dataset::ResolveEmbodiment((*ds)->info(), embodiment_name);
   if (!embodiment.ok()) return Fail("segment", embodiment.status());

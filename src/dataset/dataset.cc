@@ -52,7 +52,14 @@ bool HasExtension(const fs::path& p, std::initializer_list<const char*> exts) {
 
 }  // namespace
 
-Result<std::unique_ptr<Dataset>> Dataset::Open(const std::string& path) {
+Result<std::unique_ptr<Dataset>> Dataset::Open(const std::string& path) { return Open(path, OpenOptions{}); }
+
+Result<std::unique_ptr<Dataset>> Dataset::Open(const std::string& path, const OpenOptions& options) {
+  const bool keys = !options.state_key.empty() || !options.action_key.empty();
+  auto no_keys = [&](const std::string& what) {
+    return Status::InvalidArgument(path + ": --state-key/--action-key choose LeRobot feature columns; this is " +
+                                   what);
+  };
   std::error_code ec;
   fs::path p = fs::absolute(fs::path(path), ec);
   if (ec) p = fs::path(path);
@@ -62,13 +69,15 @@ Result<std::unique_ptr<Dataset>> Dataset::Open(const std::string& path) {
   // --- HDF5 (robomimic / RoboCasa, MolmoBot): a regular file ending .h5 / .hdf5 -------------
   // A file whose root holds traj_<i> groups is MolmoBot's; anything else robomimic's.
   if (fs::is_regular_file(st) && HasExtension(p, {".h5", ".hdf5"})) {
+    if (keys) return no_keys("an HDF5 file");
     if (IsMolmoBotFile(p.string())) return OpenMolmoBot(p.string());
     return OpenHdf5(p.string());
   }
 
   // --- LeRobot v2.x / v3.0: a directory with meta/info.json ----------------------------------
   if (fs::is_directory(st)) {
-    if (fs::exists(p / "meta" / "info.json", ec)) return OpenLeRobot(p.string());
+    if (fs::exists(p / "meta" / "info.json", ec)) return OpenLeRobot(p.string(), options);
+    if (keys) return no_keys("not a LeRobot dataset");
     // --- MolmoBot: a directory of traj*.h5 files (house_<h>/trajectories_batch_k_of_n.h5) --
     if (IsMolmoBotDirectory(p.string())) return OpenMolmoBot(p.string());
     // A directory that looks like a LeRobot dataset with its info.json gone is a broken

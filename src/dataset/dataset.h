@@ -45,6 +45,7 @@ struct Camera {
   int width = 0;
   int height = 0;
   bool present = false;  // its files (or arrays) exist for at least the first episode
+  std::string missing_hint;  // when !present: where files with the expected names are, or ""
 };
 
 struct Info {
@@ -61,6 +62,10 @@ struct Info {
   int action_dim = 0;
   std::vector<std::string> state_names;   // per index, when the metadata names them
   std::vector<std::string> action_names;
+  // LeRobot: the feature columns read as state and action (detected or chosen, see
+  // lerobot_features.h); "" when none is usable, and for other formats.
+  std::string state_key;
+  std::string action_key;
   nlohmann::json raw_info;  // meta/info.json as read (LeRobot), or the file's attributes
 };
 
@@ -115,10 +120,19 @@ struct EpisodeMeta {
   nlohmann::json raw;                // the sidecar as read
 };
 
+// Choices a user can make when opening (the CLI's --state-key / --action-key).
+struct OpenOptions {
+  std::string state_key;   // LeRobot feature to read as the state ("" = detect)
+  std::string action_key;  // ... as the action ("" = detect)
+};
+
 class Dataset {
  public:
   // Detects the format of `path` and opens it; reads and validates the metadata.
+  // kInvalidArgument when `options` name keys for a format that has no feature columns (only
+  // LeRobot datasets do), or keys that are not usable features.
   static Result<std::unique_ptr<Dataset>> Open(const std::string& path);
+  static Result<std::unique_ptr<Dataset>> Open(const std::string& path, const OpenOptions& options);
 
   virtual ~Dataset() = default;
 

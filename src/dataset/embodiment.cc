@@ -229,6 +229,9 @@ Result<Preset> ParsePreset(const std::string& file, const json& j) {
     if (!pos || !quat) return r.Error("head", "needs both \"pos\" and \"quat\"");
     e.head = HeadSpec{std::move(*pos), std::move(*quat)};
   }
+  if (auto k = j.find("kinematics"); k != j.end() && !k->is_null()) {
+    DEMIAN_ASSIGN_OR_RETURN(e.kinematics, ParseKinematicChain(*k, file));
+  }
   if (auto a = j.find("axes"); a != j.end()) {
     DEMIAN_RETURN_IF_ERROR(r.Object(*a, "axes"));
     struct Axis {
@@ -346,6 +349,12 @@ Result<Embodiment> Bind(Preset p, const Info& info) {
     for (int i : e.head->quat.indices) DEMIAN_RETURN_IF_ERROR(check(e.head->quat.source, i, "head quat"));
   }
   for (const auto& jt : e.joints) DEMIAN_RETURN_IF_ERROR(check("state", jt.index, "joint " + jt.name));
+  if (e.kinematics) {
+    if (std::string why = ChainMismatch(*e.kinematics, info.state_dim, info.state_names); !why.empty()) {
+      spdlog::warn("embodiment {}: forward kinematics not used: {}", e.name, why);
+      e.kinematics.reset();
+    }
+  }
   return std::move(e);
 }
 

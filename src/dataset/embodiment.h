@@ -17,6 +17,7 @@
 
 #include "common/status.h"
 #include "dataset/dataset.h"
+#include "dataset/kinematics.h"
 
 namespace demian::dataset {
 
@@ -73,6 +74,9 @@ struct Embodiment {
   std::vector<JointSpec> joints;      // used when eef_pos is absent
   std::vector<HandSpec> hands;        // human hands; when set, eef_pos, gripper and joints are not used
   std::optional<HeadSpec> head;       // the camera pose the hand directions are relative to
+  // The arm's link geometry (kinematics.h): joint-space recordings are then described by the
+  // end-effector path it gives. Dropped (with a log line) when it does not fit the dataset.
+  std::optional<KinematicChain> kinematics;
   // Axis words for +x/-x, +y/-y, +z/-z in the preset's base frame.
   std::string pos_x = "forward", neg_x = "backward";
   std::string pos_y = "left", neg_y = "right";

@@ -14,6 +14,7 @@
 #include "common/hash.h"
 #include "common/log.h"
 #include "dataset/ep_meta.h"
+#include "dataset/lerobot_features.h"
 #include "sql/duck.h"
 
 namespace demian::dataset {
@@ -26,9 +27,6 @@ namespace {
 constexpr uintmax_t kMaxJsonBytes = 64u << 20;     // info.json, ep_meta.json
 constexpr int64_t kMaxVectorDim = 1 << 16;          // state/action length
 constexpr int64_t kMaxEpisodeFrames = 100'000'000;  // one episode's length
-
-const char* kStateKey = "observation.state";
-const char* kActionKey = "action";
 
 // DuckDB errors span several lines (the SQL with a caret); keep the first for our one-liners.
 std::string FirstLine(const std::string& s) {
@@ -185,6 +183,7 @@ class LeRobotDataset final : public Dataset {
   Result<std::optional<EpisodeMeta>> Metadata(int64_t episode_index) const override;
 
   Status Load(const std::string& root);
+  void SetOptions(const OpenOptions& options) { options_ = options; }
 
  private:
   bool v3() const { return v3_; }
@@ -211,6 +210,8 @@ class LeRobotDataset final : public Dataset {
   int64_t chunks_size_ = 1000;
   std::string data_template_;
   std::string video_template_;
+  OpenOptions options_;
+  std::string state_key_, action_key_;  // the columns read as state/action (lerobot_features.h)
   mutable std::atomic<bool> fallback_logged_{false};
 };
 
@@ -263,14 +264,22 @@ Status LeRobotDataset::Load(const std::string& root) {
   // The first file's footer tells us whether the parquet is readable at all.
   DEMIAN_ASSIGN_OR_RETURN(std::string first, ResolvePath(data_template_, "data_path", 0));
   DEMIAN_ASSIGN_OR_RETURN(Schema schema, DescribeParquet(con, first));
-  if (info_.state_dim > 0 && !schema.Has(kStateKey))
-    spdlog::warn("{}: info.json declares {} but the data has no such column", first, kStateKey);
+  for (const std::string* key : {&state_key_, &action_key_})
+    if (!key->empty() && !schema.Has(*key))
+      spdlog::warn("{}: info.json declares {} but the data has no such column", first, *key);
 
   for (size_t c = 0; c < info_.cameras.size(); ++c) {
     auto p = Video(episodes_[0].index, info_.cameras[c].key);
     info_.cameras[c].present = p.ok();
     if (!p.ok()) spdlog::info("camera {} has no video for episode {}: {}", info_.cameras[c].key,
                               episodes_[0].index, p.status().message());
+    // ResolvePath's kNotFound message starts with the expected path.
+    if (!p.ok() && p.status().code() == StatusCode::kNotFound) {
+      const std::string& m = p.status().message();
+      info_.cameras[c].missing_hint = MisplacedFileHint(root, m.substr(0, m.find(": missing (")));
+      if (!info_.cameras[c].missing_hint.empty())
+        spdlog::warn("camera {}: {}", info_.cameras[c].key, info_.cameras[c].missing_hint);
+    }
   }
 
   id_ = Fnv1aHex("lerobot\n" + fs::path(root).filename().string() + "\n" + info_.codebase_version + "\n" +
@@ -321,6 +330,11 @@ Status LeRobotDataset::ParseInfo(sql::Connection& con) {
 
   if (!j.contains("features") || !j["features"].is_object())
     return Status::Corrupt(path + ": `features` must be an object");
+  DEMIAN_ASSIGN_OR_RETURN(VectorKeys keys,
+                          ChooseVectorKeys(j["features"], options_.state_key, options_.action_key, path));
+  LogVectorKeys(path, keys);
+  state_key_ = info_.state_key = keys.state_key;
+  action_key_ = info_.action_key = keys.action_key;
   for (const auto& [key, f] : j["features"].items()) {
     if (!f.is_object()) return Status::Corrupt(path + ": feature '" + key + "' is not an object");
     std::string dtype = StringField(f, "dtype");
@@ -332,13 +346,13 @@ Status LeRobotDataset::ParseInfo(sql::Connection& con) {
       spdlog::info("{}: feature {} stores images inside the parquet; not read as a camera", path, key);
       continue;
     }
-    if (key != kStateKey && key != kActionKey) continue;
+    if (key != state_key_ && key != action_key_) continue;
     int64_t dim = ShapeProduct(f);
     if (dim < 0) return Status::Corrupt(path + ": feature '" + key + "' has an implausible shape");
     std::vector<std::string> names;
     if (f.contains("names")) CollectNames(f["names"], names);
     if (static_cast<int64_t>(names.size()) != dim) names.clear();  // names must index the vector
-    if (key == kStateKey) {
+    if (key == state_key_) {
       info_.state_dim = static_cast<int>(dim);
       info_.state_names = std::move(names);
     } else {
@@ -604,10 +618,10 @@ Result<FrameData> LeRobotDataset::ReadFrames(int64_t episode_index) const {
   DEMIAN_ASSIGN_OR_RETURN(auto con, NewConnection());
   DEMIAN_ASSIGN_OR_RETURN(Schema schema, DescribeParquet(con, file));
 
-  const bool has_state = schema.Has(kStateKey), has_action = schema.Has(kActionKey);
+  const bool has_state = schema.Has(state_key_), has_action = schema.Has(action_key_);
   std::string select = "SELECT " + std::string(schema.Has("timestamp") ? "CAST(\"timestamp\" AS DOUBLE)" : "NULL::DOUBLE");
-  select += has_state ? std::string(", ") + sql::QuoteIdent(kStateKey) : ", NULL::DOUBLE[]";
-  select += has_action ? std::string(", ") + sql::QuoteIdent(kActionKey) : ", NULL::DOUBLE[]";
+  select += has_state ? std::string(", ") + sql::QuoteIdent(state_key_) : ", NULL::DOUBLE[]";
+  select += has_action ? std::string(", ") + sql::QuoteIdent(action_key_) : ", NULL::DOUBLE[]";
   select += schema.Has("task_index") ? ", CAST(task_index AS BIGINT)" : ", NULL::BIGINT";
   auto t = con.Query(select + FramesFrom(file, schema, episode_index));
   if (!t.ok()) return Annotate(t.status(), StatusCode::kCorrupt, file);
@@ -654,8 +668,8 @@ Result<FrameData> LeRobotDataset::ReadFrames(int64_t episode_index) const {
     }
     return Status::Ok();
   };
-  if (has_state) DEMIAN_RETURN_IF_ERROR(vectors(1, kStateKey, info_.state_dim, fd.state_dim, fd.state));
-  if (has_action) DEMIAN_RETURN_IF_ERROR(vectors(2, kActionKey, info_.action_dim, fd.action_dim, fd.action));
+  if (has_state) DEMIAN_RETURN_IF_ERROR(vectors(1, state_key_.c_str(), info_.state_dim, fd.state_dim, fd.state));
+  if (has_action) DEMIAN_RETURN_IF_ERROR(vectors(2, action_key_.c_str(), info_.action_dim, fd.action_dim, fd.action));
   if (schema.Has("task_index")) {
     fd.task_index.resize(static_cast<size_t>(rows));
     for (int64_t r = 0; r < rows; ++r)
@@ -760,8 +774,9 @@ Result<std::optional<EpisodeMeta>> LeRobotDataset::Metadata(int64_t episode_inde
 
 // ---------------------------------------------------------------------------------------------
 
-Result<std::unique_ptr<Dataset>> OpenLeRobot(const std::string& root) {
+Result<std::unique_ptr<Dataset>> OpenLeRobot(const std::string& root, const OpenOptions& options) {
   auto ds = std::make_unique<LeRobotDataset>();
+  ds->SetOptions(options);
   Status s;
   try {
     s = ds->Load(root);

@@ -52,7 +52,9 @@ namespace demian::dataset {
 // kNotFound: info.json, the episode metadata, a data file or the root is missing;
 // kCorrupt: a metadata file does not parse or contradicts itself;
 // kInvalidArgument: info.json names a codebase_version this reader does not know.
-Result<std::unique_ptr<Dataset>> OpenLeRobot(const std::string& root);
+// `options` choose the state/action columns (lerobot_features.h); kInvalidArgument when one
+// names no usable feature.
+Result<std::unique_ptr<Dataset>> OpenLeRobot(const std::string& root, const OpenOptions& options = {});
 
 // Values for a Python-style path template.
 using TemplateVars = std::map<std::string, std::variant<int64_t, std::string>, std::less<>>;
