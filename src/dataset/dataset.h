@@ -45,7 +45,7 @@ struct Camera {
   int width = 0;
   int height = 0;
   bool present = false;  // its files (or arrays) exist for at least the first episode
-  std::string missing_hint;  // when !present: where files with the expected names are, or ""
+  std::string missing_hint = "";  // when !present: where files with the expected names are
 };
 
 struct Info {

@@ -30,6 +30,11 @@
 //     annotation pipeline writes role "assistant", style "subtask", `timestamp` = start time in
 //     episode seconds; the same persistent list is repeated on every frame row). Each distinct
 //     (timestamp, content) starts a span that runs to the next start or to the episode's end.
+//   * The state and action columns are chosen from info.json's features by dtype and shape,
+//     `observation.state` / `action` first, then the common variants (`state`, `actions`,
+//     `observation.joint_state`, ...; lerobot_features.h); OpenOptions override. Info::state_key /
+//     action_key say which were read. A camera without files gets Camera::missing_hint when
+//     files with the expected names sit elsewhere (e.g. `video/` for `videos/`).
 //   * id(): 16 hex digits, FNV-1a 64 of "lerobot\n<basename of root>\n<codebase_version>\n
 //     <episodes>\n<frames>\n<robot_type>" — independent of where the dataset is mounted.
 //

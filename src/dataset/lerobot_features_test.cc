@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include <filesystem>
+#include <functional>
 
 #include "dataset/dataset.h"
 #include "dataset/lerobot_test_dataset.h"
