@@ -85,9 +85,10 @@ CostEstimate EstimateCalls(const ModelInfo& m, int64_t calls, int64_t in_per_cal
   return e;
 }
 
-Result<DatasetShape> MeasureDataset(const std::string& dataset_path, const std::string& strategy) {
+Result<DatasetShape> MeasureDataset(const std::string& dataset_path, const std::string& strategy,
+                                    const dataset::OpenOptions& open) {
   DEMIAN_ASSIGN_OR_RETURN(auto st, segment::ParseStrategy(strategy));
-  DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(dataset_path));
+  DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(dataset_path, open));
   DatasetShape shape;
   for (const auto& c : ds->info().cameras)
     if (c.present) {

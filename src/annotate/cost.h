@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "common/status.h"
+#include "dataset/dataset.h"
 #include "store/store.h"
 
 namespace demian::annotate {
@@ -74,7 +75,8 @@ struct DatasetShape {
   int64_t segments = 0;
   int width = 0, height = 0;
 };
-Result<DatasetShape> MeasureDataset(const std::string& dataset_path, const std::string& strategy);
+Result<DatasetShape> MeasureDataset(const std::string& dataset_path, const std::string& strategy,
+                                    const dataset::OpenOptions& open = {});
 
 // What a finished run spent, from a store: per (backend, model), the store's token totals and,
 // when the model is in the table, FLOPs and dollars (EstimateCalls over the measured tokens).
