@@ -360,6 +360,81 @@ Result<Prepared> Connection::Prepare(const std::string& sql) {
   return p;
 }
 
+Result<Appender> Connection::QueryAppender(const std::string& sql, const std::vector<AppendType>& types) {
+  std::vector<duckdb_logical_type> logical;
+  logical.reserve(types.size());
+  for (AppendType t : types) {
+    duckdb_type id = DUCKDB_TYPE_VARCHAR;
+    switch (t) {
+      case AppendType::kVarchar: id = DUCKDB_TYPE_VARCHAR; break;
+      case AppendType::kBigint: id = DUCKDB_TYPE_BIGINT; break;
+      case AppendType::kInteger: id = DUCKDB_TYPE_INTEGER; break;
+      case AppendType::kDouble: id = DUCKDB_TYPE_DOUBLE; break;
+    }
+    logical.push_back(duckdb_create_logical_type(id));
+  }
+  duckdb_appender app = nullptr;
+  duckdb_state st = duckdb_appender_create_query(static_cast<duckdb_connection>(con_), sql.c_str(), logical.size(),
+                                                 logical.data(), nullptr, nullptr, &app);
+  for (auto& t : logical) duckdb_destroy_logical_type(&t);
+  if (st == DuckDBError) {
+    std::string e = "cannot create an appender";
+    if (app) {
+      duckdb_error_data err = duckdb_appender_error_data(app);
+      if (err && duckdb_error_data_has_error(err)) e += std::string(": ") + duckdb_error_data_message(err);
+      if (err) duckdb_destroy_error_data(&err);
+      duckdb_appender_destroy(&app);
+    }
+    return Status::InvalidArgument(e + " for: " + sql);
+  }
+  Appender a;
+  a.app_ = app;
+  return a;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+Appender::~Appender() {
+  if (app_) {
+    auto a = static_cast<duckdb_appender>(app_);
+    duckdb_appender_destroy(&a);  // flushes rows still buffered (see duck.h)
+  }
+}
+Appender::Appender(Appender&& o) noexcept : app_(o.app_) { o.app_ = nullptr; }
+Appender& Appender::operator=(Appender&& o) noexcept {
+  if (this != &o) {
+    if (app_) {
+      auto a = static_cast<duckdb_appender>(app_);
+      duckdb_appender_destroy(&a);
+    }
+    app_ = o.app_;
+    o.app_ = nullptr;
+  }
+  return *this;
+}
+
+Status Appender::Check(int state, const char* what) {
+  if (state != DuckDBError) return Status::Ok();
+  std::string e = std::string("appender: ") + what;
+  duckdb_error_data err = duckdb_appender_error_data(static_cast<duckdb_appender>(app_));
+  if (err && duckdb_error_data_has_error(err)) e += std::string(": ") + duckdb_error_data_message(err);
+  if (err) duckdb_destroy_error_data(&err);
+  return Status::Corrupt(e);
+}
+
+Status Appender::AppendString(std::string_view v) {
+  return Check(duckdb_append_varchar_length(static_cast<duckdb_appender>(app_), v.data(), v.size()), "append");
+}
+Status Appender::AppendInt(int64_t v) {
+  return Check(duckdb_append_int64(static_cast<duckdb_appender>(app_), v), "append");
+}
+Status Appender::AppendDouble(double v) {
+  return Check(duckdb_append_double(static_cast<duckdb_appender>(app_), v), "append");
+}
+Status Appender::AppendNull() { return Check(duckdb_append_null(static_cast<duckdb_appender>(app_)), "append"); }
+Status Appender::EndRow() { return Check(duckdb_appender_end_row(static_cast<duckdb_appender>(app_)), "end row"); }
+Status Appender::Flush() { return Check(duckdb_appender_flush(static_cast<duckdb_appender>(app_)), "flush"); }
+
 // ---------------------------------------------------------------------------------------------
 
 Prepared::~Prepared() {

@@ -91,6 +91,43 @@ class Prepared {
   std::string sql_;
 };
 
+class Connection;
+
+// The logical type of one appended column.
+enum class AppendType { kVarchar, kBigint, kInteger, kDouble };
+
+// Rows buffered in memory and handed to one SQL statement per Flush (DuckDB's query appender):
+// the statement reads them as the table `appended_data` with columns col1, col2, ... So
+// "INSERT OR REPLACE INTO t SELECT * FROM appended_data" is a set-based upsert of a whole batch.
+// Append values column by column, EndRow after each row, Flush to run the statement on every
+// row since the last Flush (inside the connection's open transaction, or as its own).
+// Destroying an Appender flushes rows still buffered (DuckDB has no way to discard them), so a
+// caller that gives up on a batch flushes it inside a transaction it then rolls back.
+// Owned by the caller; must not outlive its Connection; one thread at a time.
+class Appender {
+ public:
+  ~Appender();
+  Appender(const Appender&) = delete;
+  Appender& operator=(const Appender&) = delete;
+  Appender(Appender&& other) noexcept;
+  Appender& operator=(Appender&& other) noexcept;
+
+  Status AppendString(std::string_view value);
+  Status AppendInt(int64_t value);  // kBigint or kInteger columns
+  Status AppendDouble(double value);
+  Status AppendNull();
+  Status EndRow();
+  // Runs the statement over the buffered rows; afterwards the buffer is empty. On error the
+  // appender is unusable (make a new one).
+  Status Flush();
+
+ private:
+  friend class Connection;
+  Appender() = default;
+  Status Check(int state, const char* what);
+  void* app_ = nullptr;  // duckdb_appender
+};
+
 class Connection {
  public:
   // Opens (creating if needed) the database file at `path`; ":memory:" or "" for in-memory.
@@ -110,6 +147,8 @@ class Connection {
   // Runs a query and materialises its result.
   Result<Table> Query(const std::string& sql);
   Result<Prepared> Prepare(const std::string& sql);
+  // A query appender (see Appender) for `sql` over columns of `types`.
+  Result<Appender> QueryAppender(const std::string& sql, const std::vector<AppendType>& types);
 
  private:
   Connection() = default;
