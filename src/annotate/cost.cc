@@ -9,15 +9,12 @@
 #include <nlohmann/json.hpp>
 
 #include "common/paths.h"
+#include "common/text.h"
+#include "dataset/dataset.h"
+#include "dataset/embodiment.h"
+#include "segment/segment.h"
 
 namespace demian::annotate {
-
-namespace {
-std::string Lower(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
-  return s;
-}
-}  // namespace
 
 const ModelInfo* ModelTable::Find(const std::string& name) const {
   std::string key = Lower(name);
@@ -86,6 +83,41 @@ CostEstimate EstimateCalls(const ModelInfo& m, int64_t calls, int64_t in_per_cal
   e.dollars = static_cast<double>(e.tokens_in) * m.price_in_per_m / 1e6 +
               static_cast<double>(e.tokens_out) * m.price_out_per_m / 1e6;
   return e;
+}
+
+Result<DatasetShape> MeasureDataset(const std::string& dataset_path, const std::string& strategy,
+                                    const dataset::OpenOptions& open) {
+  DEMIAN_ASSIGN_OR_RETURN(auto st, segment::ParseStrategy(strategy));
+  DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(dataset_path, open));
+  DatasetShape shape;
+  for (const auto& c : ds->info().cameras)
+    if (c.present) {
+      shape.width = c.width;
+      shape.height = c.height;
+      break;
+    }
+  DEMIAN_ASSIGN_OR_RETURN(auto emb, dataset::ResolveEmbodiment(ds->info(), ""));
+  DEMIAN_ASSIGN_OR_RETURN(auto segs, segment::SegmentDataset(*ds, st, emb));
+  shape.segments = static_cast<int64_t>(segs.size());
+  return shape;
+}
+
+Result<MeasuredCost> MeasureStore(const store::Store& store, const ModelTable& table) {
+  DEMIAN_ASSIGN_OR_RETURN(auto totals, store.TokenTotals());
+  MeasuredCost out;
+  for (auto& t : totals) {
+    MeasuredRun run;
+    if (const ModelInfo* info = table.Find(t.model)) {
+      auto e = EstimateCalls(*info, 1, t.tokens_in, t.tokens_out);
+      run.flops = e.flops;
+      run.dollars = e.dollars;
+      out.flops += e.flops;
+      out.dollars += e.dollars;
+    }
+    run.totals = std::move(t);
+    out.runs.push_back(std::move(run));
+  }
+  return out;
 }
 
 std::string FormatSci(double v) {

@@ -2,16 +2,11 @@
 #include <CLI/CLI.hpp>
 
 #include <cstdio>
-#include <filesystem>
 
 #include <nlohmann/json.hpp>
 
 #include "annotate/cost.h"
 #include "cli/command.h"
-#include "dataset/dataset.h"
-#include "dataset/embodiment.h"
-#include "segment/segment.h"
-#include "sql/duck.h"
 #include "store/store.h"
 
 namespace {
@@ -27,6 +22,22 @@ nlohmann::json ToJson(const CostEstimate& e, int64_t segments, int aspects) {
           {"flops", e.flops}, {"flops_per_aspect", aspects > 0 ? e.flops / aspects : e.flops},
           {"dollars", e.dollars}, {"dollars_per_aspect", aspects > 0 ? e.dollars / aspects : e.dollars},
           {"flops_known", e.flops_known}};
+}
+
+// `demian cost --store S --json`: one object per (backend, model); flops/dollars null for a model
+// not in the table (add it to presets/models.json).
+nlohmann::json MeasuredToJson(const std::string& store, const demian::annotate::MeasuredCost& m) {
+  nlohmann::json runs = nlohmann::json::array();
+  for (const auto& run : m.runs) {
+    const auto& t = run.totals;
+    auto or_null = [](const auto& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); };
+    runs.push_back({{"backend", t.backend}, {"model", t.model}, {"annotations", t.annotations},
+                    {"segments", t.segments}, {"calls", t.calls}, {"tokens_in", t.tokens_in},
+                    {"tokens_out", t.tokens_out}, {"ok", t.ok}, {"failed", t.failed},
+                    {"tokens_cached", or_null(t.tokens_cached)}, {"flops", or_null(run.flops)},
+                    {"dollars", or_null(run.dollars)}});
+  }
+  return {{"store", store}, {"runs", runs}, {"flops", m.flops}, {"dollars", m.dollars}};
 }
 
 void PrintHuman(const CostEstimate& e, int64_t segments, int aspects, const char* what) {
@@ -54,6 +65,9 @@ int RunCost(int argc, char** argv) {
   app.add_option("--preset", preset, "Named preset from the model table (paper = the seed's figures)");
   app.add_option("--segments", segments, "Number of segments (clips)");
   app.add_option("--dataset", dataset, "Count segments (and frame size) from this dataset instead");
+  demian::dataset::OpenOptions open;
+  app.add_option("--state-key", open.state_key, "With --dataset: LeRobot feature read as the state (default: detected)");
+  app.add_option("--action-key", open.action_key, "With --dataset: LeRobot feature read as the action (default: detected)");
   app.add_option("--strategy", strategy, "Segmentation used with --dataset")->check(CLI::IsMember({"episode", "labels", "gripper"}));
   app.add_option("--frames", frames, "Frames per call")->check(CLI::Range(1, 64));
   app.add_option("--width", width, "Frame width in pixels")->check(CLI::Range(1, 8192));
@@ -72,62 +86,25 @@ int RunCost(int argc, char** argv) {
 
   if (!store.empty()) {
     // Read-only, so it works beside a viewer or a second reader.
-    auto con = demian::sql::Connection::Open(":memory:");
-    if (!con.ok()) return demian::cli::Fail("cost", con.status());
-    if (!std::filesystem::exists(store))
-      return demian::cli::Fail("cost", demian::Status::NotFound("store not found: " + store));
-    if (auto s = con->Execute("ATTACH " + demian::sql::Quote(store) + " AS st (READ_ONLY)"); !s.ok())
-      return demian::cli::Fail("cost", demian::Status::Corrupt("cannot read store " + store + ": " + s.message()));
-    if (auto s = con->Execute("USE st"); !s.ok()) return demian::cli::Fail("cost", s);
-    auto t = con->Query(
-        "SELECT backend, model, count(*) AS annotations, count(DISTINCT segment_id) AS segments, "
-        "sum(CASE WHEN attempts > 0 AND tokens_in + tokens_out > 0 THEN 1 ELSE 0 END) AS calls, "
-        "COALESCE(sum(tokens_in), 0), COALESCE(sum(tokens_out), 0), sum(tokens_cached), "
-        "sum(CASE WHEN status = 'ok' THEN 1 ELSE 0 END), sum(CASE WHEN status = 'failed' THEN 1 ELSE 0 END) "
-        "FROM annotations GROUP BY backend, model ORDER BY backend, model");
-    if (!t.ok()) return demian::cli::Fail("cost", t.status());
-    nlohmann::json out = nlohmann::json::array();
-    double total_flops = 0, total_dollars = 0;
-    for (size_t r = 0; r < t->rows(); ++r) {
-      const std::string m = t->String(1, r);
-      const auto* info = table->Find(m);
-      int64_t tin = t->Int(5, r), tout = t->Int(6, r);
-      nlohmann::json row = {{"backend", t->String(0, r)}, {"model", m}, {"annotations", t->Int(2, r)},
-                            {"segments", t->Int(3, r)}, {"calls", t->Int(4, r)}, {"tokens_in", tin},
-                            {"tokens_out", tout}, {"ok", t->Int(8, r)}, {"failed", t->Int(9, r)}};
-      row["tokens_cached"] = t->IsNull(7, r) ? nlohmann::json(nullptr) : nlohmann::json(t->Int(7, r));
-      if (info) {
-        auto e = demian::annotate::EstimateCalls(*info, 1, tin, tout);
-        row["flops"] = e.flops;
-        row["dollars"] = e.dollars;
-        total_flops += e.flops;
-        total_dollars += e.dollars;
-      } else {
-        row["flops"] = nullptr;  // unknown model: add it to presets/models.json
-        row["dollars"] = nullptr;
-      }
-      out.push_back(row);
-    }
+    auto st = demian::store::Store::OpenReadOnly(store);
+    if (!st.ok()) return demian::cli::Fail("cost", st.status());
+    auto measured = demian::annotate::MeasureStore(*st, *table);
+    if (!measured.ok()) return demian::cli::Fail("cost", measured.status());
     if (json) {
-      std::printf("%s\n", nlohmann::json({{"store", store}, {"runs", out}, {"flops", total_flops},
-                                          {"dollars", total_dollars}}).dump(2).c_str());
-    } else {
-      for (const auto& row : out) {
-        std::printf("%s / %s: %lld annotations (%lld ok, %lld failed) over %lld segments, tokens %lld in / %lld out",
-                    row["backend"].get<std::string>().c_str(), row["model"].get<std::string>().c_str(),
-                    static_cast<long long>(row["annotations"].get<int64_t>()),
-                    static_cast<long long>(row["ok"].get<int64_t>()), static_cast<long long>(row["failed"].get<int64_t>()),
-                    static_cast<long long>(row["segments"].get<int64_t>()),
-                    static_cast<long long>(row["tokens_in"].get<int64_t>()),
-                    static_cast<long long>(row["tokens_out"].get<int64_t>()));
-        if (!row["tokens_cached"].is_null())
-          std::printf(" (%lld cached)", static_cast<long long>(row["tokens_cached"].get<int64_t>()));
-        if (row["flops"].is_null()) std::printf(", FLOPs unknown (model not in the table)\n");
-        else std::printf(", %s FLOPs, %s\n", FormatSci(row["flops"].get<double>()).c_str(),
-                         FormatDollars(row["dollars"].get<double>()).c_str());
-      }
-      std::printf("total: %s FLOPs, %s\n", FormatSci(total_flops).c_str(), FormatDollars(total_dollars).c_str());
+      std::printf("%s\n", MeasuredToJson(store, *measured).dump(2).c_str());
+      return 0;
     }
+    for (const auto& run : measured->runs) {
+      const auto& t = run.totals;
+      std::printf("%s / %s: %lld annotations (%lld ok, %lld failed) over %lld segments, tokens %lld in / %lld out",
+                  t.backend.c_str(), t.model.c_str(), static_cast<long long>(t.annotations),
+                  static_cast<long long>(t.ok), static_cast<long long>(t.failed), static_cast<long long>(t.segments),
+                  static_cast<long long>(t.tokens_in), static_cast<long long>(t.tokens_out));
+      if (t.tokens_cached) std::printf(" (%lld cached)", static_cast<long long>(*t.tokens_cached));
+      if (!run.flops) std::printf(", FLOPs unknown (model not in the table)\n");
+      else std::printf(", %s FLOPs, %s\n", FormatSci(*run.flops).c_str(), FormatDollars(*run.dollars).c_str());
+    }
+    std::printf("total: %s FLOPs, %s\n", FormatSci(measured->flops).c_str(), FormatDollars(measured->dollars).c_str());
     return 0;
   }
 
@@ -150,20 +127,13 @@ int RunCost(int argc, char** argv) {
       return demian::cli::Fail("cost", demian::Status::InvalidArgument("model '" + model +
                                                                        "' is not in the model table; add it to presets/models.json"));
     if (!dataset.empty()) {
-      auto ds = demian::dataset::Dataset::Open(dataset);
-      if (!ds.ok()) return demian::cli::Fail("cost", ds.status());
-      for (const auto& c : (*ds)->info().cameras)
-        if (c.present && app.count("--width") == 0 && app.count("--height") == 0) {
-          width = c.width;
-          height = c.height;
-          break;
-        }
-      auto emb = demian::dataset::ResolveEmbodiment((*ds)->info(), "");
-      auto st = demian::segment::ParseStrategy(strategy);
-      if (!emb.ok()) return demian::cli::Fail("cost", emb.status());
-      auto segs = demian::segment::SegmentDataset(**ds, *st, *emb);
-      if (!segs.ok()) return demian::cli::Fail("cost", segs.status());
-      segments = static_cast<int64_t>(segs->size());
+      auto shape = demian::annotate::MeasureDataset(dataset, strategy, open);
+      if (!shape.ok()) return demian::cli::Fail("cost", shape.status());
+      if (shape->width > 0 && app.count("--width") == 0 && app.count("--height") == 0) {
+        width = shape->width;
+        height = shape->height;
+      }
+      segments = shape->segments;
     }
     if (segments < 0)
       return demian::cli::Fail("cost", demian::Status::InvalidArgument("give --segments N, --dataset D or --preset NAME"));

@@ -10,23 +10,18 @@
 #include <set>
 #include <sstream>
 
+#include "common/aspects.h"
+#include "common/file.h"
 #include "dataset/dataset.h"
-#include "sql/duck.h"
+#include "store/store.h"
 #include "video/frames.h"
+#include "view/assets.h"
 
 namespace demian::view {
 
 namespace fs = std::filesystem;
-using sql::Quote;
 
 namespace {
-
-// The paper's four aspects, in its order; the page lists any other aspect found after them.
-// (backend::AllAspects() names the same four; the viewer does not link the backends.)
-const std::vector<std::string>& KnownAspects() {
-  static const std::vector<std::string> k = {"physical_motion", "scene_composition", "arm_pose", "reasoning"};
-  return k;
-}
 
 const std::vector<std::string>& States() {
   static const std::vector<std::string> k = {"ok", "contradicted", "failed", "abstained", "unavailable", "pending"};
@@ -34,22 +29,6 @@ const std::vector<std::string>& States() {
 }
 
 bool IsProblem(const std::string& state) { return state == "failed" || state == "contradicted"; }
-
-Result<sql::Connection> OpenStoreReadOnly(const std::string& path) {
-  std::error_code ec;
-  if (!fs::exists(path, ec)) return Status::NotFound("store not found: " + path);
-  if (fs::is_directory(path, ec)) return Status::InvalidArgument(path + ": is a directory, not a store file");
-  DEMIAN_ASSIGN_OR_RETURN(auto con, sql::Connection::Open(":memory:"));
-  Status s = con.Execute("ATTACH " + Quote(path) + " AS st (READ_ONLY)");
-  if (!s.ok() && s.message().find("lock") != std::string::npos)
-    return Status::Io(path + ": the store is locked by another process (a running demian annotate?); view it "
-                      "when that process ends (" + s.message() + ")");
-  if (!s.ok()) return Status::Corrupt("cannot read store " + path + ": " + s.message());
-  auto tables = con.Query("SELECT count(*) FROM duckdb_tables() WHERE database_name = 'st' AND "
-                          "table_name IN ('segments', 'annotations')");
-  if (!tables.ok() || tables->Int(0, 0) != 2) return Status::Corrupt(path + ": not a DeMiAn annotation store");
-  return con;
-}
 
 std::string Fixed(double v, const char* fmt) {
   char buf[64];
@@ -61,14 +40,6 @@ std::string FileSafe(const std::string& s) {
   std::string out;
   for (char c : s) out += std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' ? c : '_';
   return out.empty() ? "_" : out;
-}
-
-Status WriteBytes(const fs::path& path, const std::string& bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  out.close();
-  if (!out.good()) return Status::Io(path.string() + ": cannot write");
-  return Status::Ok();
 }
 
 std::string Nonce() {
@@ -189,7 +160,7 @@ void WriteThumbnails(const ViewOptions& o, const fs::path& out, ViewData& data, 
         const Image& img = (*images)[i][k];
         auto jpeg = video::EncodeJpeg(img, 80);
         std::string name = FileSafe(s->segment.segment.id) + "_" + std::to_string(k) + ".jpg";
-        Status w = jpeg.ok() ? WriteBytes(dir / name, *jpeg) : jpeg.status();
+        Status w = jpeg.ok() ? WriteFileAtomically(dir / name, *jpeg) : jpeg.status();
         if (!w.ok()) {
           s->thumbs_note = "thumbnail " + std::to_string(k) + " unavailable: " + w.ToString();
           page_notes.insert("Some thumbnails could not be written: " + w.ToString());
@@ -210,50 +181,23 @@ Result<ViewData> LoadView(const ViewOptions& o) {
   if (o.thumb_width < 16 || o.thumb_width > 1024)
     return Status::InvalidArgument("--thumb-width must be between 16 and 1024");
   if (o.limit < -1) return Status::InvalidArgument("--limit must be at least 0");
-  DEMIAN_ASSIGN_OR_RETURN(auto con, OpenStoreReadOnly(o.store));
+  DEMIAN_ASSIGN_OR_RETURN(auto st, store::Store::OpenReadOnly(o.store));
 
   ViewData data;
   data.store_path = o.store;
-  DEMIAN_ASSIGN_OR_RETURN(
-      auto segs, con.Query("SELECT segment_id, dataset_id, dataset_root, episode_index, from_frame, to_frame, task, "
-                           "label, prev_label, next_label, primitive_index, primitive_count, strategy "
-                           "FROM st.segments ORDER BY dataset_id, episode_index, from_frame, segment_id"));
-  data.segments_in_store = static_cast<int64_t>(segs.rows());
-
-  std::string where = "TRUE";
-  if (!o.backend.empty()) where += " AND backend = " + Quote(o.backend);
-  if (!o.model.empty()) where += " AND model = " + Quote(o.model);
-  DEMIAN_ASSIGN_OR_RETURN(
-      auto anns,
-      con.Query("SELECT segment_id, aspect, status, text, backend, model, prompt_hash, tokens_in, tokens_out, "
-                "tokens_cached, latency_ms, attempts, error, grounding, versions FROM (SELECT *, "
-                "count(*) OVER (PARTITION BY segment_id, aspect) AS versions, row_number() OVER (PARTITION BY "
-                "segment_id, aspect ORDER BY (status = 'ok') DESC, created_at DESC, backend, model, prompt_hash) "
-                "AS rn FROM st.annotations WHERE " + where + ") WHERE rn = 1 ORDER BY segment_id, aspect"));
+  DEMIAN_ASSIGN_OR_RETURN(auto segs, st.Segments());
+  data.segments_in_store = static_cast<int64_t>(segs.size());
+  DEMIAN_ASSIGN_OR_RETURN(auto anns, st.LatestAnnotations({o.backend, o.model}));
 
   std::map<std::string, std::map<std::string, AspectView>> by_segment;
   std::set<std::string> extra_aspects;
-  const auto& known = KnownAspects();
-  for (size_t r = 0; r < anns.rows(); ++r) {
-    store::AnnotationRow a;
-    a.segment_id = anns.String(0, r);
-    a.aspect = anns.String(1, r);
-    a.status = anns.String(2, r);
-    a.text = anns.String(3, r);
-    a.backend = anns.String(4, r);
-    a.model = anns.String(5, r);
-    a.prompt_hash = anns.String(6, r);
-    a.tokens_in = anns.Int(7, r);
-    a.tokens_out = anns.Int(8, r);
-    if (!anns.IsNull(9, r)) a.tokens_cached = anns.Int(9, r);
-    a.latency_ms = anns.IsNull(10, r) ? 0 : anns.Double(10, r);
-    a.attempts = static_cast<int>(anns.Int(11, r));
-    a.error = anns.String(12, r);
-    a.grounding = anns.String(13, r);
+  const auto& known = AllAspects();  // the page lists any other aspect found after them
+  for (auto& latest : anns) {
+    store::AnnotationRow& a = latest.row;
     AspectView v;
     v.aspect = a.aspect;
     v.state = a.status == "ok" && a.grounding == "contradicted" ? "contradicted" : a.status;
-    v.other_versions = static_cast<int>(anns.Int(14, r)) - 1;
+    v.other_versions = latest.versions - 1;
     if (std::find(known.begin(), known.end(), a.aspect) == known.end()) extra_aspects.insert(a.aspect);
     v.row = std::move(a);
     by_segment[v.row->segment_id][v.aspect] = std::move(v);
@@ -262,24 +206,10 @@ Result<ViewData> LoadView(const ViewOptions& o) {
   aspects.insert(aspects.end(), extra_aspects.begin(), extra_aspects.end());
 
   int64_t skipped_ok = 0;
-  for (size_t r = 0; r < segs.rows(); ++r) {
+  for (auto& seg : segs) {
     SegmentView sv;
-    auto& row = sv.segment;
-    auto& s = row.segment;
-    s.id = segs.String(0, r);
-    row.dataset_id = segs.String(1, r);
-    row.dataset_root = segs.String(2, r);
-    s.episode = segs.Int(3, r);
-    s.from = segs.Int(4, r);
-    s.to = segs.Int(5, r);
-    s.task = segs.String(6, r);
-    s.label = segs.String(7, r);
-    s.prev_label = segs.String(8, r);
-    s.next_label = segs.String(9, r);
-    s.primitive_index = static_cast<int>(segs.Int(10, r));
-    s.primitive_count = static_cast<int>(segs.Int(11, r));
-    auto strategy = segment::ParseStrategy(segs.String(12, r));
-    s.strategy = strategy.ok() ? *strategy : segment::Strategy::kEpisode;
+    sv.segment = std::move(seg);
+    const auto& s = sv.segment.segment;
     auto found = by_segment.find(s.id);
     bool problem = false;
     for (const auto& a : aspects) {
@@ -313,12 +243,19 @@ Result<ViewData> LoadView(const ViewOptions& o) {
   return data;
 }
 
-std::string RenderHtml(const ViewData& data, const std::string& nonce) {
-  // Counts and option lists.
+namespace {
+
+// What the header shows: counts per state, the filter options.
+struct PageSummary {
   std::map<std::string, int64_t> state_counts;
   std::set<std::string> tasks;
   std::vector<std::string> aspects;
   int64_t problem_segments = 0;
+};
+
+PageSummary Summarise(const ViewData& data) {
+  PageSummary sum;
+  auto& [state_counts, tasks, aspects, problem_segments] = sum;
   for (const auto& s : data.segments) {
     tasks.insert(s.segment.segment.task);
     bool problem = false;
@@ -329,70 +266,24 @@ std::string RenderHtml(const ViewData& data, const std::string& nonce) {
     }
     problem_segments += problem ? 1 : 0;
   }
-  if (aspects.empty()) aspects = KnownAspects();
+  if (aspects.empty()) aspects = AllAspects();
+  return sum;
+}
+
+// --- RenderHtml: the header (summary, notes, filters) ---------------------------------------
+
+void RenderHeader(std::ostringstream& h, const ViewData& data, const PageSummary& sum) {
   auto E = HtmlEscape;
-
-  std::ostringstream h;
-  h << "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-    << "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; img-src 'self' file: data:; "
-       "style-src 'unsafe-inline'; script-src 'nonce-" << nonce << "'; base-uri 'none'; form-action 'none'\">\n"
-    << "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
-    << "<title>DeMiAn annotations — " << E(fs::path(data.store_path).filename().string()) << "</title>\n";
-  h << R"css(<style>
-body { font: 14px/1.4 system-ui, "DejaVu Sans", Helvetica, Arial, sans-serif; margin: 0; color: #1d2430; background: #f3f5f8; }
-header { position: sticky; top: 0; z-index: 1; background: #ffffff; border-bottom: 1px solid #cfd6e0; padding: 10px 18px; }
-h1 { font-size: 18px; margin: 0 0 4px; }
-h1 code { font-size: 15px; }
-.summary { margin: 2px 0 6px; color: #4a5568; }
-.note { margin: 2px 0; padding: 4px 8px; background: #fff7e0; border-left: 4px solid #e0a800; }
-#filters { display: flex; flex-wrap: wrap; gap: 10px; align-items: center; }
-#filters select, #filters button { font: inherit; padding: 3px 6px; }
-#filters select { max-width: 26em; }
-#only-problems { background: #c53030; color: #ffffff; border: 1px solid #9b2c2c; border-radius: 4px; cursor: pointer; }
-#reset { border-radius: 4px; cursor: pointer; }
-#shown { color: #4a5568; }
-main { padding: 12px 18px; display: grid; gap: 12px; }
-article.seg { background: #ffffff; border: 1px solid #d5dbe3; border-left: 6px solid #4c72b0; border-radius: 6px; padding: 10px 14px; }
-article.seg.problem { border-left-color: #c53030; }
-article.seg h2 { font-size: 15px; margin: 0; }
-article.seg h2 .label { color: #2b6cb0; font-weight: normal; margin-left: 6px; }
-article.seg h2 .flag { color: #c53030; margin-left: 8px; font-size: 13px; }
-.meta { margin: 2px 0 8px; color: #4a5568; font-size: 12.5px; }
-.meta code { font-size: 11.5px; }
-.thumbs { display: flex; gap: 6px; overflow-x: auto; margin-bottom: 8px; }
-.thumbs figure { margin: 0; text-align: center; font-size: 11px; color: #4a5568; }
-.thumbs img { display: block; border-radius: 3px; background: #dde3ea; }
-.thumbs-note { color: #8a5a00; font-size: 12.5px; margin: 0 0 8px; }
-.aspects { display: grid; grid-template-columns: repeat(auto-fit, minmax(260px, 1fr)); gap: 8px; }
-section.asp { border: 1px solid #e2e8f0; border-radius: 5px; padding: 6px 9px; background: #fbfcfd; }
-section.asp h3 { font-size: 13px; margin: 0 0 3px; font-family: ui-monospace, "DejaVu Sans Mono", monospace; }
-.badge { display: inline-block; font: 11px/1.6 system-ui, sans-serif; padding: 0 6px; border-radius: 8px; margin-left: 4px; background: #e2e8f0; color: #2d3748; }
-.state-ok .badge { background: #c6f6d5; color: #22543d; }
-.state-failed { background: #fff5f5; border-color: #feb2b2; }
-.state-failed .badge { background: #c53030; color: #ffffff; }
-.state-contradicted { background: #fffaf0; border-color: #f6ad55; }
-.state-contradicted .badge { background: #dd6b20; color: #ffffff; }
-.state-pending .badge, .state-unavailable .badge { background: #edf2f7; color: #718096; }
-.state-abstained .badge { background: #e9d8fd; color: #44337a; }
-.grounding { font: 11px system-ui, sans-serif; color: #4a5568; margin-left: 6px; }
-.caption { margin: 2px 0; white-space: pre-wrap; }
-.error { margin: 2px 0; color: #9b2c2c; white-space: pre-wrap; font-size: 12.5px; }
-.reason { margin: 2px 0; color: #718096; white-space: pre-wrap; font-size: 12.5px; }
-.empty { margin: 2px 0; color: #a0aec0; font-style: italic; }
-.stats { margin: 3px 0 0; color: #718096; font-size: 11.5px; }
-[hidden] { display: none !important; }
-</style>
-</head>
-<body>
-)css";
-
+  const auto& [state_counts, tasks, aspects, problem_segments] = sum;
   h << "<header>\n<h1>Annotations of <code>" << E(data.store_path) << "</code></h1>\n";
   h << "<p class=\"summary\" id=\"summary\">" << data.segments.size() << " segments listed";
   if (static_cast<int64_t>(data.segments.size()) != data.segments_in_store)
     h << " (of " << data.segments_in_store << " in the store)";
   h << "; annotations:";
-  for (const auto& st : States())
-    h << " <span class=\"count-" << st << "\">" << st << " " << state_counts[st] << "</span>";
+  for (const auto& st : States()) {
+    auto n = state_counts.find(st);
+    h << " <span class=\"count-" << st << "\">" << st << " " << (n == state_counts.end() ? 0 : n->second) << "</span>";
+  }
   h << "</p>\n";
   for (const auto& n : data.notes) h << "<p class=\"note\">" << E(n) << "</p>\n";
   h << "<form id=\"filters\" autocomplete=\"off\">\n<label>Task <select id=\"f-task\"><option value=\"\">all tasks</option>";
@@ -404,160 +295,115 @@ section.asp h3 { font-size: 13px; margin: 0 0 3px; font-family: ui-monospace, "D
   for (const auto& st : States()) h << "<option value=\"" << st << "\">" << st << "</option>";
   h << "</select></label>\n<button type=\"button\" id=\"only-problems\">Only failed / contradicted (" << problem_segments
     << ")</button>\n<button type=\"button\" id=\"reset\">Show all</button>\n<span id=\"shown\"></span>\n</form>\n</header>\n";
+}
 
+// --- RenderHtml: one aspect row of a card ---------------------------------------------------
+
+void RenderAspect(std::ostringstream& h, const AspectView& a) {
+  auto E = HtmlEscape;
+  h << "<section class=\"asp state-" << E(a.state) << "\" data-aspect=\"" << E(a.aspect) << "\" data-state=\""
+    << E(a.state) << "\" data-visible=\"1\">\n<h3>" << E(a.aspect) << " <span class=\"badge\">" << E(a.state)
+    << "</span>";
+  if (a.row && !a.row->grounding.empty())
+    h << "<span class=\"grounding\">grounding: " << E(a.row->grounding) << "</span>";
+  h << "</h3>\n";
+  if (!a.row) {
+    h << "<p class=\"empty\">not annotated yet</p>\n";
+  } else {
+    const auto& r = *a.row;
+    if (r.status == "ok" || r.status == "abstained") {
+      if (r.text.empty()) h << "<p class=\"empty\">(empty)</p>\n";
+      else h << "<p class=\"caption\">" << E(r.text) << "</p>\n";
+    }
+    // Only a failure's message is an error; an unavailable/abstained aspect's is a reason.
+    const char* cls = r.status == "failed" ? "error" : "reason";
+    if (!r.error.empty()) h << "<p class=\"" << cls << "\">" << E(r.error) << "</p>\n";
+    else if (r.status != "ok" && r.status != "abstained") h << "<p class=\"error\">no error recorded</p>\n";
+    h << "<p class=\"stats\">tokens <span class=\"tokens-in\">" << r.tokens_in << "</span> in / <span "
+      << "class=\"tokens-out\">" << r.tokens_out << "</span> out / "
+      << (r.tokens_cached ? std::to_string(*r.tokens_cached) : std::string("?")) << " cached · " << r.attempts
+      << (r.attempts == 1 ? " attempt" : " attempts") << " · " << Fixed(r.latency_ms, "%.0f") << " ms · "
+      << E(r.backend) << (r.model.empty() ? "" : " / " + E(r.model));
+    if (a.other_versions > 0)
+      h << " · +" << a.other_versions << (a.other_versions == 1 ? " other version" : " other versions");
+    h << "</p>\n";
+  }
+  h << "</section>\n";
+}
+
+// --- RenderHtml: one segment card -----------------------------------------------------------
+
+void RenderCard(std::ostringstream& h, const SegmentView& sv) {
+  auto E = HtmlEscape;
+  const auto& row = sv.segment;
+  const auto& s = row.segment;
+  std::set<std::string> states;
+  bool problem = false;
+  for (const auto& a : sv.aspects) {
+    states.insert(a.state);
+    problem = problem || IsProblem(a.state);
+  }
+  std::string states_attr;
+  for (const auto& st : states) states_attr += (states_attr.empty() ? "" : " ") + st;
+  h << "<article class=\"seg" << (problem ? " problem" : "") << "\" id=\"seg-" << E(s.id) << "\" data-segment=\""
+    << E(s.id) << "\" data-task=\"" << E(s.task) << "\" data-states=\"" << E(states_attr)
+    << "\" data-visible=\"1\">\n";
+  h << "<h2>episode " << s.episode << " · frames " << s.from << "–" << s.to;
+  if (!s.label.empty()) h << "<span class=\"label\">" << E(s.label) << "</span>";
+  if (problem) {
+    int failed = 0, contradicted = 0;
+    for (const auto& a : sv.aspects) {
+      failed += a.state == "failed";
+      contradicted += a.state == "contradicted";
+    }
+    h << "<span class=\"flag\">⚠ ";
+    if (failed) h << failed << " failed";
+    if (failed && contradicted) h << ", ";
+    if (contradicted) h << contradicted << " contradicted";
+    h << "</span>";
+  }
+  h << "</h2>\n<p class=\"meta\">task: <span class=\"task\">" << E(s.task.empty() ? "(none)" : s.task)
+    << "</span> · dataset <code>" << E(row.dataset_id) << "</code> · primitive " << (s.primitive_index + 1) << "/"
+    << s.primitive_count << " (" << segment::StrategyName(s.strategy) << ")";
+  if (!s.prev_label.empty() || !s.next_label.empty())
+    h << " · between “" << E(s.prev_label) << "” and “" << E(s.next_label) << "”";
+  h << " · segment <code>" << E(s.id) << "</code></p>\n";
+  if (!sv.thumbs.empty()) {
+    h << "<div class=\"thumbs\">";
+    for (const auto& t : sv.thumbs)
+      h << "<figure><img src=\"" << E(t.path) << "\" width=\"" << t.width << "\" height=\"" << t.height
+        << "\" alt=\"frame " << t.frame << "\" loading=\"lazy\"><figcaption>frame " << t.frame
+        << "</figcaption></figure>";
+    h << "</div>\n";
+  }
+  if (!sv.thumbs_note.empty()) h << "<p class=\"thumbs-note\">" << E(sv.thumbs_note) << "</p>\n";
+  h << "<div class=\"aspects\">\n";
+  for (const auto& a : sv.aspects) RenderAspect(h, a);
+  h << "</div>\n</article>\n";
+}
+
+}  // namespace
+
+std::string RenderHtml(const ViewData& data, const std::string& nonce) {
+  const PageSummary sum = Summarise(data);
+  auto E = HtmlEscape;
+
+  std::ostringstream h;
+  h << "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+    << "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; img-src 'self' file: data:; "
+       "style-src 'unsafe-inline'; script-src 'nonce-" << nonce << "'; base-uri 'none'; form-action 'none'\">\n"
+    << "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
+    << "<title>DeMiAn annotations — " << E(fs::path(data.store_path).filename().string()) << "</title>\n";
+  h << "<style>\n" << PageCss() << "</style>\n</head>\n<body>\n";
+
+  RenderHeader(h, data, sum);
   h << "<main id=\"segments\">\n";
   if (data.segments.empty()) h << "<p class=\"empty\" id=\"no-segments\">The store lists no segments.</p>\n";
-  for (const auto& sv : data.segments) {
-    const auto& row = sv.segment;
-    const auto& s = row.segment;
-    std::set<std::string> states;
-    bool problem = false;
-    for (const auto& a : sv.aspects) {
-      states.insert(a.state);
-      problem = problem || IsProblem(a.state);
-    }
-    std::string states_attr;
-    for (const auto& st : states) states_attr += (states_attr.empty() ? "" : " ") + st;
-    h << "<article class=\"seg" << (problem ? " problem" : "") << "\" id=\"seg-" << E(s.id) << "\" data-segment=\""
-      << E(s.id) << "\" data-task=\"" << E(s.task) << "\" data-states=\"" << E(states_attr)
-      << "\" data-visible=\"1\">\n";
-    h << "<h2>episode " << s.episode << " · frames " << s.from << "–" << s.to;
-    if (!s.label.empty()) h << "<span class=\"label\">" << E(s.label) << "</span>";
-    if (problem) {
-      int failed = 0, contradicted = 0;
-      for (const auto& a : sv.aspects) {
-        failed += a.state == "failed";
-        contradicted += a.state == "contradicted";
-      }
-      h << "<span class=\"flag\">⚠ ";
-      if (failed) h << failed << " failed";
-      if (failed && contradicted) h << ", ";
-      if (contradicted) h << contradicted << " contradicted";
-      h << "</span>";
-    }
-    h << "</h2>\n<p class=\"meta\">task: <span class=\"task\">" << E(s.task.empty() ? "(none)" : s.task)
-      << "</span> · dataset <code>" << E(row.dataset_id) << "</code> · primitive " << (s.primitive_index + 1) << "/"
-      << s.primitive_count << " (" << segment::StrategyName(s.strategy) << ")";
-    if (!s.prev_label.empty() || !s.next_label.empty())
-      h << " · between “" << E(s.prev_label) << "” and “" << E(s.next_label) << "”";
-    h << " · segment <code>" << E(s.id) << "</code></p>\n";
-    if (!sv.thumbs.empty()) {
-      h << "<div class=\"thumbs\">";
-      for (const auto& t : sv.thumbs)
-        h << "<figure><img src=\"" << E(t.path) << "\" width=\"" << t.width << "\" height=\"" << t.height
-          << "\" alt=\"frame " << t.frame << "\" loading=\"lazy\"><figcaption>frame " << t.frame
-          << "</figcaption></figure>";
-      h << "</div>\n";
-    }
-    if (!sv.thumbs_note.empty()) h << "<p class=\"thumbs-note\">" << E(sv.thumbs_note) << "</p>\n";
-    h << "<div class=\"aspects\">\n";
-    for (const auto& a : sv.aspects) {
-      h << "<section class=\"asp state-" << E(a.state) << "\" data-aspect=\"" << E(a.aspect) << "\" data-state=\""
-        << E(a.state) << "\" data-visible=\"1\">\n<h3>" << E(a.aspect) << " <span class=\"badge\">" << E(a.state)
-        << "</span>";
-      if (a.row && !a.row->grounding.empty())
-        h << "<span class=\"grounding\">grounding: " << E(a.row->grounding) << "</span>";
-      h << "</h3>\n";
-      if (!a.row) {
-        h << "<p class=\"empty\">not annotated yet</p>\n";
-      } else {
-        const auto& r = *a.row;
-        if (r.status == "ok" || r.status == "abstained") {
-          if (r.text.empty()) h << "<p class=\"empty\">(empty)</p>\n";
-          else h << "<p class=\"caption\">" << E(r.text) << "</p>\n";
-        }
-        // Only a failure's message is an error; an unavailable/abstained aspect's is a reason.
-        const char* cls = r.status == "failed" ? "error" : "reason";
-        if (!r.error.empty()) h << "<p class=\"" << cls << "\">" << E(r.error) << "</p>\n";
-        else if (r.status != "ok" && r.status != "abstained") h << "<p class=\"error\">no error recorded</p>\n";
-        h << "<p class=\"stats\">tokens <span class=\"tokens-in\">" << r.tokens_in << "</span> in / <span "
-          << "class=\"tokens-out\">" << r.tokens_out << "</span> out / "
-          << (r.tokens_cached ? std::to_string(*r.tokens_cached) : std::string("?")) << " cached · " << r.attempts
-          << (r.attempts == 1 ? " attempt" : " attempts") << " · " << Fixed(r.latency_ms, "%.0f") << " ms · "
-          << E(r.backend) << (r.model.empty() ? "" : " / " + E(r.model));
-        if (a.other_versions > 0)
-          h << " · +" << a.other_versions << (a.other_versions == 1 ? " other version" : " other versions");
-        h << "</p>\n";
-      }
-      h << "</section>\n";
-    }
-    h << "</div>\n</article>\n";
-  }
+  for (const auto& sv : data.segments) RenderCard(h, sv);
   h << "</main>\n";
 
-  // The page's only script; it reads nothing but the DOM and the URL fragment.
-  h << "<script nonce=\"" << nonce << "\">\n" << R"js((function () {
-  'use strict';
-  var sel = { task: document.getElementById('f-task'), aspect: document.getElementById('f-aspect'),
-              status: document.getElementById('f-status') };
-  var cards = Array.prototype.slice.call(document.querySelectorAll('article.seg'));
-  function stateMatches(state, want) {
-    if (!want) return true;
-    if (want === 'problem') return state === 'failed' || state === 'contradicted';
-    return state === want;
-  }
-  function choose(select, value) {
-    var found = false;
-    for (var i = 0; i < select.options.length; i++) found = found || select.options[i].value === value;
-    if (!found) {
-      var o = document.createElement('option');
-      o.value = value;
-      o.textContent = value + ' (from the link)';
-      select.appendChild(o);
-    }
-    select.value = value;
-  }
-  function apply() {
-    var f = { task: sel.task.value, aspect: sel.aspect.value, status: sel.status.value };
-    var shown = 0;
-    cards.forEach(function (card) {
-      var visible = !f.task || card.getAttribute('data-task') === f.task;
-      var stateHit = false;
-      card.querySelectorAll('section.asp').forEach(function (row) {
-        var rowVisible = !f.aspect || row.getAttribute('data-aspect') === f.aspect;
-        row.hidden = !rowVisible;
-        row.setAttribute('data-visible', rowVisible ? '1' : '0');
-        if (rowVisible && stateMatches(row.getAttribute('data-state'), f.status)) stateHit = true;
-      });
-      visible = visible && stateHit;
-      card.hidden = !visible;
-      card.setAttribute('data-visible', visible ? '1' : '0');
-      if (visible) shown++;
-    });
-    var text = shown + ' of ' + cards.length + ' segments shown';
-    document.getElementById('shown').textContent = text;
-    document.body.setAttribute('data-shown', String(shown));
-    document.body.setAttribute('data-filter', new URLSearchParams(current()).toString());
-  }
-  function current() {
-    var p = {};
-    ['task', 'aspect', 'status'].forEach(function (k) { if (sel[k].value) p[k] = sel[k].value; });
-    return p;
-  }
-  function fromHash() {
-    var p = new URLSearchParams(location.hash.replace(/^#/, ''));
-    ['task', 'aspect', 'status'].forEach(function (k) { choose(sel[k], p.get(k) || ''); });
-    apply();
-  }
-  function toHash() {
-    var q = new URLSearchParams(current()).toString();
-    if (q !== location.hash.replace(/^#/, '')) history.replaceState(null, '', q ? '#' + q : location.pathname);
-    apply();
-  }
-  ['task', 'aspect', 'status'].forEach(function (k) { sel[k].addEventListener('change', toHash); });
-  document.getElementById('only-problems').addEventListener('click', function () {
-    sel.aspect.value = '';
-    sel.status.value = 'problem';
-    toHash();
-  });
-  document.getElementById('reset').addEventListener('click', function () {
-    sel.task.value = ''; sel.aspect.value = ''; sel.status.value = '';
-    toHash();
-  });
-  window.addEventListener('hashchange', fromHash);
-  fromHash();
-})();
-)js" << "</script>\n</body>\n</html>\n";
+  // The page's only script (page.js); it reads nothing but the DOM and the URL fragment.
+  h << "<script nonce=\"" << nonce << "\">\n" << PageJs() << "</script>\n</body>\n</html>\n";
   return h.str();
 }
 
@@ -578,7 +424,7 @@ Result<ViewSummary> WriteView(const ViewOptions& o) {
   ViewSummary sum;
   WriteThumbnails(o, out, data, &sum.thumbnails);
   fs::path index = out / "index.html";
-  DEMIAN_RETURN_IF_ERROR(WriteBytes(index, RenderHtml(data, Nonce())));
+  DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(index, RenderHtml(data, Nonce())));
   sum.index = index.string();
   sum.segments = static_cast<int64_t>(data.segments.size());
   for (const auto& s : data.segments)
