@@ -5,6 +5,7 @@
 //   build/reference_policy --policy random --port 0        (prints the chosen port)
 #include <signal.h>
 
+#include <atomic>
 #include <cstdio>
 #include <string>
 
