@@ -34,11 +34,13 @@ int RunEval(int argc, char** argv) {
   app.add_option("--seeds", o.seeds, "layout seeds per task (default: the suite's, 5)");
   app.add_option("--episodes", o.episodes, "episodes per seed (default: the suite's, 20)");
   app.add_option("--condition", o.condition,
-                 "baseline | fixed:ASPECT | random | instructor | fix | dynamic | dynamic-instructor (composite)")
+                 "baseline | fixed:ASPECT | random | instructor | fix | dynamic | dynamic-instructor (composite);\n"
+                 "several comma-separated run in one go (e.g. baseline,fixed:physical_motion,...)")
       ->capture_default_str();
   app.add_option("--label", o.label, "policy label of composite conditions (results condition LABEL-MODE)")
       ->capture_default_str();
   app.add_option("--out", o.out, "results CSV (the JSONL log goes beside it)");
+  app.add_flag("--append", o.append, "keep the rows already in --out (other conditions, e.g. an instructor run)");
   app.add_option("--record", o.record_dir, "write an mp4 + sidecar per episode and index.html into this directory");
   app.add_option("--jobs", o.jobs, "parallel episodes (default: the core count)");
   app.add_flag("--privileged", o.privileged, "send observation/privileged (object positions; the scripted expert needs it)");
@@ -94,9 +96,10 @@ int RunEval(int argc, char** argv) {
   waiter.join();
   if (!summary.ok()) return cli::Fail("eval", summary.status());
   std::printf("%s\n", summary->ToJson().dump(2).c_str());
-  for (const auto& [task, t] : summary->per_task.items())
-    std::fprintf(stderr, "demian eval: %5.1f%%  %d/%d  %s\n", 100.0 * t["sr"].get<double>(), t["successes"].get<int>(),
-                 t["trials"].get<int>(), task.c_str());
+  for (const auto& [condition, tasks] : summary->per_condition.items())
+    for (const auto& [task, t] : tasks.items())
+      std::fprintf(stderr, "demian eval: %-20s %5.1f%%  %d/%d  %s\n", condition.c_str(), 100.0 * t["sr"].get<double>(),
+                   t["successes"].get<int>(), t["trials"].get<int>(), task.c_str());
   return summary->interrupted ? 1 : 0;
 }
 

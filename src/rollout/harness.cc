@@ -3,12 +3,14 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <sstream>
 #include <thread>
 
 #include <fmt/format.h>
@@ -80,6 +82,7 @@ Result<Condition> ParseCondition(const std::string& c, const std::string& label)
 
 struct EpisodeSpec {
   int index = 0;            // position in the run's list
+  int condition = 0;        // index into Shared::conditions
   std::string name, text;   // task
   std::vector<int> phases;  // atomic indices (one for an atomic task)
   int task_index = 0;       // atomic index (atomic tasks) or composite index
@@ -100,6 +103,7 @@ struct EpisodeOutcome {
   std::vector<double> latency_ms;
   double render_s = 0, physics_s = 0;
   std::string error;
+  std::string retry_reason;  // the failed attempt's error when a retry followed
   int attempts = 0;
   bool aborted = false;  // stopped by the stop flag: not recorded
   std::string video;     // file name inside the record dir
@@ -169,15 +173,22 @@ class Watchdog {
 // Appends outcomes as they finish; rewrites both files sorted at the end.
 class Sink {
  public:
-  static Result<std::unique_ptr<Sink>> Open(const std::string& csv, const std::string& jsonl) {
+  // `append`: keep the rows already in `csv` / `jsonl` (written by an earlier run) ahead of this
+  // run's; they must not hold any of `conditions` (a repeated episode would be an error in
+  // `demian rewards`).
+  static Result<std::unique_ptr<Sink>> Open(const std::string& csv, const std::string& jsonl, bool append,
+                                            const std::vector<std::string>& conditions) {
     auto s = std::unique_ptr<Sink>(new Sink);
     s->csv_path_ = csv;
     s->jsonl_path_ = jsonl;
+    if (append && fs::exists(csv)) DEMIAN_RETURN_IF_ERROR(s->ReadPrior(conditions));
     s->csv_.open(csv, std::ios::trunc);
     s->jsonl_.open(jsonl, std::ios::trunc);
     if (!s->csv_ || !s->jsonl_) return Status::Io("cannot create " + csv + " or " + jsonl);
-    s->csv_ << kHeader;
+    s->csv_ << kHeader << s->prior_csv_;
     s->csv_.flush();
+    s->jsonl_ << s->prior_jsonl_;
+    s->jsonl_.flush();
     return s;
   }
 
@@ -196,7 +207,7 @@ class Sink {
     jsonl_.close();
     std::sort(done_.begin(), done_.end(),
               [](const EpisodeOutcome& a, const EpisodeOutcome& b) { return a.spec.index < b.spec.index; });
-    std::string csv = kHeader, jsonl;
+    std::string csv = kHeader + prior_csv_, jsonl = prior_jsonl_;
     for (const auto& o : done_) {
       csv += CsvRow(o);
       jsonl += JsonLine(o).dump() + "\n";
@@ -206,14 +217,67 @@ class Sink {
   }
 
   const std::vector<EpisodeOutcome>& outcomes() const { return done_; }
+  // The per-episode log objects, earlier runs' (append) first.
   std::vector<Json> Lines() const {
     std::vector<Json> out;
+    std::istringstream in(prior_jsonl_);
+    for (std::string line; std::getline(in, line);) {
+      Json j = Json::parse(line, nullptr, false);
+      if (j.is_object()) out.push_back(std::move(j));
+    }
     for (const auto& o : done_) out.push_back(JsonLine(o));
     return out;
   }
 
  private:
   static constexpr const char* kHeader = "task,condition,seed,episode,success,phases_reached,steps\n";
+
+  // The second field of one of our CSV rows (every field but the numbers is quoted).
+  static std::string ConditionOf(const std::string& row) {
+    size_t i = 0;
+    auto field = [&]() {
+      std::string out;
+      if (i < row.size() && row[i] == '"') {
+        for (++i; i < row.size(); ++i) {
+          if (row[i] == '"' && i + 1 < row.size() && row[i + 1] == '"') {
+            out += '"';
+            ++i;
+          } else if (row[i] == '"') {
+            ++i;
+            break;
+          } else {
+            out += row[i];
+          }
+        }
+      } else {
+        while (i < row.size() && row[i] != ',') out += row[i++];
+      }
+      if (i < row.size() && row[i] == ',') ++i;
+      return out;
+    };
+    field();
+    return field();
+  }
+
+  Status ReadPrior(const std::vector<std::string>& conditions) {
+    std::ifstream in(csv_path_);
+    std::string line;
+    if (!std::getline(in, line) || line + "\n" != kHeader)
+      return Status::InvalidArgument(csv_path_ + ": --append needs a results file written by demian eval (header " +
+                                     std::string(kHeader, std::strlen(kHeader) - 1) + ")");
+    while (std::getline(in, line)) {
+      if (line.empty()) continue;
+      const std::string c = ConditionOf(line);
+      if (std::find(conditions.begin(), conditions.end(), c) != conditions.end())
+        return Status::InvalidArgument(csv_path_ + " already holds condition '" + c +
+                                       "'; --append adds other conditions (write to another --out to rerun it)");
+      prior_csv_ += line + "\n";
+    }
+    std::ifstream log(jsonl_path_);
+    for (std::string l; std::getline(log, l);)
+      if (!l.empty()) prior_jsonl_ += l + "\n";
+    return Status::Ok();
+  }
 
   static std::string Quote(const std::string& s) {
     std::string out = "\"";
@@ -251,6 +315,7 @@ class Sink {
     j["physics_s"] = r3(o.physics_s);
     j["error"] = o.error.empty() ? Json(nullptr) : Json(o.error);
     j["attempts"] = o.attempts;
+    if (!o.retry_reason.empty()) j["retry_reason"] = o.retry_reason;
     if (!o.video.empty()) j["video"] = o.video;
     return j;
   }
@@ -270,13 +335,14 @@ class Sink {
   std::mutex mu_;
   std::string csv_path_, jsonl_path_;
   std::ofstream csv_, jsonl_;
+  std::string prior_csv_, prior_jsonl_;  // --append: rows of earlier runs, kept first
   std::vector<EpisodeOutcome> done_;
 };
 
 struct Shared {
   const EvalOptions* options = nullptr;
   const sample::TaskSuite* suite = nullptr;
-  Condition condition;
+  std::vector<Condition> conditions;
   std::vector<EpisodeSpec> specs;
   std::atomic<size_t> next{0};
   Sink* sink = nullptr;
@@ -317,15 +383,17 @@ class Worker {
   Status Init() {
     DEMIAN_ASSIGN_OR_RETURN(sim_, sample::Simulator::Create(o_.width, o_.height));
     DEMIAN_ASSIGN_OR_RETURN(renderer_, sample::Renderer::Create(sim_->model(), o_.width, o_.height));
-    if (shared_->condition.kind == PromptKind::kFixed || shared_->condition.kind == PromptKind::kRandom) {
-      DEMIAN_ASSIGN_OR_RETURN(ground_truth_, GroundTruth::Create());
+    for (const Condition& c : shared_->conditions) {
+      if ((c.kind == PromptKind::kFixed || c.kind == PromptKind::kRandom) && !ground_truth_) {
+        DEMIAN_ASSIGN_OR_RETURN(ground_truth_, GroundTruth::Create());
+      }
     }
     return Status::Ok();
   }
 
   // The prompt the harness sends for the whole episode.
   Result<std::string> PromptFor(const EpisodeSpec& s, const sample::Layout& layout) {
-    const Condition& c = shared_->condition;
+    const Condition& c = shared_->conditions[s.condition];
     if (c.kind == PromptKind::kTask || c.kind == PromptKind::kComposite) return s.text;
     std::string aspect = c.aspect;
     if (c.kind == PromptKind::kRandom) {
@@ -340,7 +408,7 @@ class Worker {
   EpisodeOutcome RunEpisode(const EpisodeSpec& spec) {
     EpisodeOutcome best;
     best.spec = spec;
-    best.condition = shared_->condition.results_name;
+    best.condition = shared_->conditions[spec.condition].results_name;
     const sample::Layout layout = LayoutFor(suite_, spec);
     auto prompt = PromptFor(spec, layout);
     if (!prompt.ok()) {
@@ -350,6 +418,7 @@ class Worker {
     for (int attempt = 1; attempt <= 1 + std::max(0, o_.retries); ++attempt) {
       EpisodeOutcome out = Attempt(spec, layout, *prompt);
       out.attempts = attempt;
+      if (attempt > 1) out.retry_reason = best.error;
       if (out.aborted || out.error.empty()) return out;
       spdlog::warn("eval: {} attempt {} failed: {}", spec.id, attempt, out.error);
       best = std::move(out);
@@ -379,7 +448,7 @@ class Worker {
   EpisodeOutcome Attempt(const EpisodeSpec& spec, const sample::Layout& layout, const std::string& prompt) {
     EpisodeOutcome out;
     out.spec = spec;
-    out.condition = shared_->condition.results_name;
+    out.condition = shared_->conditions[spec.condition].results_name;
     const auto start = Clock::now();
     auto finish = [&](std::string error) {
       out.error = std::move(error);
@@ -493,49 +562,90 @@ std::string FileSafe(const std::string& s) {
   return out;
 }
 
-Result<std::vector<EpisodeSpec>> MakeSpecs(const EvalOptions& o, const sample::TaskSuite& suite, const Condition& c) {
+// The tasks of condition `c`'s kind named by --tasks (a name of the other kind is skipped when
+// another condition of the run takes it), or every task of that kind.
+Result<std::vector<int>> ChosenTasks(const EvalOptions& o, const sample::TaskSuite& suite, const Condition& c,
+                                     const std::vector<Condition>& all) {
   std::vector<int> chosen;
   for (const auto& t : o.tasks) {
     int k = c.composite ? suite.FindComposite(t) : suite.FindAtomic(t);
-    if (k < 0)
-      return Status::InvalidArgument("--tasks: '" + t + "' is not " + (c.composite ? "a composite" : "an atomic") +
-                                     " task of " + suite.path + (c.composite ? "" : " (composite tasks need --condition fix|dynamic|dynamic-instructor)"));
-    chosen.push_back(k);
+    if (k >= 0) {
+      chosen.push_back(k);
+      continue;
+    }
+    const bool other_kind = c.composite ? suite.FindAtomic(t) >= 0 : suite.FindComposite(t) >= 0;
+    const bool taken = other_kind && std::any_of(all.begin(), all.end(), [&](const Condition& x) {
+                         return x.composite != c.composite;
+                       });
+    if (taken) continue;
+    return Status::InvalidArgument("--tasks: '" + t + "' is not " + (c.composite ? "a composite" : "an atomic") +
+                                   " task of " + suite.path +
+                                   (c.composite ? " (atomic tasks need --condition baseline|fixed:ASPECT|random|instructor)"
+                                                : " (composite tasks need --condition fix|dynamic|dynamic-instructor)"));
   }
   const size_t count = c.composite ? suite.composite.size() : suite.atomic.size();
-  if (chosen.empty())
+  if (o.tasks.empty())
     for (size_t k = 0; k < count; ++k) chosen.push_back(static_cast<int>(k));
-  if (chosen.empty()) return Status::InvalidArgument(suite.path + " has no composite tasks");
+  if (chosen.empty())
+    return Status::InvalidArgument(suite.path + ": no " + (c.composite ? "composite" : "atomic") +
+                                   " task selected for --condition " + c.results_name);
+  return chosen;
+}
+
+// Episodes in (condition, task, seed, episode) order.
+Result<std::vector<EpisodeSpec>> MakeSpecs(const EvalOptions& o, const sample::TaskSuite& suite,
+                                           const std::vector<Condition>& conditions) {
   const int seeds = o.seeds > 0 ? o.seeds : suite.seeds;
   const int episodes = o.episodes > 0 ? o.episodes : suite.episodes;
   std::vector<EpisodeSpec> specs;
-  for (int k : chosen) {
-    for (int seed = 0; seed < seeds; ++seed) {
-      for (int e = 0; e < episodes; ++e) {
-        EpisodeSpec s;
-        s.index = static_cast<int>(specs.size());
-        s.composite = c.composite;
-        s.task_index = k;
-        if (c.composite) {
-          s.name = suite.composite[k].name;
-          s.text = suite.composite[k].text;
-          s.phases = suite.composite[k].phases;
-          s.step_limit = suite.composite[k].step_limit;
-        } else {
-          s.name = suite.atomic[k].name;
-          s.text = suite.atomic[k].text;
-          s.phases = {k};
-          s.step_limit = suite.atomic[k].step_limit;
+  for (size_t ci = 0; ci < conditions.size(); ++ci) {
+    const Condition& c = conditions[ci];
+    DEMIAN_ASSIGN_OR_RETURN(std::vector<int> chosen, ChosenTasks(o, suite, c, conditions));
+    for (int k : chosen) {
+      for (int seed = 0; seed < seeds; ++seed) {
+        for (int e = 0; e < episodes; ++e) {
+          EpisodeSpec s;
+          s.index = static_cast<int>(specs.size());
+          s.condition = static_cast<int>(ci);
+          s.composite = c.composite;
+          s.task_index = k;
+          if (c.composite) {
+            s.name = suite.composite[k].name;
+            s.text = suite.composite[k].text;
+            s.phases = suite.composite[k].phases;
+            s.step_limit = suite.composite[k].step_limit;
+          } else {
+            s.name = suite.atomic[k].name;
+            s.text = suite.atomic[k].text;
+            s.phases = {k};
+            s.step_limit = suite.atomic[k].step_limit;
+          }
+          if (o.step_limit > 0) s.step_limit = o.step_limit;
+          s.seed = seed;
+          s.episode = e;
+          s.id = fmt::format("{}_{}_s{}_e{:03d}", FileSafe(s.name), FileSafe(c.results_name), seed, e);
+          specs.push_back(std::move(s));
         }
-        if (o.step_limit > 0) s.step_limit = o.step_limit;
-        s.seed = seed;
-        s.episode = e;
-        s.id = fmt::format("{}_s{}_e{:03d}", FileSafe(s.name), seed, e);
-        specs.push_back(std::move(s));
       }
     }
   }
   return specs;
+}
+
+// "a,b,c" -> conditions, each once.
+Result<std::vector<Condition>> ParseConditions(const std::string& list, const std::string& label) {
+  std::vector<Condition> out;
+  std::stringstream ss(list);
+  for (std::string item; std::getline(ss, item, ',');) {
+    if (item.empty()) continue;
+    DEMIAN_ASSIGN_OR_RETURN(Condition c, ParseCondition(item, label));
+    for (const auto& x : out)
+      if (x.results_name == c.results_name)
+        return Status::InvalidArgument("--condition lists '" + c.results_name + "' twice");
+    out.push_back(std::move(c));
+  }
+  if (out.empty()) return Status::InvalidArgument("--condition is empty");
+  return out;
 }
 
 std::string JsonlPathFor(const std::string& csv) {
@@ -560,7 +670,7 @@ Json EvalSummary::ToJson() const {
                       {"policy", std::round(timing.policy_s / steps * 1e6) / 1e3}};
   j["results"] = csv;
   j["log"] = jsonl;
-  j["per_task"] = per_task;
+  j["per_condition"] = per_condition;
   return j;
 }
 
@@ -572,8 +682,8 @@ Result<EvalSummary> RunEvaluation(const EvalOptions& o) {
   if (o.replan_steps < 1) return Status::InvalidArgument("--replan-steps must be positive");
   if (o.fps < 5 || o.fps > 60) return Status::InvalidArgument("--fps must be in [5, 60]");
   DEMIAN_ASSIGN_OR_RETURN(sample::TaskSuite suite, sample::LoadTaskSuite(o.suite));
-  DEMIAN_ASSIGN_OR_RETURN(Condition condition, ParseCondition(o.condition, o.label));
-  DEMIAN_ASSIGN_OR_RETURN(std::vector<EpisodeSpec> specs, MakeSpecs(o, suite, condition));
+  DEMIAN_ASSIGN_OR_RETURN(std::vector<Condition> conditions, ParseConditions(o.condition, o.label));
+  DEMIAN_ASSIGN_OR_RETURN(std::vector<EpisodeSpec> specs, MakeSpecs(o, suite, conditions));
   std::error_code ec;
   if (fs::path(o.out).has_parent_path()) fs::create_directories(fs::path(o.out).parent_path(), ec);
   if (!o.record_dir.empty()) {
@@ -583,12 +693,14 @@ Result<EvalSummary> RunEvaluation(const EvalOptions& o) {
   EvalSummary summary;
   summary.csv = o.out;
   summary.jsonl = JsonlPathFor(o.out);
-  DEMIAN_ASSIGN_OR_RETURN(auto sink, Sink::Open(summary.csv, summary.jsonl));
+  std::vector<std::string> names;
+  for (const auto& c : conditions) names.push_back(c.results_name);
+  DEMIAN_ASSIGN_OR_RETURN(auto sink, Sink::Open(summary.csv, summary.jsonl, o.append, names));
 
   Shared shared;
   shared.options = &o;
   shared.suite = &suite;
-  shared.condition = condition;
+  shared.conditions = conditions;
   shared.specs = std::move(specs);
   shared.sink = sink.get();
   int jobs = o.jobs > 0 ? o.jobs : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -618,28 +730,33 @@ Result<EvalSummary> RunEvaluation(const EvalOptions& o) {
     summary.timing.policy_s += w->timing().policy_s;
   }
   summary.interrupted = sink->outcomes().size() < shared.specs.size();
-  summary.per_task = Json::object();
-  std::map<std::string, std::vector<int>> reached;
+  summary.per_condition = Json::object();
+  for (const auto& name : names) summary.per_condition[name] = Json::object();
+  std::map<std::pair<std::string, std::string>, std::vector<int>> reached;
   for (const auto& out : sink->outcomes()) {
     ++summary.episodes;
     if (!out.error.empty()) ++summary.failures_with_error;
-    Json& t = summary.per_task[out.spec.text];
+    Json& t = summary.per_condition[out.condition][out.spec.text];
     if (t.is_null()) t = {{"successes", 0}, {"trials", 0}};
     t["successes"] = t["successes"].get<int>() + (out.success ? 1 : 0);
     t["trials"] = t["trials"].get<int>() + 1;
-    auto& r = reached[out.spec.text];
+    auto& r = reached[{out.condition, out.spec.text}];
     r.resize(out.spec.phases.size(), 0);
     for (int k = 0; k < out.phases_reached; ++k) ++r[k];
   }
-  for (auto& [task, t] : summary.per_task.items()) {
-    const double trials = t["trials"].get<int>();
-    t["sr"] = std::round(t["successes"].get<int>() / trials * 1000) / 1000;
-    if (reached[task].size() > 1) {
-      Json phases = Json::array();
-      for (int n : reached[task]) phases.push_back(std::round(n / trials * 1000) / 1000);
-      t["phase_sr"] = phases;
+  for (auto& [condition, tasks] : summary.per_condition.items()) {
+    for (auto& [task, t] : tasks.items()) {
+      const double trials = t["trials"].get<int>();
+      t["sr"] = std::round(t["successes"].get<int>() / trials * 1000) / 1000;
+      const auto& r = reached[{condition, task}];
+      if (r.size() > 1) {
+        Json phases = Json::array();
+        for (int n : r) phases.push_back(std::round(n / trials * 1000) / 1000);
+        t["phase_sr"] = phases;
+      }
     }
   }
+  summary.per_task = summary.per_condition[names.front()];
   return summary;
 }
 

@@ -20,9 +20,15 @@
 //                        MODE --phases (suite phases) --trigger-key demian/subgoal_done`; the
 //                        observation carries demian/subgoal_done; results condition
 //                        LABEL-MODE (label default "baseline", e.g. baseline-dynamic)
+// `condition` may list several, comma-separated (e.g. "baseline,fixed:physical_motion,
+// fixed:scene_composition,fixed:arm_pose,fixed:reasoning": the rows `demian rewards` needs, in
+// one run against one policy); each runs every selected task of its kind (a --tasks name of the
+// other kind is skipped when another listed condition takes it). Conditions that need a
+// different --policy (instructor, composite modes through `demian serve`) are added to the same
+// results with `append`.
 //
 // Outputs (written as episodes finish, so an interrupted run keeps what is done; rewritten in
-// (task, seed, episode) order at the end):
+// (condition, task, seed, episode) order at the end, after the rows kept by `append`):
 //   OUT (CSV)     task, condition, seed, episode, success, phases_reached, steps — the
 //                 per-episode shape of eval/results.h, read by `demian rewards` and `report`
 //   OUT.jsonl     (OUT with its extension replaced) one object per episode: task, task_name,
@@ -32,7 +38,8 @@
 //                 sends one, else what the harness sent), wall_s, requests, latency_ms {mean,
 //                 p50, max}, render_s, physics_s, error, attempts
 //   RECORD/       with `record_dir`: <id>.mp4 (front camera, every control step), <id>.json
-//                 (prompts with steps, outcome) and index.html listing every episode
+//                 (prompts with steps, outcome) and index.html listing every episode of OUT.jsonl;
+//                 <id> = <task name>_<condition>_s<seed>_e<episode, 3 digits>
 //
 // Failures: a policy that cannot be reached, drops, answers with an error, sends actions that do
 // not decode, or takes longer than `timeout` for one reply fails that attempt with the reason;
@@ -62,9 +69,10 @@ struct EvalOptions {
   std::vector<std::string> tasks;     // names or texts; empty = every task of the condition's kind
   int seeds = 0;                      // 0 = the suite's default (5)
   int episodes = 0;                   // per seed; 0 = the suite's default (20)
-  std::string condition = "baseline";
+  std::string condition = "baseline";  // one condition or a comma-separated list
   std::string label = "baseline";     // composite conditions: results condition LABEL-MODE
   std::string out;                    // results CSV
+  bool append = false;                // keep the rows an earlier run wrote to `out` (other conditions)
   std::string record_dir;             // "" = no recording
   int jobs = 0;                       // 0 = the core count
   bool privileged = false;
@@ -93,7 +101,11 @@ struct EvalSummary {
   double wall_s = 0;
   EvalTiming timing;
   std::string csv, jsonl;
-  nlohmann::ordered_json per_task;  // {"task text": {"successes", "trials", "sr", "phase_sr": [...]}}
+  // {"condition": {"task text": {"successes", "trials", "sr", "phase_sr": [...] (composite)}}},
+  // this run's conditions only (not the rows kept by `append`).
+  nlohmann::ordered_json per_condition;
+  nlohmann::ordered_json per_task;  // per_condition of the first condition
+
   nlohmann::ordered_json ToJson() const;
 };
 

@@ -152,13 +152,80 @@ TEST(Eval, ScriptedExpertSolvesEveryAtomicTask) {
     EXPECT_EQ(l["prompts"][0]["prompt"], l["task"]);
     EXPECT_GT(l["requests"].get<int>(), 0);
   }
-  // The CSV is the per-episode shape `demian rewards` and `demian report` read.
-  auto rewards = demian::testing::RunDemian({"rewards", summary->csv});
-  EXPECT_EQ(rewards.exit_code, 0) << rewards.err;
+  // The CSV is the per-episode shape `demian report` reads.
   auto report = demian::testing::RunDemian({"report", summary->csv, "--suite", "sample", "--format", "md"});
   EXPECT_EQ(report.exit_code, 0) << report.err;
   EXPECT_NE(report.out.find("pick up the blue cube and place it on the yellow pad"), std::string::npos) << report.out;
-  EXPECT_NE(report.out.find("100"), std::string::npos) << report.out;
+  EXPECT_NE(report.out.find("| Baseline | **_1.00_** |"), std::string::npos) << report.out;
+}
+
+// The rows of the paper's Table 1 from one run (baseline + the four fixed aspects), plus an
+// instructor run through the proxy appended to the same file: `demian rewards` and `demian
+// report` read it as it is.
+TEST(Eval, ConditionsOfOneRunAndAnAppendedRunFeedRewardsAndReport) {
+  TempDir dir("eval");
+  auto expert = StartExpert();
+  EvalOptions o = Small(expert->url(), dir);
+  o.tasks = {"press_button", "open_drawer"};
+  o.condition = "baseline,fixed:physical_motion,fixed:scene_composition,fixed:arm_pose,fixed:reasoning";
+  o.privileged = true;
+  auto summary = RunEvaluation(o);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  EXPECT_EQ(summary->episodes, 10);
+  EXPECT_EQ(summary->per_condition.size(), 5u);
+  EXPECT_EQ(summary->per_condition["arm_pose"]["open the drawer"]["successes"], 1) << summary->ToJson().dump();
+
+  serve::ProxyOptions po;
+  po.upstream = expert->url();
+  po.listen_port = 0;
+  po.episode.mode = serve::InjectionMode::kSync;
+  auto source = serve::MakeInstructionSource("text:The gripper moves down.", serve::InstructionSourceOptions{});
+  ASSERT_TRUE(source.ok());
+  auto proxy = serve::Proxy::Start(po, std::move(source).value());
+  ASSERT_TRUE(proxy.ok()) << proxy.status().ToString();
+  EvalOptions i = o;
+  i.policy = "ws://127.0.0.1:" + std::to_string((*proxy)->port());
+  i.condition = "instructor";
+  i.append = true;
+  auto appended = RunEvaluation(i);
+  ASSERT_TRUE(appended.ok()) << appended.status().ToString();
+  EXPECT_EQ(ReadJsonl(appended->jsonl).size(), 12u);
+  // Appending a condition the file already holds would repeat its episodes.
+  i.condition = "baseline";
+  EXPECT_EQ(RunEvaluation(i).status().code(), StatusCode::kInvalidArgument);
+
+  auto rewards = demian::testing::RunDemian({"rewards", summary->csv, "--json"});
+  ASSERT_EQ(rewards.exit_code, 0) << rewards.err;
+  auto r = nlohmann::json::parse(rewards.out);
+  EXPECT_NE(r.dump().find("press the button"), std::string::npos) << rewards.out;
+  auto report = demian::testing::RunDemian({"report", summary->csv, "--suite", "sample", "--format", "md"});
+  ASSERT_EQ(report.exit_code, 0) << report.err;
+  EXPECT_NE(report.out.find("Physical Motion"), std::string::npos) << report.out;
+  EXPECT_NE(report.out.find("instructor"), std::string::npos) << report.out;
+}
+
+// A policy server that drops every connection once, mid-episode: the attempt fails with the
+// reason and the retry (a new connection, the episode from its start) succeeds.
+TEST(Eval, DroppedConnectionIsRetriedOnce) {
+  TempDir dir("eval");
+  auto expert = StartExpert(std::chrono::milliseconds(20));
+  EvalOptions o = Small(expert->url(), dir);
+  o.tasks = {"press_button"};
+  o.privileged = true;
+  std::thread dropper([&] {
+    while (expert->connections() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    expert->DropConnections();
+  });
+  auto summary = RunEvaluation(o);
+  dropper.join();
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  auto lines = ReadJsonl(summary->jsonl);
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_TRUE(lines[0]["success"].get<bool>()) << lines[0].dump();
+  EXPECT_EQ(lines[0]["attempts"], 2) << lines[0].dump();
+  EXPECT_TRUE(lines[0]["error"].is_null()) << lines[0].dump();
+  EXPECT_EQ(expert->connections(), 2);
 }
 
 TEST(Eval, ExpertWithoutPrivilegedKeyFailsWithItsReason) {
@@ -329,7 +396,7 @@ TEST(Eval, RecordWritesVideosSidecarsAndAnIndex) {
   o.record_dir = dir / "record";
   auto summary = RunEvaluation(o);
   ASSERT_TRUE(summary.ok()) << summary.status().ToString();
-  const std::string id = "press_button_s0_e000";
+  const std::string id = "press_button_baseline_s0_e000";
   EXPECT_GT(std::filesystem::file_size(dir / ("record/" + id + ".mp4")), 1000u);
   auto side = nlohmann::json::parse(demian::testing::ReadFile(dir / ("record/" + id + ".json")));
   EXPECT_TRUE(side["success"].get<bool>());
