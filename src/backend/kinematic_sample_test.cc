@@ -108,7 +108,7 @@ class SampleGroundTruth : public ::testing::Test {
   static void SetUpTestSuite() {
     dir_ = new TempDir("kinematic-sample");
     root_ = (dir_->path() / "sample").string();
-    auto r = RunDemian({"sample", "--out", root_, "--episodes", "3", "--size", "32x32"});
+    auto r = RunDemian({"sample", "--out", root_, "--episodes", "7", "--size", "32x32"});  // every atomic task once
     exit_code_ = r.exit_code;
     err_ = r.err;
   }
@@ -173,13 +173,15 @@ void CheckEpisode(const ScriptEpisode& ep, const MotionSummary& m, bool all_word
             break;
           }
         }
-        // One stroke may span consecutive scripted phases that move the same way (approach
-        // then descend are both "down"): the movement already matched counts.
-        if (found == m.phases.size() && cursor > 0) {
-          const auto& prev = m.phases[cursor - 1];
+        // One stroke may span several scripted phases that move the same way (approach then
+        // descend are both "down"; x can keep increasing from the approach to a far cube through
+        // the carry to a farther pad, with the lift in between): a movement already matched
+        // that has the word and overlaps this phase counts.
+        for (size_t k = cursor; found == m.phases.size() && k-- > 0;) {
+          const auto& prev = m.phases[k];
           if (std::find(prev.words.begin(), prev.words.end(), w) != prev.words.end() &&
               Overlaps(prev.from, prev.to, sp.from, sp.to)) {
-            found = cursor - 1;
+            found = k;
           }
         }
         EXPECT_LT(found, m.phases.size()) << "scripted '" << w << "' in " << sp.name << " not found in order" << context;
@@ -235,7 +237,7 @@ TEST_F(SampleGroundTruth, ShippedPresetInventsNothing) {
     CheckEpisode(ep, *m, /*all_words=*/false, &counts);
   }
   EXPECT_GE(counts.words, 10);
-  EXPECT_EQ(counts.events, 6);  // close + open in each of the three tasks
+  EXPECT_EQ(counts.events, 2 * static_cast<int>(script.size()));  // close + open in every task
 }
 
 // With the significance rule the script itself uses (an axis counts when it travels more than
@@ -261,7 +263,7 @@ TEST_F(SampleGroundTruth, EveryCommandedWordInOrder) {
     CheckEpisode(ep, *m, /*all_words=*/true, &counts);
   }
   EXPECT_GE(counts.words, 10);
-  EXPECT_EQ(counts.events, 6);  // close + open in each of the three tasks
+  EXPECT_EQ(counts.events, 2 * static_cast<int>(script.size()));  // close + open in every task
 }
 
 TEST_F(SampleGroundTruth, BackendAnswersEverySegmentOfTheSample) {

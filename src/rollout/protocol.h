@@ -21,9 +21,11 @@
 //                                               (the scripted expert needs it; learned policies
 //                                               must not rely on it). Layout: kPriv* below;
 //                                               NaN coordinates for an object absent from the layout.
-//   "demian/subgoal_done"      bool             ONLY for composite tasks: the simulator's success
-//                                               predicate of the current phase holds (use as
-//                                               `demian serve --trigger-key demian/subgoal_done`)
+//   "demian/subgoal_done"      bool             ONLY for composite tasks: true on the first request
+//                                               after a phase's success predicate started to
+//                                               hold (one true per completed phase), else false
+//                                               (use as `demian serve --trigger-key
+//                                               demian/subgoal_done`)
 //
 // Reply (msgpack map):
 //   "actions"  float32 or float64 [horizon, action_dim], horizon >= 1 (8+ expected), action_dim >= 4:

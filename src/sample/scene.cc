@@ -34,14 +34,18 @@ Layout MakeLayout(uint64_t seed, int episode, const LayoutNeeds& needs) {
   Rng rng(mix.Next() ^ (0xD1B54A32D192ED03ULL * static_cast<uint64_t>(episode + 1)));
   Layout l;
   l.home = {0.25 + rng.Uniform(-0.02, 0.02), rng.Uniform(-0.03, 0.03), 0.25 + rng.Uniform(-0.02, 0.02)};
-  // Two cube slots (near and far, 7+ cm apart in x) on the left, two pad slots on the right; the
-  // seed decides which colour takes which slot, so position never tells the colour.
+  // Two rows, near and far (10+ cm apart in x): each holds a cube slot on the left and a pad slot
+  // on the right; the seed decides which colour takes which slot, so position never tells the
+  // colour. A pad sits within 5 mm of its row's x, so carrying a cube along a row moves only
+  // right and carrying it between rows moves clearly forward or backward (10-16 cm): every
+  // commanded direction is far from the 2 cm at which meta/demian_script.jsonl names an axis.
   const bool red_near = rng.Uniform(0, 1) < 0.5;
   const bool green_near = rng.Uniform(0, 1) < 0.5;
-  const Vec3 cube_near = {rng.Uniform(0.36, 0.40), rng.Uniform(0.12, 0.22), kCubeHalf};
-  const Vec3 cube_far = {rng.Uniform(0.47, 0.51), rng.Uniform(0.12, 0.22), kCubeHalf};
-  const Vec3 pad_near = {rng.Uniform(0.35, 0.38), rng.Uniform(-0.20, -0.12), 0.0};
-  const Vec3 pad_far = {rng.Uniform(0.48, 0.51), rng.Uniform(-0.20, -0.12), 0.0};
+  const double near_x = rng.Uniform(0.35, 0.38), far_x = rng.Uniform(0.48, 0.51);
+  const Vec3 cube_near = {near_x, rng.Uniform(0.12, 0.22), kCubeHalf};
+  const Vec3 cube_far = {far_x, rng.Uniform(0.12, 0.22), kCubeHalf};
+  const Vec3 pad_near = {near_x + rng.Uniform(-0.005, 0.005), rng.Uniform(-0.20, -0.12), 0.0};
+  const Vec3 pad_far = {far_x + rng.Uniform(-0.005, 0.005), rng.Uniform(-0.20, -0.12), 0.0};
   l.cube[kRed] = red_near ? cube_near : cube_far;
   l.cube[kBlue] = red_near ? cube_far : cube_near;
   l.pad[kGreen] = green_near ? pad_near : pad_far;
