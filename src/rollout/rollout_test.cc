@@ -431,3 +431,38 @@ TEST(Eval, StopFlagEndsTheRunWithWhatIsDone) {
 
 }  // namespace
 }  // namespace demian::rollout
+
+namespace demian::rollout {
+namespace {
+
+// The command line as a person runs it: the reference policy tool, `demian eval` interrupted by
+// Ctrl-C (SIGINT) part-way, the finished episodes in both files, exit code 1.
+TEST(EvalCli, CtrlCWritesTheFinishedEpisodes) {
+  TempDir dir("eval-cli");
+  demian::testing::Background expert({demian::testing::ToolBin("reference_policy"), "--policy", "expert", "--port", "0"});
+  const auto ready = nlohmann::json::parse(expert.ReadLine(20000), nullptr, false);
+  ASSERT_TRUE(ready.is_object() && ready.contains("port")) << ready.dump();
+  const int port = ready["port"].get<int>();
+  const std::string csv = dir / "r.csv";
+  demian::testing::Background eval({demian::testing::DemianBin(), "eval", "--policy",
+                                    "ws://127.0.0.1:" + std::to_string(port), "--privileged", "--tasks",
+                                    "press_button", "--seeds", "1", "--episodes", "200", "--jobs", "1", "--size",
+                                    "16x16", "--out", csv});
+  auto rows = [&] {
+    std::ifstream in(csv);
+    int n = 0;
+    for (std::string line; std::getline(in, line);) n += !line.empty();
+    return n - 1;  // the header
+  };
+  for (int i = 0; i < 600 && rows() < 2; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ASSERT_GE(rows(), 2) << "no episode finished";
+  EXPECT_EQ(eval.Stop(2), 1);
+  const int done = rows();
+  EXPECT_GE(done, 2);
+  EXPECT_LT(done, 200);
+  EXPECT_EQ(ReadJsonl(dir / "r.jsonl").size(), static_cast<size_t>(done));
+  for (const auto& l : ReadJsonl(dir / "r.jsonl")) EXPECT_TRUE(l["success"].get<bool>()) << l.dump();
+}
+
+}  // namespace
+}  // namespace demian::rollout
