@@ -2,9 +2,12 @@
 
 #include <sys/socket.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <iterator>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <thread>
@@ -151,7 +154,13 @@ struct PolicyServer::Impl {
   std::thread accept_thread;
   std::atomic<bool> stopping{false};
   mutable std::mutex mu;
-  std::vector<std::thread> threads;
+  // Connection threads; those whose connection ended are joined at the next accept, so a long
+  // evaluation (one connection per episode) does not pile up finished threads.
+  struct Connection {
+    std::thread thread;
+    std::shared_ptr<std::atomic<bool>> done;
+  };
+  std::vector<Connection> threads;
   std::map<int64_t, int> open_fds;
   int64_t connections = 0;
 
@@ -161,10 +170,22 @@ struct PolicyServer::Impl {
       tcp::socket socket(ioc);
       acceptor.accept(socket, ec);
       if (ec || stopping) break;
-      std::lock_guard lock(mu);
-      int64_t id = ++connections;
-      open_fds[id] = socket.native_handle();
-      threads.emplace_back([this, id, s = std::move(socket)]() mutable { Serve(id, std::move(s)); });
+      std::vector<Connection> finished;
+      {
+        std::lock_guard lock(mu);
+        auto ended = std::stable_partition(threads.begin(), threads.end(), [](const Connection& c) { return !*c.done; });
+        std::move(ended, threads.end(), std::back_inserter(finished));
+        threads.erase(ended, threads.end());
+        int64_t id = ++connections;
+        open_fds[id] = socket.native_handle();
+        auto done = std::make_shared<std::atomic<bool>>(false);
+        threads.push_back({std::thread([this, id, done, s = std::move(socket)]() mutable {
+                             Serve(id, std::move(s));
+                             *done = true;
+                           }),
+                           done});
+      }
+      for (auto& c : finished) c.thread.join();
     }
   }
 
@@ -268,12 +289,12 @@ void PolicyServer::Stop() {
   ::shutdown(impl_->acceptor.native_handle(), SHUT_RDWR);
   if (impl_->accept_thread.joinable()) impl_->accept_thread.join();
   DropConnections();
-  std::vector<std::thread> threads;
+  std::vector<Impl::Connection> threads;
   {
     std::lock_guard lock(impl_->mu);
     threads.swap(impl_->threads);
   }
-  for (auto& t : threads) t.join();
+  for (auto& c : threads) c.thread.join();
   beast::error_code ec;
   impl_->acceptor.close(ec);
 }
