@@ -330,7 +330,9 @@ class Pipeline : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new testing::TempDir("instruct");
-    auto s = RunDemian({"sample", "--out", *dir_ / "ds", "--size", "64x48"});
+    // Three tasks, two episodes each: every query has an episode of its own task to retrieve.
+    auto s = RunDemian({"sample", "--out", *dir_ / "ds", "--size", "64x48", "--episodes", "6", "--tasks",
+                        "pick_red_green,open_drawer,press_button"});
     ASSERT_EQ(s.exit_code, 0) << s.err;
     auto a = RunDemian({"annotate", *dir_ / "ds", "--store", *dir_ / "st.duckdb", "--strategy", "gripper"});
     ASSERT_EQ(a.exit_code, 0) << a.err;
