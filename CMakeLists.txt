@@ -18,6 +18,13 @@ option(DEMIAN_BUILD_TESTS "Build unit and black-box tests" ON)
 option(DEMIAN_BUILD_BENCH "Build benchmarks in bench/" ON)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# lld links the ~40 executables (tests, tools, benchmarks, each with the whole core library and
+# its debug info) several times faster than GNU ld; bootstrap installs it.
+option(DEMIAN_LLD "Link with lld when it is installed" ON)
+find_program(DEMIAN_LD_LLD ld.lld)
+if(DEMIAN_LLD AND DEMIAN_LD_LLD)
+  add_link_options(-fuse-ld=lld)
+endif()
 if(DEMIAN_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)

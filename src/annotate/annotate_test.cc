@@ -23,15 +23,12 @@ using testing::RunDemian;
 using testing::TempDir;
 
 // One small sample dataset per test binary run (generation renders with MuJoCo).
+// Shared by every test process of the run (testing::SampleDataset); read-only.
 const std::string& SampleDataset() {
   static std::string path = [] {
-    static TempDir* dir = new TempDir("annotate-sample");  // lives for the whole binary
-    std::string out = *dir / "sample";
-    auto r = RunDemian({"sample", "--out", out, "--episodes", "4", "--size", "64x64"});
-    if (r.exit_code != 0) {
-      ADD_FAILURE() << "demian sample failed: " << r.err;
-      return std::string();
-    }
+    std::string error;
+    std::string out = demian::testing::SampleDataset({"--episodes", "4", "--size", "64x64"}, "sample", &error);
+    if (out.empty()) ADD_FAILURE() << "demian sample failed: " << error;
     return out;
   }();
   return path;

@@ -96,9 +96,9 @@ class SlurmShards : public ::testing::Test {
   void SetUp() override {
     if (std::string why = SlurmCluster::Unavailable(); !why.empty()) GTEST_SKIP() << "Slurm: " << why;
     dir_ = std::make_unique<TempDir>("slurm");
-    dataset_ = *dir_ / "sample";
-    auto r = RunDemian({"sample", "--out", dataset_, "--episodes", "4", "--size", "64x64"});
-    ASSERT_EQ(r.exit_code, 0) << r.err;
+    std::string error;
+    dataset_ = demian::testing::SampleDataset({"--episodes", "4", "--size", "64x64"}, "sample", &error);
+    ASSERT_FALSE(dataset_.empty()) << error;
     cluster_ = std::make_unique<SlurmCluster>(*dir_ / "cluster");
     fs::create_directories(cluster_->dir());
     ASSERT_TRUE(cluster_->Start()) << cluster_->error();

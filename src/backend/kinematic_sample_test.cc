@@ -107,10 +107,8 @@ class SampleGroundTruth : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new TempDir("kinematic-sample");
-    root_ = (dir_->path() / "sample").string();
-    auto r = RunDemian({"sample", "--out", root_, "--episodes", "3", "--size", "32x32"});
-    exit_code_ = r.exit_code;
-    err_ = r.err;
+    root_ = demian::testing::SampleDataset({"--episodes", "3", "--size", "32x32"}, "sample", &err_);
+    exit_code_ = root_.empty() ? 1 : 0;
   }
   static void TearDownTestSuite() {
     delete dir_;

@@ -330,11 +330,12 @@ class Pipeline : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new testing::TempDir("instruct");
-    auto s = RunDemian({"sample", "--out", *dir_ / "ds", "--size", "64x48"});
-    ASSERT_EQ(s.exit_code, 0) << s.err;
-    auto a = RunDemian({"annotate", *dir_ / "ds", "--store", *dir_ / "st.duckdb", "--strategy", "gripper"});
+    std::string error;
+    ds_ = new std::string(demian::testing::SampleDataset({"--size", "64x48"}, "ds", &error));
+    ASSERT_FALSE(ds_->empty()) << error;
+    auto a = RunDemian({"annotate", *ds_, "--store", *dir_ / "st.duckdb", "--strategy", "gripper"});
     ASSERT_EQ(a.exit_code, 0) << a.err;
-    auto ds = dataset::Dataset::Open(*dir_ / "ds");
+    auto ds = dataset::Dataset::Open(*ds_);
     ASSERT_TRUE(ds.ok());
     std::set<std::string> tasks;
     for (const auto& e : (*ds)->episodes()) tasks.insert(e.task);
@@ -358,9 +359,11 @@ class Pipeline : public ::testing::Test {
     delete tasks_;
   }
   static testing::TempDir* dir_;
+  static std::string* ds_;  // the shared sample dataset (read-only)
   static std::vector<std::string>* tasks_;
 };
 testing::TempDir* Pipeline::dir_ = nullptr;
+std::string* Pipeline::ds_ = nullptr;
 std::vector<std::string>* Pipeline::tasks_ = nullptr;
 
 std::vector<nlohmann::json> ReadJsonl(const std::string& path) {
@@ -458,7 +461,7 @@ TEST_F(Pipeline, MixIsReadableWithExpectedPrompts) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   auto inspect = RunDemian({"inspect", *dir_ / "mix_r", "--json"});
   ASSERT_EQ(inspect.exit_code, 0) << inspect.err;
-  auto src = dataset::Dataset::Open(*dir_ / "ds");
+  auto src = dataset::Dataset::Open(*ds_);
   ASSERT_TRUE(src.ok());
   auto corpus = LoadCorpus(*dir_ / "st.duckdb", **src);
   ASSERT_TRUE(corpus.ok());
@@ -484,7 +487,7 @@ TEST_F(Pipeline, MixIsReadableWithExpectedPrompts) {
     for (size_t i = 0; i < t->rows(); ++i) s += t->String(0, i) + ":" + t->String(1, i) + ";";
     return s;
   };
-  EXPECT_EQ(types(*dir_ / "ds"), types(*dir_ / "mix_r"));
+  EXPECT_EQ(types(*ds_), types(*dir_ / "mix_r"));
   // Episode rows list the prompts they use; the reader's episode task is the annotated prompt.
   auto mixed = dataset::Dataset::Open(*dir_ / "mix_r");
   ASSERT_TRUE(mixed.ok());
@@ -622,11 +625,11 @@ TEST_F(Pipeline, IndexEmbeddingsAreCachedBesideTheStore) {
   testing::TempDir tmp("embcache");
   InstructorOptions o;
   o.embedding_cache = tmp / "index.embeddings";
-  auto first = EmbeddedInstructor::Build(*dir_ / "st.duckdb", *dir_ / "ds", *table, o);
+  auto first = EmbeddedInstructor::Build(*dir_ / "st.duckdb", *ds_, *table, o);
   ASSERT_TRUE(first.ok()) << first.status().ToString();
   ASSERT_TRUE(std::filesystem::exists(o.embedding_cache));
   // A copy of the dataset without its videos: decoding is impossible, the cache suffices.
-  std::filesystem::copy(*dir_ / "ds", tmp / "ds", std::filesystem::copy_options::recursive);
+  std::filesystem::copy(*ds_, tmp / "ds", std::filesystem::copy_options::recursive);
   std::filesystem::remove_all(tmp / "ds/videos");
   auto second = EmbeddedInstructor::Build(*dir_ / "st.duckdb", tmp / "ds", *table, o);
   ASSERT_TRUE(second.ok()) << second.status().ToString();
@@ -637,7 +640,7 @@ TEST_F(Pipeline, IndexEmbeddingsAreCachedBesideTheStore) {
   EXPECT_FALSE(EmbeddedInstructor::Build(*dir_ / "st.duckdb", tmp / "ds", *table, o).ok());  // no cache: needs frames
   o.embedding_cache = tmp / "index.embeddings";
   testing::WriteFile(o.embedding_cache, "garbage");
-  auto rebuilt = EmbeddedInstructor::Build(*dir_ / "st.duckdb", *dir_ / "ds", *table, o);
+  auto rebuilt = EmbeddedInstructor::Build(*dir_ / "st.duckdb", *ds_, *table, o);
   ASSERT_TRUE(rebuilt.ok()) << rebuilt.status().ToString();
   EXPECT_EQ(rebuilt->entries()[0].embedding, first->entries()[0].embedding);
   EXPECT_TRUE(LoadEmbeddingCache(o.embedding_cache, kEmbeddingDim).ok());  // rewritten
@@ -663,7 +666,7 @@ TEST_F(Pipeline, ServeFixedAspectThroughTheProxy) {
                          "--steps", "30", "--prompt", (*tasks_)[0], "--cameras", "2", "--image-size", "48"});
   ASSERT_EQ(c.exit_code, 0) << c.err;
   auto j = nlohmann::json::parse(c.out.substr(c.out.find('{')));
-  auto src = dataset::Dataset::Open(*dir_ / "ds");
+  auto src = dataset::Dataset::Open(*ds_);
   ASSERT_TRUE(src.ok());
   auto corpus = LoadCorpus(*dir_ / "st.duckdb", **src);
   ASSERT_TRUE(corpus.ok());

@@ -33,11 +33,9 @@ class SampleDataset : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new TempDir("sample");
-    root_ = *dir_ / "ds";
-    auto r = RunDemian({"sample", "--out", root_, "--episodes", "3", "--size", "64x48", "--seed", "7"});
-    run_out_ = r.out;
-    run_err_ = r.err;
-    run_code_ = r.exit_code;
+    // Generated once per test run and shared (read-only) by every test process.
+    root_ = demian::testing::SampleDataset({"--episodes", "3", "--size", "64x48", "--seed", "7"}, "ds", &run_err_);
+    run_code_ = root_.empty() ? 1 : 0;
   }
   static void TearDownTestSuite() {
     delete dir_;
@@ -56,16 +54,20 @@ class SampleDataset : public ::testing::Test {
   static Json Info() { return Json::parse(ReadFile(root_ + "/meta/info.json")); }
 
   static TempDir* dir_;
-  static std::string root_, run_out_, run_err_;
+  static std::string root_, run_err_;
   static int run_code_;
 };
 TempDir* SampleDataset::dir_ = nullptr;
-std::string SampleDataset::root_, SampleDataset::run_out_, SampleDataset::run_err_;
+std::string SampleDataset::root_, SampleDataset::run_err_;
 int SampleDataset::run_code_ = -1;
 
-TEST_F(SampleDataset, PrintsThePathOnStdout) {
-  EXPECT_EQ(run_out_, fs::absolute(root_).string() + "\n");
-  EXPECT_NE(run_err_.find("episode 3/3"), std::string::npos) << run_err_;
+TEST(SampleRun, PrintsThePathOnStdoutAndProgressOnStderr) {
+  TempDir dir("sample-run");
+  std::string root = dir / "ds";
+  auto r = RunDemian({"sample", "--out", root, "--episodes", "2", "--size", "16x16"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out, fs::absolute(root).string() + "\n");
+  EXPECT_NE(r.err.find("episode 2/2"), std::string::npos) << r.err;
 }
 
 TEST_F(SampleDataset, InfoJsonDescribesTheFiles) {

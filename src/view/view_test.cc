@@ -143,9 +143,10 @@ class ViewStore : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new testing::TempDir("view");
-    auto s = RunDemian({"sample", "--out", *dir_ / "ds", "--episodes", "3", "--size", "128x96"});
-    ASSERT_EQ(s.exit_code, 0) << s.err;
-    auto a = RunDemian({"annotate", *dir_ / "ds", "--store", *dir_ / "ann.duckdb", "--backend", "kinematic",
+    std::string error;
+    ds_ = new std::string(demian::testing::SampleDataset({"--episodes", "3", "--size", "128x96"}, "ds", &error));
+    ASSERT_FALSE(ds_->empty()) << error;
+    auto a = RunDemian({"annotate", *ds_, "--store", *dir_ / "ann.duckdb", "--backend", "kinematic",
                         "--strategy", "gripper", "--quiet"});
     ASSERT_EQ(a.exit_code, 0) << a.err;
 
@@ -193,7 +194,7 @@ class ViewStore : public ::testing::Test {
   }
 
   static std::string Store() { return *dir_ / "ann.duckdb"; }
-  static std::string Dataset() { return *dir_ / "ds"; }
+  static std::string Dataset() { return *ds_; }
 
   // Segment ids matching a predicate on (segment, its annotations), from the store itself.
   static std::set<std::string> Expected(
@@ -212,12 +213,14 @@ class ViewStore : public ::testing::Test {
   }
 
   static testing::TempDir* dir_;
+  static std::string* ds_;  // the shared sample dataset (read-only)
   static std::string* failed_segment_;
   static std::string* contradicted_segment_;
   static std::string* dataset_id_;
 };
 
 testing::TempDir* ViewStore::dir_ = nullptr;
+std::string* ViewStore::ds_ = nullptr;
 std::string* ViewStore::failed_segment_ = nullptr;
 std::string* ViewStore::contradicted_segment_ = nullptr;
 std::string* ViewStore::dataset_id_ = nullptr;
