@@ -168,7 +168,7 @@ TEST(Annotate, ExportsJsonlParquetAndLeRobot) {
   // Column types are unchanged; language rows sit on the frames of their segment.
   std::string src_glob = sql::Quote(ds + "/data/*/*.parquet"), out_glob = sql::Quote(dir / "lerobot/data/*/*.parquet");
   auto src_types = con->Query("SELECT column_name, column_type FROM (DESCRIBE SELECT * FROM read_parquet(" + src_glob + ")) ORDER BY 1");
-  auto out_types = con->Query("SELECT column_name, column_type FROM (DESCRIBE SELECT * EXCLUDE (language_persistent) FROM read_parquet(" + out_glob + ")) ORDER BY 1");
+  auto out_types = con->Query("SELECT column_name, column_type FROM (DESCRIBE SELECT * EXCLUDE (language_persistent, language_events) FROM read_parquet(" + out_glob + ")) ORDER BY 1");
   ASSERT_TRUE(src_types.ok() && out_types.ok()) << out_types.status().ToString();
   ASSERT_EQ(src_types->rows(), out_types->rows());
   for (size_t r = 0; r < src_types->rows(); ++r) {

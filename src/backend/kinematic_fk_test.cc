@@ -10,6 +10,7 @@
 #include <functional>
 
 #include "backend/kinematic.h"
+#include "common/text.h"
 #include "dataset/embodiment.h"
 #include "dataset/kinematics.h"
 
@@ -191,7 +192,7 @@ TEST(ForwardKinematics, JointPathsAreDescribedInCartesianWords) {
   EXPECT_EQ(text.find("waist"), std::string::npos) << "Cartesian, not joint by joint: " << text;
   // The same recording through the bimanual preset (no FK): the joints by their roles.
   auto both = Resolve(ArmInfo("aloha", AlohaNames()));
-  std::string roles = Caption(turn, both);
+  std::string roles = Lower(Caption(turn, both));
   EXPECT_NE(roles.find("the right waist turns left"), std::string::npos) << roles;
 
   // Franka: the shoulder leans forward, the elbow straightens: the gripper goes forward.
@@ -206,7 +207,7 @@ TEST(ForwardKinematics, JointPathsAreDescribedInCartesianWords) {
   EXPECT_NE(fwd.find("forward"), std::string::npos) << fwd;
   // Without the chain the same preset speaks of joints.
   franka.kinematics.reset();
-  std::string joints = Caption(reach, franka);
+  std::string joints = Lower(Caption(reach, franka));
   EXPECT_NE(joints.find("the shoulder leans forward"), std::string::npos) << joints;
   EXPECT_NE(joints.find("the elbow extends"), std::string::npos) << joints;
 }
@@ -221,7 +222,7 @@ TEST(ArmPresets, PiperJointsAreDescribedByRoleNotNumber) {
     s[2] = -0.8 * u;  // joint 3 decreases: the elbow
     s[6] = 0.02;      // gripper still
   });
-  std::string text = Caption(f, piper);
+  std::string text = Lower(Caption(f, piper));  // sentences start upper-case
   EXPECT_NE(text.find("the shoulder lifts"), std::string::npos) << text;
   EXPECT_NE(text.find("the elbow extends"), std::string::npos) << text;
   EXPECT_EQ(text.find("joint"), std::string::npos) << text;
