@@ -107,10 +107,9 @@ class SampleGroundTruth : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new TempDir("kinematic-sample");
-    root_ = (dir_->path() / "sample").string();
-    auto r = RunDemian({"sample", "--out", root_, "--episodes", "7", "--size", "32x32"});  // every atomic task once
-    exit_code_ = r.exit_code;
-    err_ = r.err;
+    // Every atomic task of the sample suite once.
+    root_ = demian::testing::SampleDataset({"--episodes", "7", "--size", "32x32"}, "sample", &err_);
+    exit_code_ = root_.empty() ? 1 : 0;
   }
   static void TearDownTestSuite() {
     delete dir_;
