@@ -1,6 +1,6 @@
 # DeMiAn — top-level entry points. `make run` and `make test` work on a fresh Debian 12 machine:
 # they bootstrap (install packages + pinned DuckDB), configure and build as needed.
-.PHONY: all bootstrap build build-asan run test test-fast test-tsan bench fuzz clean
+.PHONY: all bootstrap build build-bin build-asan run test test-fast test-tsan bench fuzz clean
 
 JOBS ?= $(shell nproc)
 BUILD ?= build
@@ -26,6 +26,10 @@ $(BUILD)/build.ninja: .bootstrap-stamp CMakeLists.txt
 build: $(BUILD)/build.ninja
 	cmake --build $(BUILD) -j $(JOBS)
 
+# The demian binary alone (no tests, tools or benchmarks): what `make run` needs.
+build-bin: $(BUILD)/build.ninja
+	cmake --build $(BUILD) -j $(JOBS) --target demian
+
 $(ASAN_BUILD)/build.ninja: .bootstrap-stamp CMakeLists.txt
 	cmake -S . -B $(ASAN_BUILD) -G Ninja $(CMAKE_LAUNCHER) -DCMAKE_BUILD_TYPE=Debug -DDEMIAN_SANITIZE=ON -DDEMIAN_BUILD_BENCH=OFF
 
@@ -33,7 +37,8 @@ build-asan: $(ASAN_BUILD)/build.ninja
 	cmake --build $(ASAN_BUILD) -j $(JOBS)
 
 # The main job on the embedded default: a generated sample dataset, the kinematic backend.
-run: build
+# Builds only the binary it runs.
+run: build-bin
 	bash scripts/run-sample $(BUILD)/demian $(SAMPLE) $(STORE)
 
 # Every test, built with AddressSanitizer + UndefinedBehaviorSanitizer.

@@ -4,7 +4,6 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
-#include <deque>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -49,7 +48,14 @@ Status ParseShard(const std::string& text, int* index, int* count) {
 
 namespace {
 
-// Completed annotations, committed by one thread in groups.
+// Completed annotations, committed by one thread in groups (group commit): the writer waits
+// until kGroupCommitRows rows are queued or the oldest queued row is kGroupCommitMs old, then
+// commits everything queued as one PutAnnotations (one transaction). A process killed at any
+// moment loses only the rows not yet committed: the replies of the last kGroupCommitMs plus the
+// batch being committed; never a committed row (see store.h).
+constexpr int64_t kGroupCommitMs = 20;
+constexpr size_t kGroupCommitRows = 4096;
+
 class Writer {
  public:
   explicit Writer(store::Store* store) : store_(store), thread_([this] { Loop(); }) {}
@@ -57,8 +63,10 @@ class Writer {
 
   void Push(std::vector<store::AnnotationRow> rows) {
     std::lock_guard<std::mutex> lock(mu_);
+    if (queue_.empty()) oldest_ = std::chrono::steady_clock::now();
     for (auto& r : rows) queue_.push_back(std::move(r));
-    cv_.notify_one();
+    if (queue_.size() >= kGroupCommitRows) cv_.notify_one();
+    else if (queue_.size() == rows.size()) cv_.notify_one();  // the first row starts the window
   }
 
   // Flushes everything pushed so far and ends the thread; returns the first write error.
@@ -85,6 +93,8 @@ class Writer {
         std::unique_lock<std::mutex> lock(mu_);
         cv_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
         if (queue_.empty() && stopping_) return;
+        cv_.wait_until(lock, oldest_ + std::chrono::milliseconds(kGroupCommitMs),
+                       [&] { return stopping_ || queue_.size() >= kGroupCommitRows; });
         batch.assign(std::make_move_iterator(queue_.begin()), std::make_move_iterator(queue_.end()));
         queue_.clear();
       }
@@ -102,7 +112,8 @@ class Writer {
   store::Store* store_;
   std::mutex mu_;
   std::condition_variable cv_;
-  std::deque<store::AnnotationRow> queue_;
+  std::vector<store::AnnotationRow> queue_;
+  std::chrono::steady_clock::time_point oldest_;
   bool stopping_ = false, stopped_ = false;
   Status error_;
   std::atomic<int64_t> committed_{0};
@@ -150,10 +161,17 @@ struct Tally {
   ProgressCounters progress;
 };
 
-}  // namespace
+const std::string& Lookup(const std::map<std::string, std::string>& m, const std::string& key) {
+  static const std::string kEmpty;
+  auto it = m.find(key);
+  return it == m.end() ? kEmpty : it->second;
+}
 
-Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
-  const auto t0 = std::chrono::steady_clock::now();
+// One episode's pending work: (segment, aspects still to do) in dataset order.
+using EpisodeItems = std::vector<std::pair<segment::Segment, std::vector<std::string>>>;
+using Plan = std::vector<std::pair<int64_t, EpisodeItems>>;
+
+Status CheckOptions(const JobOptions& o) {
   if (o.aspects.empty()) return Status::InvalidArgument("--aspects is empty");
   for (const auto& a : o.aspects) {
     bool known = false;
@@ -164,67 +182,32 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   }
   if (o.frames < 1 || o.frames > 64) return Status::InvalidArgument("--frames must be between 1 and 64");
   if (o.max_sentences < 1) return Status::InvalidArgument("--max-sentences must be at least 1");
+  return Status::Ok();
+}
 
-  DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(o.dataset, o.open));
-  const auto& info = ds->info();
-  DEMIAN_ASSIGN_OR_RETURN(auto embodiment, dataset::ResolveEmbodiment(info, o.embodiment));
-  const std::string prompt_set =
-      o.prompts.empty() ? (info.format == dataset::Format::kEgoVerse ? "egocentric" : "robot") : o.prompts;
-  DEMIAN_ASSIGN_OR_RETURN(auto prompts, LoadPrompts(prompt_set, o.aspects, o.max_sentences));
-
+// The camera a pixel backend looks at: --camera, else the first present one; "" when the
+// backend needs no frames.
+Result<std::string> ChooseCamera(const JobOptions& o, const dataset::Info& info, const backend::Backend& be) {
   std::string camera = o.camera;
-  if (be.needs_frames()) {
-    if (camera.empty()) {
-      for (const auto& c : info.cameras)
-        if (c.present) { camera = c.key; break; }
-      if (camera.empty())
-        return Status::NotFound(info.root + ": the dataset has no camera files, so a VLM has nothing to look at; "
-                                "use --backend kinematic");
-    } else {
-      bool found = false;
-      for (const auto& c : info.cameras) found = found || c.key == camera;
-      if (!found) return Status::NotFound(info.root + ": no camera '" + camera + "' (see demian inspect)");
-    }
+  if (!be.needs_frames()) return camera;
+  if (camera.empty()) {
+    for (const auto& c : info.cameras)
+      if (c.present) return c.key;
+    return Status::NotFound(info.root + ": the dataset has no camera files, so a VLM has nothing to look at; "
+                            "use --backend kinematic");
   }
+  for (const auto& c : info.cameras)
+    if (c.key == camera) return camera;
+  return Status::NotFound(info.root + ": no camera '" + camera + "' (see demian inspect)");
+}
 
-  DEMIAN_ASSIGN_OR_RETURN(auto all_segments, segment::SegmentDataset(*ds, o.strategy, embodiment));
-  DEMIAN_ASSIGN_OR_RETURN(auto store, store::Store::Open(o.store));
-
-  auto models = LoadModelTable();
-  const ModelInfo* model_info = models.ok() ? models->Find(be.model()) : nullptr;
-
-  Tally tally;
-  JobSummary& sum = tally.s;
-  sum.prompts = prompts.name;
-  sum.segments_total = static_cast<int64_t>(all_segments.size());
-
-  // Labels of every segment per episode (the whole episode, not just this shard), for context.
-  std::map<int64_t, std::vector<std::string>> labels_by_episode;
-  for (const auto& s : all_segments) labels_by_episode[s.episode].push_back(s.label);
-
-  std::vector<segment::Segment> mine;
-  for (const auto& s : all_segments)
-    if (InShard(s.id, o.shard_index, o.shard_count)) mine.push_back(s);
-  if (o.limit_segments >= 0 && static_cast<int64_t>(mine.size()) > o.limit_segments)
-    mine.resize(static_cast<size_t>(o.limit_segments));
-  sum.segments_shard = static_cast<int64_t>(mine.size());
-
-  {
-    std::vector<store::SegmentRow> rows;
-    rows.reserve(mine.size());
-    for (const auto& s : mine) rows.push_back({s, ds->id(), info.root});
-    DEMIAN_RETURN_IF_ERROR(store.PutSegments(rows));
-  }
-
-  std::vector<std::pair<std::string, std::string>> hashes;
-  for (const auto& a : o.aspects) hashes.push_back({a, prompts.aspect_hash[a]});
-  DEMIAN_ASSIGN_OR_RETURN(auto done, store.DoneKeys(be.name(), be.model(), hashes, !o.retry_failed));
-
-  // Pending aspects per segment, grouped by episode in dataset order.
-  std::vector<std::pair<int64_t, std::vector<std::pair<segment::Segment, std::vector<std::string>>>>> plan;
+// Pending aspects per segment, grouped by episode in dataset order; counts planned/skipped.
+Plan MakePlan(const std::vector<segment::Segment>& mine, const std::vector<std::string>& aspects,
+              const std::set<std::pair<std::string, std::string>>& done, JobSummary& sum) {
+  Plan plan;
   for (const auto& s : mine) {
     std::vector<std::string> todo;
-    for (const auto& a : o.aspects) {
+    for (const auto& a : aspects) {
       if (done.count({s.id, a})) sum.skipped++;
       else todo.push_back(a);
     }
@@ -233,24 +216,46 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
     if (plan.empty() || plan.back().first != s.episode) plan.push_back({s.episode, {}});
     plan.back().second.push_back({s, todo});
   }
-  tally.progress.total = sum.planned;
-  spdlog::info("{}: {} segments ({} in this shard), {} annotations to do, {} already in {}", info.root,
-               sum.segments_total, sum.segments_shard, sum.planned, sum.skipped, o.store);
+  return plan;
+}
 
-  Progress progress(o.progress && sum.planned > 0);
-  Writer writer(&store);
-  Slots slots(std::max(1, o.max_episodes_in_flight));
+// Turns replies into store rows, tallies them and hands them to the writer. Thread-safe (the
+// backend calls it from its own threads).
+class Recorder {
+ public:
+  Recorder(const backend::Backend& be, const PromptSet& prompts, const dataset::Embodiment& embodiment,
+           const ModelInfo* model_info, Tally& tally, Progress& progress, Writer& writer)
+      : be_(be), prompts_(prompts), embodiment_(embodiment), model_info_(model_info), tally_(tally),
+        progress_(progress), writer_(writer) {}
 
-  auto record = [&](const segment::Segment& seg, const std::vector<std::string>& aspects,
-                    const backend::AnnotationReply& reply, const EpisodeWork* work) {
+  void Record(const segment::Segment& seg, const std::vector<std::string>& aspects,
+              const backend::AnnotationReply& reply, const EpisodeWork* work) {
+    std::vector<store::AnnotationRow> rows = Rows(seg, aspects, reply, work);
+    Count(reply, rows);
+    writer_.Push(std::move(rows));
+  }
+
+  // Every item of an episode failed for `why` (no call made).
+  void FailAll(const EpisodeItems& items, const Status& why) {
+    for (const auto& [seg, aspects] : items) {
+      backend::AnnotationReply reply;
+      reply.attempts = 0;
+      for (const auto& a : aspects) reply.results[a] = {backend::AnnotationStatus::kFailed, "", why.ToString()};
+      Record(seg, aspects, reply, nullptr);
+    }
+  }
+
+ private:
+  std::vector<store::AnnotationRow> Rows(const segment::Segment& seg, const std::vector<std::string>& aspects,
+                                         const backend::AnnotationReply& reply, const EpisodeWork* work) const {
     std::vector<store::AnnotationRow> rows;
     for (const auto& a : aspects) {
       store::AnnotationRow r;
       r.segment_id = seg.id;
       r.aspect = a;
-      r.backend = be.name();
-      r.model = be.model();
-      r.prompt_hash = prompts.aspect_hash[a];
+      r.backend = be_.name();
+      r.model = be_.model();
+      r.prompt_hash = Lookup(prompts_.aspect_hash, a);
       auto it = reply.results.find(a);
       if (it == reply.results.end()) {
         r.status = "failed";
@@ -269,140 +274,210 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
       if (!first && !reply.tokens_cached) r.tokens_cached.reset();
       r.latency_ms = reply.latency_ms;
       r.attempts = reply.attempts;
-      if (be.needs_frames() && r.status == "ok" && work && (a == "physical_motion" || a == "arm_pose")) {
-        auto p = Summarise(work->frames, seg.from, seg.to, embodiment);
-        r.grounding = GroundingName(CheckGrounding(a, r.text, p, embodiment));
+      if (be_.needs_frames() && r.status == "ok" && work && (a == "physical_motion" || a == "arm_pose")) {
+        auto p = Summarise(work->frames, seg.from, seg.to, embodiment_);
+        r.grounding = GroundingName(CheckGrounding(a, r.text, p, embodiment_));
       }
       rows.push_back(std::move(r));
     }
-    {
-      std::lock_guard<std::mutex> lock(tally.mu);
-      sum.calls += 1;
-      sum.tokens_in += reply.tokens_in;
-      sum.tokens_out += reply.tokens_out;
-      if (reply.tokens_cached) sum.tokens_cached += *reply.tokens_cached;
-      for (const auto& r : rows) {
-        if (r.status == "ok") sum.ok++;
-        else if (r.status == "failed") sum.failed++;
-        else if (r.status == "unavailable") sum.unavailable++;
-        else if (r.status == "abstained") sum.abstained++;
-        if (!r.grounding.empty()) {
-          sum.grounding_checked++;
-          if (r.grounding == "consistent") sum.grounding_consistent++;
-          if (r.grounding == "contradicted") sum.grounding_contradicted++;
-        }
+    return rows;
+  }
+
+  void Count(const backend::AnnotationReply& reply, const std::vector<store::AnnotationRow>& rows) {
+    std::lock_guard<std::mutex> lock(tally_.mu);
+    JobSummary& sum = tally_.s;
+    sum.calls += 1;
+    sum.tokens_in += reply.tokens_in;
+    sum.tokens_out += reply.tokens_out;
+    if (reply.tokens_cached) sum.tokens_cached += *reply.tokens_cached;
+    for (const auto& r : rows) {
+      if (r.status == "ok") sum.ok++;
+      else if (r.status == "failed") sum.failed++;
+      else if (r.status == "unavailable") sum.unavailable++;
+      else if (r.status == "abstained") sum.abstained++;
+      if (!r.grounding.empty()) {
+        sum.grounding_checked++;
+        if (r.grounding == "consistent") sum.grounding_consistent++;
+        if (r.grounding == "contradicted") sum.grounding_contradicted++;
       }
-      tally.progress.done += static_cast<int64_t>(rows.size());
-      tally.progress.failed = sum.failed;
-      tally.progress.tokens_in = sum.tokens_in;
-      tally.progress.tokens_out = sum.tokens_out;
-      if (model_info)
-        tally.progress.dollars = static_cast<double>(sum.tokens_in) * model_info->price_in_per_m / 1e6 +
-                                 static_cast<double>(sum.tokens_out) * model_info->price_out_per_m / 1e6;
-      progress.Update(tally.progress);
     }
-    writer.Push(std::move(rows));
-  };
+    ProgressCounters& pc = tally_.progress;
+    pc.done += static_cast<int64_t>(rows.size());
+    pc.failed = sum.failed;
+    pc.tokens_in = sum.tokens_in;
+    pc.tokens_out = sum.tokens_out;
+    if (model_info_)
+      pc.dollars = static_cast<double>(sum.tokens_in) * model_info_->price_in_per_m / 1e6 +
+                   static_cast<double>(sum.tokens_out) * model_info_->price_out_per_m / 1e6;
+    progress_.Update(pc);
+  }
 
-  auto fail_all = [&](const std::vector<std::pair<segment::Segment, std::vector<std::string>>>& items,
-                      const Status& why) {
-    for (const auto& [seg, aspects] : items) {
-      backend::AnnotationReply reply;
-      reply.attempts = 0;
-      for (const auto& a : aspects) reply.results[a] = {backend::AnnotationStatus::kFailed, "", why.ToString()};
-      record(seg, aspects, reply, nullptr);
+  const backend::Backend& be_;
+  const PromptSet& prompts_;
+  const dataset::Embodiment& embodiment_;
+  const ModelInfo* model_info_;
+  Tally& tally_;
+  Progress& progress_;
+  Writer& writer_;
+};
+
+// Samples and JPEG-encodes every pending segment's frames of one episode in one decoding pass.
+Status EncodeFrames(const dataset::Dataset& ds, int64_t episode_index, const std::string& camera,
+                    const JobOptions& o, EpisodeWork& work) {
+  DEMIAN_ASSIGN_OR_RETURN(auto src, ds.Video(episode_index, camera));
+  std::vector<std::vector<int64_t>> wanted;
+  for (const auto& s : work.segments) wanted.push_back(video::UniformIndices(s.from, s.to, o.frames));
+  video::SampleOptions so;
+  so.width = o.frame_width;
+  so.height = o.frame_height;
+  DEMIAN_ASSIGN_OR_RETURN(auto images, video::SampleEpisode(src, wanted, so));
+  for (const auto& seg_images : images) {
+    auto jpegs = std::make_shared<std::vector<std::string>>();
+    for (const auto& img : seg_images) {
+      DEMIAN_ASSIGN_OR_RETURN(auto j, video::EncodeJpeg(img, 90));
+      jpegs->push_back(std::move(j));
     }
-  };
+    work.jpegs.push_back(std::move(jpegs));
+  }
+  return Status::Ok();
+}
 
+// Reads one episode's columns, metadata and (for a pixel backend) frames into `work`.
+Status LoadEpisode(const dataset::Dataset& ds, int64_t episode_index, const EpisodeItems& items,
+                   const std::string& camera, const JobOptions& o, const backend::Backend& be,
+                   std::vector<std::string> labels, EpisodeWork& work) {
+  auto frames = ds.ReadFrames(episode_index);
+  if (!frames.ok()) {
+    spdlog::warn("episode {}: {}", episode_index, frames.status().ToString());
+    return frames.status();
+  }
+  work.frames = std::move(frames).value();
+  auto meta = ds.Metadata(episode_index);
+  if (meta.ok()) work.meta = std::move(meta).value();
+  else spdlog::warn("episode {}: metadata: {}", episode_index, meta.status().ToString());
+  work.episode_labels = std::move(labels);
+  for (const auto& it : items) work.segments.push_back(it.first);
+  if (be.needs_frames()) {
+    Status s = EncodeFrames(ds, episode_index, camera, o, work);
+    if (!s.ok()) {
+      spdlog::warn("episode {}: frames: {}", episode_index, s.ToString());
+      return s;
+    }
+  }
+  return Status::Ok();
+}
+
+// Submits one call per aspect (or one per segment in joint mode) for every pending segment.
+void SubmitEpisode(const std::shared_ptr<EpisodeWork>& work, const EpisodeItems& items, const dataset::Episode& ep,
+                   double fps, const JobOptions& o, const PromptSet& prompts, const dataset::Embodiment& embodiment,
+                   backend::Backend& be, Recorder& recorder) {
+  for (size_t i = 0; i < work->segments.size(); ++i) {
+    const segment::Segment& seg = work->segments[i];
+    const std::vector<std::string>& todo = items[i].second;
+    std::vector<std::vector<std::string>> calls;
+    if (o.joint) calls.push_back(todo);
+    else for (const auto& a : todo) calls.push_back({a});
+    const std::string shared = SharedContext(seg, ep, fps, work->meta ? &*work->meta : nullptr);
+    for (const auto& call_aspects : calls) {
+      backend::AnnotationRequest req;
+      req.segment = &seg;
+      req.aspects = call_aspects;
+      req.system_text = prompts.system;
+      if (be.needs_frames()) req.frames_jpeg = work->jpegs[i];
+      req.context_text = shared;
+      for (const auto& a : call_aspects) {
+        std::string tail = AspectContext(a, seg, work->episode_labels);
+        const std::string& instruction = Lookup(prompts.aspect, a);
+        req.instructions[a] = tail.empty() ? instruction : tail + "\n" + instruction;
+      }
+      req.max_sentences = o.max_sentences;
+      req.frames = &work->frames;
+      req.metadata = work->meta ? &*work->meta : nullptr;
+      req.embodiment = &embodiment;
+      req.episode_labels = work->episode_labels;
+      work->outstanding++;
+      be.Submit(std::move(req), [work, &recorder, &seg, call_aspects](backend::AnnotationReply reply) {
+        recorder.Record(seg, call_aspects, reply, work.get());
+      });
+    }
+  }
+}
+
+}  // namespace
+
+Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
+  const auto t0 = std::chrono::steady_clock::now();
+  DEMIAN_RETURN_IF_ERROR(CheckOptions(o));
+
+  // --- open the dataset, the prompts and the store ---
+  DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(o.dataset, o.open));
+  const auto& info = ds->info();
+  DEMIAN_ASSIGN_OR_RETURN(auto embodiment, dataset::ResolveEmbodiment(info, o.embodiment));
+  const std::string prompt_set =
+      o.prompts.empty() ? (info.format == dataset::Format::kEgoVerse ? "egocentric" : "robot") : o.prompts;
+  DEMIAN_ASSIGN_OR_RETURN(auto prompts, LoadPrompts(prompt_set, o.aspects, o.max_sentences));
+  DEMIAN_ASSIGN_OR_RETURN(const std::string camera, ChooseCamera(o, info, be));
+  DEMIAN_ASSIGN_OR_RETURN(auto all_segments, segment::SegmentDataset(*ds, o.strategy, embodiment));
+  DEMIAN_ASSIGN_OR_RETURN(auto store, store::Store::Open(o.store));
+  auto models = LoadModelTable();
+  const ModelInfo* model_info = models.ok() ? models->Find(be.model()) : nullptr;
+
+  Tally tally;
+  JobSummary& sum = tally.s;
+  sum.prompts = prompts.name;
+  sum.segments_total = static_cast<int64_t>(all_segments.size());
+
+  // --- this shard's segments, recorded in the store ---
+  // Labels of every segment per episode (the whole episode, not just this shard), for context.
+  std::map<int64_t, std::vector<std::string>> labels_by_episode;
+  for (const auto& s : all_segments) labels_by_episode[s.episode].push_back(s.label);
+  std::vector<segment::Segment> mine;
+  for (const auto& s : all_segments)
+    if (InShard(s.id, o.shard_index, o.shard_count)) mine.push_back(s);
+  if (o.limit_segments >= 0 && static_cast<int64_t>(mine.size()) > o.limit_segments)
+    mine.resize(static_cast<size_t>(o.limit_segments));
+  sum.segments_shard = static_cast<int64_t>(mine.size());
+  {
+    std::vector<store::SegmentRow> rows;
+    rows.reserve(mine.size());
+    for (const auto& s : mine) rows.push_back({s, ds->id(), info.root});
+    DEMIAN_RETURN_IF_ERROR(store.PutSegments(rows));
+  }
+
+  // --- what is left to do ---
+  std::vector<std::pair<std::string, std::string>> hashes;
+  for (const auto& a : o.aspects) hashes.push_back({a, prompts.aspect_hash[a]});
+  DEMIAN_ASSIGN_OR_RETURN(auto done, store.DoneKeys(be.name(), be.model(), hashes, !o.retry_failed));
+  Plan plan = MakePlan(mine, o.aspects, done, sum);
+  tally.progress.total = sum.planned;
+  spdlog::info("{}: {} segments ({} in this shard), {} annotations to do, {} already in {}", info.root,
+               sum.segments_total, sum.segments_shard, sum.planned, sum.skipped, o.store);
+
+  // --- episode by episode: load, submit; replies go to the writer ---
+  Progress progress(o.progress && sum.planned > 0);
+  Writer writer(&store);
+  Recorder recorder(be, prompts, embodiment, model_info, tally, progress, writer);
+  Slots slots(std::max(1, o.max_episodes_in_flight));
   for (auto& [episode_index, items] : plan) {
     int64_t ep_pos = ds->Find(episode_index);
     if (ep_pos < 0) {
-      fail_all(items, Status::NotFound("episode " + std::to_string(episode_index) + " vanished"));
+      recorder.FailAll(items, Status::NotFound("episode " + std::to_string(episode_index) + " vanished"));
       continue;
     }
-    const dataset::Episode& ep = ds->episodes()[static_cast<size_t>(ep_pos)];
     slots.Acquire();
     auto work = std::make_shared<EpisodeWork>();
     work->slots = &slots;  // released when the last reply drops its reference
-    auto frames = ds->ReadFrames(episode_index);
-    if (!frames.ok()) {
-      spdlog::warn("episode {}: {}", episode_index, frames.status().ToString());
-      fail_all(items, frames.status());
+    Status loaded = LoadEpisode(*ds, episode_index, items, camera, o, be, labels_by_episode[episode_index], *work);
+    if (!loaded.ok()) {
+      recorder.FailAll(items, loaded);
       continue;
     }
-    work->frames = std::move(frames).value();
-    auto meta = ds->Metadata(episode_index);
-    if (meta.ok()) work->meta = std::move(meta).value();
-    else spdlog::warn("episode {}: metadata: {}", episode_index, meta.status().ToString());
-    work->episode_labels = labels_by_episode[episode_index];
-    for (const auto& it : items) work->segments.push_back(it.first);
-
-    if (be.needs_frames()) {
-      Status frame_error;
-      auto src = ds->Video(episode_index, camera);
-      if (!src.ok()) {
-        frame_error = src.status();
-      } else {
-        std::vector<std::vector<int64_t>> wanted;
-        for (const auto& s : work->segments) wanted.push_back(video::UniformIndices(s.from, s.to, o.frames));
-        video::SampleOptions so;
-        so.width = o.frame_width;
-        so.height = o.frame_height;
-        auto images = video::SampleEpisode(*src, wanted, so);
-        if (!images.ok()) {
-          frame_error = images.status();
-        } else {
-          for (const auto& seg_images : *images) {
-            auto jpegs = std::make_shared<std::vector<std::string>>();
-            for (const auto& img : seg_images) {
-              auto j = video::EncodeJpeg(img, 90);
-              if (!j.ok()) { frame_error = j.status(); break; }
-              jpegs->push_back(std::move(j).value());
-            }
-            if (!frame_error.ok()) break;
-            work->jpegs.push_back(std::move(jpegs));
-          }
-        }
-      }
-      if (!frame_error.ok()) {
-        spdlog::warn("episode {}: frames: {}", episode_index, frame_error.ToString());
-        fail_all(items, frame_error);
-        continue;
-      }
-    }
-
-    const double fps = info.fps;
-    for (size_t i = 0; i < work->segments.size(); ++i) {
-      const segment::Segment& seg = work->segments[i];
-      const std::vector<std::string>& todo = items[i].second;
-      std::vector<std::vector<std::string>> calls;
-      if (o.joint) calls.push_back(todo);
-      else for (const auto& a : todo) calls.push_back({a});
-      const std::string shared = SharedContext(seg, ep, fps, work->meta ? &*work->meta : nullptr);
-      for (const auto& call_aspects : calls) {
-        backend::AnnotationRequest req;
-        req.segment = &seg;
-        req.aspects = call_aspects;
-        req.system_text = prompts.system;
-        if (be.needs_frames()) req.frames_jpeg = work->jpegs[i];
-        req.context_text = shared;
-        for (const auto& a : call_aspects) {
-          std::string tail = AspectContext(a, seg, work->episode_labels);
-          req.instructions[a] = tail.empty() ? prompts.aspect[a] : tail + "\n" + prompts.aspect[a];
-        }
-        req.max_sentences = o.max_sentences;
-        req.frames = &work->frames;
-        req.metadata = work->meta ? &*work->meta : nullptr;
-        req.embodiment = &embodiment;
-        req.episode_labels = work->episode_labels;
-        work->outstanding++;
-        be.Submit(std::move(req), [work, &record, &seg, call_aspects](backend::AnnotationReply reply) {
-          record(seg, call_aspects, reply, work.get());
-        });
-      }
-    }
+    SubmitEpisode(work, items, ds->episodes()[static_cast<size_t>(ep_pos)], info.fps, o, prompts, embodiment, be,
+                  recorder);
   }
   be.Drain();
+
+  // --- the summary ---
   Status ws = writer.Stop();
   progress.Finish(tally.progress);
   sum.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

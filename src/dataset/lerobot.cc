@@ -7,6 +7,8 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
+#include <mutex>
 #include <set>
 #include <system_error>
 #include <utility>
@@ -200,6 +202,21 @@ class LeRobotDataset final : public Dataset {
                                   const std::string& video_key = "") const;
   // The SQL source and filter of one episode's frames.
   std::string FramesFrom(const std::string& file, const Schema& schema, int64_t episode_index) const;
+  // A connection to the dataset's one DuckDB database (created by Load; connections are cheap,
+  // a database is not).
+  Result<sql::Connection> Connect() const;
+  // The numeric columns of one data file (every episode in it), read once and kept while
+  // ReadFrames asks for episodes of the same file; nullptr when the file is too large to hold
+  // (then each episode is read on its own).
+  struct FileFrames;
+  Result<std::shared_ptr<const FileFrames>> FileColumns(size_t pos, const std::string& file) const;
+  // FrameData of rows [begin, begin + rows) of `t` (columns: episode_index, timestamp, state,
+  // action, task_index).
+  struct HasColumns {
+    bool state = false, action = false, task_index = false;
+  };
+  Result<FrameData> ToFrames(const sql::Table& t, size_t begin, int64_t rows, HasColumns has, const std::string& file,
+                             int64_t episode_index) const;
 
   Info info_;
   std::vector<Episode> episodes_;
@@ -212,14 +229,35 @@ class LeRobotDataset final : public Dataset {
   OpenOptions options_;
   std::string state_key_, action_key_;  // the columns read as state/action (lerobot_features.h)
   mutable std::atomic<bool> fallback_logged_{false};
+  std::optional<sql::Connection> base_con_;  // set by Load; Another() is thread-safe
+  mutable std::mutex file_mu_;                // guards file_cache_
+  mutable std::shared_ptr<const FileFrames> file_cache_;
 };
+
+// Cached file columns are bounded: a v3 file holds ~100 MB of parquet by default, which can be
+// far more once decoded, so larger files are read episode by episode instead.
+constexpr int64_t kMaxCachedFileBytes = 64ll << 20;
+
+struct LeRobotDataset::FileFrames {
+  std::string file;
+  HasColumns has;
+  sql::Table table;
+  std::map<int64_t, std::pair<size_t, size_t>> rows;  // episode_index -> [first row, count)
+};
+
+Result<sql::Connection> LeRobotDataset::Connect() const {
+  if (base_con_) return base_con_->Another();
+  return NewConnection();
+}
 
 // ---------------------------------------------------------------------------------------------
 
 Status LeRobotDataset::Load(const std::string& root) {
   info_.format = Format::kLeRobot;
   info_.root = root;
-  DEMIAN_ASSIGN_OR_RETURN(auto con, NewConnection());
+  DEMIAN_ASSIGN_OR_RETURN(auto base, NewConnection());
+  base_con_.emplace(std::move(base));
+  DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
   DEMIAN_RETURN_IF_ERROR(ParseInfo(con));
   DEMIAN_RETURN_IF_ERROR(v3() ? LoadEpisodesV3(con) : LoadEpisodesV2(con));
   if (episodes_.empty()) return Status::Corrupt(MetaPath(v3() ? "meta/episodes" : "meta/episodes.jsonl") + ": no episodes");
@@ -603,31 +641,98 @@ std::string LeRobotDataset::FramesFrom(const std::string& file, const Schema& sc
   return sql;
 }
 
+namespace {
+
+// The select list of the frame columns ToFrames reads.
+std::string FrameColumns(const Schema& schema, const std::string& state_key, const std::string& action_key) {
+  std::string select = schema.Has("episode_index") ? "SELECT CAST(episode_index AS BIGINT)" : "SELECT NULL::BIGINT";
+  select += schema.Has("timestamp") ? ", CAST(\"timestamp\" AS DOUBLE)" : ", NULL::DOUBLE";
+  select += schema.Has(state_key) ? ", " + sql::QuoteIdent(state_key) : std::string(", NULL::DOUBLE[]");
+  select += schema.Has(action_key) ? ", " + sql::QuoteIdent(action_key) : std::string(", NULL::DOUBLE[]");
+  select += schema.Has("task_index") ? ", CAST(task_index AS BIGINT)" : ", NULL::BIGINT";
+  return select;
+}
+
+}  // namespace
+
+Result<std::shared_ptr<const LeRobotDataset::FileFrames>> LeRobotDataset::FileColumns(size_t pos,
+                                                                                      const std::string& file) const {
+  {
+    std::lock_guard<std::mutex> lock(file_mu_);
+    if (file_cache_ && file_cache_->file == file) return file_cache_;
+  }
+  // Size of the decoded columns: the frames of every episode in this file.
+  int64_t frames = 0;
+  const EpisodeFiles& mine = files_[pos];
+  for (size_t i = 0; i < episodes_.size(); ++i)
+    if (!v3() ? i == pos : (files_[i].data_chunk == mine.data_chunk && files_[i].data_file == mine.data_file))
+      frames += episodes_[i].length;
+  const int64_t per_frame = 8 * (4 + std::max(0, info_.state_dim) + std::max(0, info_.action_dim));
+  if (frames * per_frame > kMaxCachedFileBytes) return std::shared_ptr<const FileFrames>();
+
+  DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
+  DEMIAN_ASSIGN_OR_RETURN(Schema schema, DescribeParquet(con, file));
+  std::string sql = FrameColumns(schema, state_key_, action_key_) + " FROM " + ReadParquet(file);
+  std::string order = schema.OrderColumn();
+  if (schema.Has("episode_index")) sql += " ORDER BY episode_index" + (order.empty() ? "" : ", " + sql::QuoteIdent(order));
+  else if (!order.empty()) sql += " ORDER BY " + sql::QuoteIdent(order);
+  auto t = con.Query(sql);
+  if (!t.ok()) return Annotate(t.status(), StatusCode::kCorrupt, file);
+  auto ff = std::make_shared<FileFrames>();
+  ff->file = file;
+  ff->has = {schema.Has(state_key_), schema.Has(action_key_), schema.Has("task_index")};
+  ff->table = std::move(t).value();
+  const size_t n = ff->table.rows();
+  if (!schema.Has("episode_index")) {
+    ff->rows[episodes_[pos].index] = {0, n};
+  } else {
+    for (size_t r = 0; r < n;) {
+      size_t e = r;
+      const bool null = ff->table.IsNull(0, r);
+      const int64_t ep = null ? -1 : ff->table.Int(0, r);
+      while (e < n && ff->table.IsNull(0, e) == null && (null || ff->table.Int(0, e) == ep)) ++e;
+      if (!null) ff->rows[ep] = {r, e - r};
+      r = e;
+    }
+  }
+  std::shared_ptr<const FileFrames> out = std::move(ff);
+  std::lock_guard<std::mutex> lock(file_mu_);
+  file_cache_ = out;
+  return out;
+}
+
 Result<FrameData> LeRobotDataset::ReadFrames(int64_t episode_index) const {
   DEMIAN_ASSIGN_OR_RETURN(size_t pos, Position(episode_index));
   DEMIAN_ASSIGN_OR_RETURN(std::string file, ResolvePath(data_template_, "data_path", pos));
-  DEMIAN_ASSIGN_OR_RETURN(auto con, NewConnection());
+  DEMIAN_ASSIGN_OR_RETURN(auto cached, FileColumns(pos, file));
+  if (cached) {
+    auto it = cached->rows.find(episode_index);
+    const size_t begin = it == cached->rows.end() ? 0 : it->second.first;
+    const int64_t rows = it == cached->rows.end() ? 0 : static_cast<int64_t>(it->second.second);
+    return ToFrames(cached->table, begin, rows, cached->has, file, episode_index);
+  }
+  DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
   DEMIAN_ASSIGN_OR_RETURN(Schema schema, DescribeParquet(con, file));
-
-  const bool has_state = schema.Has(state_key_), has_action = schema.Has(action_key_);
-  std::string select = "SELECT " + std::string(schema.Has("timestamp") ? "CAST(\"timestamp\" AS DOUBLE)" : "NULL::DOUBLE");
-  select += has_state ? std::string(", ") + sql::QuoteIdent(state_key_) : ", NULL::DOUBLE[]";
-  select += has_action ? std::string(", ") + sql::QuoteIdent(action_key_) : ", NULL::DOUBLE[]";
-  select += schema.Has("task_index") ? ", CAST(task_index AS BIGINT)" : ", NULL::BIGINT";
-  auto t = con.Query(select + FramesFrom(file, schema, episode_index));
+  auto t = con.Query(FrameColumns(schema, state_key_, action_key_) + FramesFrom(file, schema, episode_index));
   if (!t.ok()) return Annotate(t.status(), StatusCode::kCorrupt, file);
+  return ToFrames(*t, 0, static_cast<int64_t>(t->rows()),
+                  {schema.Has(state_key_), schema.Has(action_key_), schema.Has("task_index")}, file, episode_index);
+}
 
+Result<FrameData> LeRobotDataset::ToFrames(const sql::Table& tab, size_t begin, int64_t rows, HasColumns has,
+                                           const std::string& file, int64_t episode_index) const {
+  const sql::Table* t = &tab;
+  const size_t pos = *Position(episode_index);
   const Episode& ep = episodes_[pos];
-  const int64_t rows = static_cast<int64_t>(t->rows());
   if (rows != ep.length)
     return Status::Corrupt(file + ": episode " + std::to_string(episode_index) + " has " + std::to_string(rows) +
                            " frame rows but its metadata says length " + std::to_string(ep.length));
+  auto at = [&](int64_t r) { return begin + static_cast<size_t>(r); };
   FrameData fd;
   fd.frames = rows;
   fd.timestamp.resize(static_cast<size_t>(rows));
   for (int64_t r = 0; r < rows; ++r)
-    fd.timestamp[static_cast<size_t>(r)] = t->IsNull(0, static_cast<size_t>(r)) ? static_cast<double>(r) / info_.fps
-                                                                                : t->Double(0, static_cast<size_t>(r));
+    fd.timestamp[static_cast<size_t>(r)] = t->IsNull(1, at(r)) ? static_cast<double>(r) / info_.fps : t->Double(1, at(r));
 
   // Copies one vector column, checking every row against the declared length.
   auto vectors = [&](size_t col, const char* name, int declared, int& dim, std::vector<double>& out) -> Status {
@@ -640,18 +745,18 @@ Result<FrameData> LeRobotDataset::ReadFrames(int64_t episode_index) const {
                                std::to_string(dim));
       dim = 1;
       out.reserve(static_cast<size_t>(rows));
-      for (int64_t r = 0; r < rows; ++r) out.push_back(t->Double(col, static_cast<size_t>(r)));
+      for (int64_t r = 0; r < rows; ++r) out.push_back(t->Double(col, at(r)));
       return Status::Ok();
     }
     if (c.kind != sql::ColumnKind::kDoubleList)
       return Status::Corrupt(file + ": column " + name + " has type " + c.type_name + ", expected a numeric list");
-    if (dim <= 0 && rows > 0) dim = static_cast<int>(t->DoubleList(col, 0).second);
+    if (dim <= 0 && rows > 0) dim = static_cast<int>(t->DoubleList(col, at(0)).second);
     out.reserve(static_cast<size_t>(rows) * static_cast<size_t>(dim));
     for (int64_t r = 0; r < rows; ++r) {
-      if (t->IsNull(col, static_cast<size_t>(r)))
+      if (t->IsNull(col, at(r)))
         return Status::Corrupt(file + ": episode " + std::to_string(episode_index) + " frame " + std::to_string(r) +
                                ": " + name + " is NULL");
-      auto [data, n] = t->DoubleList(col, static_cast<size_t>(r));
+      auto [data, n] = t->DoubleList(col, at(r));
       if (static_cast<int64_t>(n) != dim)
         return Status::Corrupt(file + ": episode " + std::to_string(episode_index) + " frame " + std::to_string(r) +
                                ": " + name + " has " + std::to_string(n) + " values, expected " + std::to_string(dim));
@@ -659,12 +764,12 @@ Result<FrameData> LeRobotDataset::ReadFrames(int64_t episode_index) const {
     }
     return Status::Ok();
   };
-  if (has_state) DEMIAN_RETURN_IF_ERROR(vectors(1, state_key_.c_str(), info_.state_dim, fd.state_dim, fd.state));
-  if (has_action) DEMIAN_RETURN_IF_ERROR(vectors(2, action_key_.c_str(), info_.action_dim, fd.action_dim, fd.action));
-  if (schema.Has("task_index")) {
+  if (has.state) DEMIAN_RETURN_IF_ERROR(vectors(2, state_key_.c_str(), info_.state_dim, fd.state_dim, fd.state));
+  if (has.action) DEMIAN_RETURN_IF_ERROR(vectors(3, action_key_.c_str(), info_.action_dim, fd.action_dim, fd.action));
+  if (has.task_index) {
     fd.task_index.resize(static_cast<size_t>(rows));
     for (int64_t r = 0; r < rows; ++r)
-      fd.task_index[static_cast<size_t>(r)] = t->IsNull(3, static_cast<size_t>(r)) ? -1 : t->Int(3, static_cast<size_t>(r));
+      fd.task_index[static_cast<size_t>(r)] = t->IsNull(4, at(r)) ? -1 : t->Int(4, at(r));
   }
   return fd;
 }
@@ -698,7 +803,7 @@ Result<VideoSource> LeRobotDataset::Video(int64_t episode_index, const std::stri
 Result<std::vector<LabelSpan>> LeRobotDataset::Labels(int64_t episode_index) const {
   DEMIAN_ASSIGN_OR_RETURN(size_t pos, Position(episode_index));
   DEMIAN_ASSIGN_OR_RETURN(std::string file, ResolvePath(data_template_, "data_path", pos));
-  DEMIAN_ASSIGN_OR_RETURN(auto con, NewConnection());
+  DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
   DEMIAN_ASSIGN_OR_RETURN(Schema schema, DescribeParquet(con, file));
   std::vector<LabelSpan> spans;
   if (!schema.Has("language_persistent")) return spans;
@@ -752,7 +857,7 @@ Result<std::optional<EpisodeMeta>> LeRobotDataset::Metadata(int64_t episode_inde
   const std::string path = MetaPath(rel);
   std::error_code ec;
   if (!fs::exists(path, ec)) return std::optional<EpisodeMeta>();
-  DEMIAN_ASSIGN_OR_RETURN(auto con, NewConnection());
+  DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
   DEMIAN_ASSIGN_OR_RETURN(nlohmann::json j, LoadJson(con, path));
   try {
     return std::optional<EpisodeMeta>(ParseRoboCasaEpMeta(std::move(j)));

@@ -169,10 +169,8 @@ struct EmbeddedInstructor::Impl {
     return key ? table.Find(*key) : nullptr;
   }
 
-  // Embeddings row-major, one kEmbeddingDim row per entry (zeros when it has none), so the scan
-  // is a contiguous float loop; per (task, aspect) lists of the entries that have that caption,
-  // so no per-entry map lookup happens while scanning.
-  std::vector<float> matrix;
+  // Per (task, aspect) lists of the entries that have that caption, so no per-entry map lookup
+  // happens while scanning.
   std::vector<std::string> folded;  // FoldTask(entries[i].task)
   std::map<std::string, std::vector<uint32_t>> text_aspect;    // folded text + '\x1f' + aspect
   std::map<std::string, std::vector<uint32_t>> reward_aspect;  // reward task + '\x1f' + aspect
@@ -185,25 +183,119 @@ struct EmbeddedInstructor::Impl {
     return ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
   }
 
+  // The entries' embeddings for the scan: each row quantised to int8 with its own scale (a quarter of
+  // the bytes, so a scan of a large pool is not bound by memory bandwidth), with what bounds the
+  // quantisation error of a dot product with it: the norms of the row's residual and of its
+  // quantised value. Nearest screens every row with it and computes the exact float dot product
+  // only for rows whose upper bound reaches the best lower bound, so it returns exactly what a
+  // full float scan returns.
+  std::vector<int8_t> qmatrix;
+  std::vector<float> qscale;     // row ~= qmatrix row * qscale
+  std::vector<float> qres_norm;  // || row - qmatrix row * qscale ||
+  std::vector<float> qhat_norm;  // || qmatrix row * qscale ||
+  std::vector<int64_t> episode_of;  // entries[i].episode, contiguous for the scan
+
+  void Quantise() {
+    const size_t n = entries.size();
+    qmatrix.assign(n * kEmbeddingDim, 0);
+    qscale.assign(n, 0.f);
+    qres_norm.assign(n, 0.f);
+    qhat_norm.assign(n, 0.f);
+    episode_of.resize(n);
+    for (size_t i = 0; i < n; ++i) {
+      episode_of[i] = entries[i].episode;
+      if (entries[i].embedding.size() != static_cast<size_t>(kEmbeddingDim)) continue;  // scores 0
+      const float* x = entries[i].embedding.data();
+      float mx = 0;
+      for (int k = 0; k < kEmbeddingDim; ++k) mx = std::max(mx, std::fabs(x[k]));
+      if (mx == 0) continue;
+      const float scale = mx / 127.f;
+      double res = 0, hat = 0;
+      for (int k = 0; k < kEmbeddingDim; ++k) {
+        float v = std::nearbyint(x[k] / scale);
+        v = std::clamp(v, -127.f, 127.f);
+        qmatrix[i * kEmbeddingDim + k] = static_cast<int8_t>(v);
+        const double back = static_cast<double>(v) * scale;
+        res += (x[k] - back) * (x[k] - back);
+        hat += back * back;
+      }
+      qscale[i] = scale;
+      qres_norm[i] = static_cast<float>(std::sqrt(res));
+      qhat_norm[i] = static_cast<float>(std::sqrt(hat));
+    }
+  }
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+  __attribute__((target_clones("avx2", "default")))
+#endif
+  static int32_t DotQ(const int16_t* a, const int8_t* b) {
+    int32_t s = 0;
+    for (int k = 0; k < kEmbeddingDim; ++k) s += static_cast<int32_t>(a[k]) * static_cast<int32_t>(b[k]);
+    return s;
+  }
+
   // Nearest entry of `pool` (entries having the aspect) by frames, skipping `skip_episode` and,
-  // when `skip_text` is non-empty, entries of that folded task text; -1 if none.
+  // when `skip_text` is non-empty, entries of that folded task text; -1 if none. Ties: the first
+  // in pool order.
   long Nearest(const std::vector<uint32_t>* pool, const std::vector<float>& q, int64_t skip_episode,
                const std::string& skip_text, double* sim) const {
+    *sim = 0;
+    if (!pool) return -1;
+    auto skipped = [&](uint32_t i) {
+      return episode_of[i] == skip_episode || (!skip_text.empty() && folded[i] == skip_text);
+    };
+    const bool embed = q.size() == static_cast<size_t>(kEmbeddingDim);
+    if (!embed) {  // no query frames: the first entry
+      for (uint32_t i : *pool)
+        if (!skipped(i)) return static_cast<long>(i);
+      return -1;
+    }
+    // The query quantised to int16 (|values| <= 16383, so 576 products of int16 x int8 fit int32).
+    float qmax = 0;
+    double qnorm2 = 0;
+    for (float v : q) {
+      qmax = std::max(qmax, std::fabs(v));
+      qnorm2 += static_cast<double>(v) * v;
+    }
+    int16_t qq[kEmbeddingDim];
+    const float qstep = qmax > 0 ? qmax / 16383.f : 1.f;
+    double qres2 = 0;
+    for (int k = 0; k < kEmbeddingDim; ++k) {
+      const float v = std::clamp(std::nearbyint(q[k] / qstep), -16383.f, 16383.f);
+      qq[k] = static_cast<int16_t>(v);
+      const double r = q[k] - static_cast<double>(v) * qstep;
+      qres2 += r * r;
+    }
+    const float qnorm = static_cast<float>(std::sqrt(qnorm2)), qres = static_cast<float>(std::sqrt(qres2));
+    // |q.x - qq.xq * qstep * scale| <= |q| |x - xq scale| + |q - qq qstep| |xq scale|; the slack
+    // covers float rounding of the exact dot product and of the bound itself.
+    constexpr float kSlack = 1e-4f;
+    std::vector<float> approx(pool->size()), err(pool->size());
+    float best_lower = -3;
+    for (size_t j = 0; j < pool->size(); ++j) {
+      const uint32_t i = (*pool)[j];
+      if (skipped(i)) {
+        err[j] = -1;  // marks a skipped row
+        continue;
+      }
+      approx[j] = static_cast<float>(DotQ(qq, qmatrix.data() + static_cast<size_t>(i) * kEmbeddingDim)) * qstep *
+                  qscale[i];
+      err[j] = qnorm * qres_norm[i] + qres * qhat_norm[i] + kSlack;
+      best_lower = std::max(best_lower, approx[j] - err[j]);
+    }
     long best = -1;
     float best_sim = -2;
-    if (pool) {
-      const bool embed = q.size() == static_cast<size_t>(kEmbeddingDim);
-      for (uint32_t i : *pool) {
-        if (entries[i].episode == skip_episode) continue;
-        if (!skip_text.empty() && folded[i] == skip_text) continue;
-        float s = embed ? Dot(q.data(), matrix.data() + static_cast<size_t>(i) * kEmbeddingDim) : 0.f;
-        if (s > best_sim) {
-          best_sim = s;
-          best = static_cast<long>(i);
-        }
+    for (size_t j = 0; j < pool->size(); ++j) {
+      if (err[j] < 0 || approx[j] + err[j] < best_lower) continue;
+      const uint32_t i = (*pool)[j];
+      const auto& e = entries[i].embedding;
+      const float s = e.size() == static_cast<size_t>(kEmbeddingDim) ? Dot(q.data(), e.data()) : 0.f;
+      if (s > best_sim) {
+        best_sim = s;
+        best = static_cast<long>(i);
       }
     }
-    *sim = best < 0 ? 0 : best_sim;
+    if (best >= 0) *sim = best_sim;
     return best;
   }
 
@@ -235,11 +327,8 @@ Result<EmbeddedInstructor> EmbeddedInstructor::FromEntries(std::vector<IndexEntr
   // Each known task's description: the dataset texts that map to it, else its results key.
   std::map<std::string, std::string> description;
   if (impl->entries.size() > (1u << 31)) return Status::InvalidArgument("index larger than 2^31 segments");
-  impl->matrix.assign(impl->entries.size() * kEmbeddingDim, 0.f);
   for (size_t i = 0; i < impl->entries.size(); ++i) {
     const auto& e = impl->entries[i];
-    if (e.embedding.size() == static_cast<size_t>(kEmbeddingDim))
-      std::copy(e.embedding.begin(), e.embedding.end(), impl->matrix.begin() + i * kEmbeddingDim);
     impl->folded.push_back(FoldTask(e.task));
     impl->by_text[impl->folded.back()].push_back(i);
     for (const auto& [aspect, text] : e.captions)
@@ -259,6 +348,7 @@ Result<EmbeddedInstructor> EmbeddedInstructor::FromEntries(std::vector<IndexEntr
   std::vector<std::pair<std::string, std::string>> store_docs;
   for (const auto& [folded, idx] : impl->by_text) store_docs.emplace_back(folded, impl->entries[idx.front()].task);
   impl->store_docs.Build(store_docs);
+  impl->Quantise();
   return EmbeddedInstructor(std::move(impl));
 }
 

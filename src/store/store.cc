@@ -1,6 +1,7 @@
 #include "store/store.h"
 
 #include <filesystem>
+#include <unordered_map>
 
 namespace demian::store {
 
@@ -53,6 +54,9 @@ Result<Store> Store::Open(const std::string& path) {
     return Status::NotFound("store directory does not exist: " + parent.string());
   auto con = sql::Connection::Open(path);
   if (!con.ok()) return con.status();
+  // One DuckDB thread: the store's statements are batches of small rows; more threads only add
+  // task scheduling and idle spinning to every commit (store.h).
+  DEMIAN_RETURN_IF_ERROR(con->Execute("SET threads TO 1"));
   Status s = con->Execute(kSchema);
   if (!s.ok()) return Status::Corrupt(path + ": not a DeMiAn annotation store (" + s.message() + ")");
   auto version = con->Query("SELECT value FROM meta WHERE key = 'schema_version'");
@@ -67,63 +71,107 @@ Result<Store> Store::Open(const std::string& path) {
   return Store(std::move(con).value(), path);
 }
 
+// Writes go through DuckDB's query appender: the batch is buffered in memory and handed to one
+// set-based INSERT OR REPLACE per call, inside one transaction (one plan, one index probe pass
+// and one WAL commit per batch instead of one per row). A key may appear once per statement, so
+// a batch holding a key twice keeps its last row (what row-by-row upserts did).
+namespace {
+
+// Indices of `n` rows keeping the last occurrence of each key, in their original order.
+template <typename KeyOf>
+std::vector<size_t> LastOfEachKey(size_t n, KeyOf key_of) {
+  std::vector<size_t> keep;
+  keep.reserve(n);
+  std::unordered_map<std::string, size_t> last;
+  last.reserve(n);
+  for (size_t i = 0; i < n; ++i) last[key_of(i)] = i;
+  if (last.size() == n) {
+    for (size_t i = 0; i < n; ++i) keep.push_back(i);
+    return keep;
+  }
+  for (size_t i = 0; i < n; ++i)
+    if (last[key_of(i)] == i) keep.push_back(i);
+  return keep;
+}
+
+}  // namespace
+
 Status Store::PutSegments(const std::vector<SegmentRow>& rows) {
   if (rows.empty()) return Status::Ok();
+  using T = sql::AppendType;
+  const std::vector<size_t> keep = LastOfEachKey(rows.size(), [&](size_t i) { return rows[i].segment.id; });
   return InTransaction(con_, [&]() -> Status {
-    DEMIAN_ASSIGN_OR_RETURN(auto stmt,
-                            con_.Prepare(std::string("INSERT OR REPLACE INTO segments (") + kSegmentColumns +
-                                         ") VALUES ($1,$2,$3,$4,$5,$6,$7,$8,$9,$10,$11,$12,$13)"));
-    for (const auto& r : rows) {
+    DEMIAN_ASSIGN_OR_RETURN(
+        auto app, con_.QueryAppender(std::string("INSERT OR REPLACE INTO segments (") + kSegmentColumns +
+                                         ") SELECT * FROM appended_data",
+                                     {T::kVarchar, T::kVarchar, T::kVarchar, T::kBigint, T::kBigint, T::kBigint,
+                                      T::kVarchar, T::kVarchar, T::kVarchar, T::kVarchar, T::kInteger, T::kInteger,
+                                      T::kVarchar}));
+    for (size_t i : keep) {
+      const SegmentRow& r = rows[i];
       const auto& s = r.segment;
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(1, s.id));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(2, r.dataset_id));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(3, r.dataset_root));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(4, s.episode));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(5, s.from));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(6, s.to));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(7, s.task));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(8, s.label));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(9, s.prev_label));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(10, s.next_label));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(11, s.primitive_index));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(12, s.primitive_count));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(13, segment::StrategyName(s.strategy)));
-      DEMIAN_RETURN_IF_ERROR(stmt.Execute());
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(s.id));
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(r.dataset_id));
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(r.dataset_root));
+      DEMIAN_RETURN_IF_ERROR(app.AppendInt(s.episode));
+      DEMIAN_RETURN_IF_ERROR(app.AppendInt(s.from));
+      DEMIAN_RETURN_IF_ERROR(app.AppendInt(s.to));
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(s.task));
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(s.label));
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(s.prev_label));
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(s.next_label));
+      DEMIAN_RETURN_IF_ERROR(app.AppendInt(s.primitive_index));
+      DEMIAN_RETURN_IF_ERROR(app.AppendInt(s.primitive_count));
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(segment::StrategyName(s.strategy)));
+      DEMIAN_RETURN_IF_ERROR(app.EndRow());
     }
-    return Status::Ok();
+    return app.Flush();
   });
 }
 
 Status Store::PutAnnotations(const std::vector<AnnotationRow>& rows) {
   if (rows.empty()) return Status::Ok();
+  using T = sql::AppendType;
+  const std::vector<size_t> keep = LastOfEachKey(rows.size(), [&](size_t i) {
+    const AnnotationRow& r = rows[i];
+    std::string k;
+    k.reserve(r.segment_id.size() + r.aspect.size() + r.backend.size() + r.model.size() + r.prompt_hash.size() + 5);
+    for (const std::string* p : {&r.segment_id, &r.aspect, &r.backend, &r.model, &r.prompt_hash}) {
+      k += *p;
+      k += '\0';
+    }
+    return k;
+  });
   return InTransaction(con_, [&]() -> Status {
     DEMIAN_ASSIGN_OR_RETURN(
-        auto stmt, con_.Prepare(std::string("INSERT OR REPLACE INTO annotations (") + kAnnotationColumns +
-                                ") VALUES ($1,$2,$3,$4,$5,$6,$7,$8,$9,$10,$11,$12,$13,$14,current_timestamp)"));
-    for (const auto& r : rows) {
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(1, r.segment_id));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(2, r.aspect));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(3, r.status));
-      if (r.status == "ok" || r.status == "abstained")
-        DEMIAN_RETURN_IF_ERROR(stmt.BindString(4, r.text));
-      else
-        DEMIAN_RETURN_IF_ERROR(stmt.BindNull(4));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(5, r.backend));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(6, r.model));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindString(7, r.prompt_hash));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(8, r.tokens_in));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(9, r.tokens_out));
-      if (r.tokens_cached) DEMIAN_RETURN_IF_ERROR(stmt.BindInt(10, *r.tokens_cached));
-      else DEMIAN_RETURN_IF_ERROR(stmt.BindNull(10));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindDouble(11, r.latency_ms));
-      DEMIAN_RETURN_IF_ERROR(stmt.BindInt(12, r.attempts));
-      if (r.error.empty()) DEMIAN_RETURN_IF_ERROR(stmt.BindNull(13));
-      else DEMIAN_RETURN_IF_ERROR(stmt.BindString(13, r.error));
-      if (r.grounding.empty()) DEMIAN_RETURN_IF_ERROR(stmt.BindNull(14));
-      else DEMIAN_RETURN_IF_ERROR(stmt.BindString(14, r.grounding));
-      DEMIAN_RETURN_IF_ERROR(stmt.Execute());
+        auto app,
+        con_.QueryAppender(std::string("INSERT OR REPLACE INTO annotations (") + kAnnotationColumns +
+                               ") SELECT *, current_timestamp FROM appended_data",
+                           {T::kVarchar, T::kVarchar, T::kVarchar, T::kVarchar, T::kVarchar, T::kVarchar, T::kVarchar,
+                            T::kBigint, T::kBigint, T::kBigint, T::kDouble, T::kInteger, T::kVarchar, T::kVarchar}));
+    for (size_t i : keep) {
+      const AnnotationRow& r = rows[i];
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(r.segment_id));
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(r.aspect));
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(r.status));
+      if (r.status == "ok" || r.status == "abstained") DEMIAN_RETURN_IF_ERROR(app.AppendString(r.text));
+      else DEMIAN_RETURN_IF_ERROR(app.AppendNull());
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(r.backend));
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(r.model));
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(r.prompt_hash));
+      DEMIAN_RETURN_IF_ERROR(app.AppendInt(r.tokens_in));
+      DEMIAN_RETURN_IF_ERROR(app.AppendInt(r.tokens_out));
+      if (r.tokens_cached) DEMIAN_RETURN_IF_ERROR(app.AppendInt(*r.tokens_cached));
+      else DEMIAN_RETURN_IF_ERROR(app.AppendNull());
+      DEMIAN_RETURN_IF_ERROR(app.AppendDouble(r.latency_ms));
+      DEMIAN_RETURN_IF_ERROR(app.AppendInt(r.attempts));
+      if (r.error.empty()) DEMIAN_RETURN_IF_ERROR(app.AppendNull());
+      else DEMIAN_RETURN_IF_ERROR(app.AppendString(r.error));
+      if (r.grounding.empty()) DEMIAN_RETURN_IF_ERROR(app.AppendNull());
+      else DEMIAN_RETURN_IF_ERROR(app.AppendString(r.grounding));
+      DEMIAN_RETURN_IF_ERROR(app.EndRow());
     }
-    return Status::Ok();
+    return app.Flush();
   });
 }
 

@@ -12,18 +12,26 @@
 // `tokens_cached` NULL means the server did not report it; `grounding` is consistent |
 // contradicted | unknown (NULL when not checked).
 //
-// Durability: every Put* commits before it returns, in one transaction per call, so a process
-// killed at any moment (SIGKILL included) loses only what was not yet handed to the store;
-// DuckDB's write-ahead log replays committed transactions on the next open. Rows are upserts
-// keyed by the primary key, so a rerun never duplicates an annotation.
+// Writes: each Put* call is one transaction: its rows go through DuckDB's appender into one
+// set-based INSERT OR REPLACE (keyed by the primary key; a call holding a key twice keeps the
+// last row), so a call costs one plan and one WAL commit however many rows it holds. Callers
+// batch: the job runner's writer thread commits what arrived in the last 20 ms (group commit,
+// annotate/job.h).
+//
+// Durability: every Put* commits before it returns, so a process killed at any moment (SIGKILL
+// included) loses only rows not yet handed to a Put* that returned, never a committed row;
+// DuckDB's write-ahead log replays committed transactions on the next open. A Put* interrupted
+// by the kill is lost whole (all or nothing). Rows are upserts keyed by the primary key, so a
+// rerun never duplicates an annotation.
 //
 // Readers: OpenReadOnly opens an existing store without writing it (view, export, cost, sft,
 // mix, the embedded instructor, frontier); LatestAnnotations applies the one rule for which of
 // several annotations of a (segment, aspect) a reader shows — an `ok` one first, then the most
 // recent — and TokenTotals sums what a run spent, per backend and model.
 //
-// Ownership: Store owns its DuckDB connection. Thread-safety: one thread at a time (the job
-// runner funnels writes through a single writer thread).
+// Ownership: Store owns its DuckDB connection (a writable store's database runs one DuckDB
+// thread: its statements are small, and extra threads only add scheduling CPU). Thread-safety:
+// one thread at a time (the job runner funnels writes through a single writer thread).
 #pragma once
 
 #include <cstdint>
