@@ -11,7 +11,7 @@
 #include <functional>
 
 #include "dataset/dataset.h"
-#include "dataset/lerobot_test_dataset.h"
+#include "testing/lerobot_test_dataset.h"
 #include "sql/duck.h"
 #include "testing/testing.h"
 

@@ -10,7 +10,7 @@
 #include <functional>
 #include <set>
 
-#include "dataset/lerobot_test_dataset.h"
+#include "testing/lerobot_test_dataset.h"
 #include "export/lerobot_language.h"
 #include "sql/duck.h"
 #include "testing/testing.h"
