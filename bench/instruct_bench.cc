@@ -3,9 +3,12 @@
 //   100_tasks   100 tasks x 100 segments; a known task
 //   unseen      the same index; a task description not in the reward table (TF-IDF step too)
 //   embed       EmbedFrames of three 256x256 frames (what Ask adds on top of AskEmbedded)
-// Target: < 1 ms per answer. Run: build/instruct_bench [--answers N]
+//   one_100k    (--big) 100K segments of one task
+// Target: p99 <= 1 ms per answer. Run: build/instruct_bench [--answers N] [--big]
 #include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <ctime>
 #include <cstdio>
 #include <cstring>
 #include <random>
@@ -40,27 +43,45 @@ eval::TaskRewards Row(const std::string& task, std::mt19937_64& rng) {
 const char* kWords[] = {"pick", "place", "open", "close", "drawer", "cabinet", "cube", "bowl", "mug", "sink",
                         "turn", "on", "off", "microwave", "door", "left", "right", "counter", "stove", "button"};
 
+double ThreadCpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
+double Pct(const std::vector<double>& sorted, int p) {
+  return sorted[std::min(sorted.size() - 1, sorted.size() * static_cast<size_t>(p) / 100)];
+}
+
+// Wall time and this thread's CPU time per answer: on a shared machine the wall p99 measures
+// preemption by other processes; the CPU p99 is what the answer itself costs.
 template <typename F>
 void Measure(const char* name, int answers, F&& fn) {
-  std::vector<double> ms;
+  std::vector<double> ms, cpu;
   for (int i = 0; i < answers; ++i) {
+    double c0 = ThreadCpuMs();
     auto t0 = std::chrono::steady_clock::now();
     fn(i);
     ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    cpu.push_back(ThreadCpuMs() - c0);
   }
   std::sort(ms.begin(), ms.end());
+  std::sort(cpu.begin(), cpu.end());
   double sum = 0;
   for (double x : ms) sum += x;
-  std::printf("%-10s answers %6d  mean %.4f ms  p50 %.4f ms  p99 %.4f ms\n", name, answers, sum / ms.size(),
-              ms[ms.size() / 2], ms[std::min(ms.size() - 1, ms.size() * 99 / 100)]);
+  std::printf("%-10s answers %6d  wall mean %.4f p50 %.4f p99 %.4f ms  cpu p50 %.4f p99 %.4f ms\n", name, answers,
+              sum / ms.size(), Pct(ms, 50), Pct(ms, 99), Pct(cpu, 50), Pct(cpu, 99));
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
   int answers = 2000;
-  for (int i = 1; i + 1 < argc; ++i)
-    if (!std::strcmp(argv[i], "--answers")) answers = std::max(1, std::atoi(argv[i + 1]));
+  bool big = false;
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--big")) big = true;
+    if (i + 1 < argc && !std::strcmp(argv[i], "--answers")) answers = std::max(1, std::atoi(argv[i + 1]));
+  }
   std::mt19937_64 rng(1);
   std::map<std::string, std::string> caps;
   for (const auto& a : eval::kAspects) caps[std::string(a)] = "The gripper moves left and closes on the object.";
@@ -75,6 +96,15 @@ int main(int argc, char** argv) {
   std::vector<std::vector<float>> queries;
   for (int i = 0; i < 64; ++i) queries.push_back(RandomEmbedding(rng));
   Measure("one_task", answers, [&](int i) { (void)ins1->AskEmbedded("open the drawer", queries[i % 64]); });
+  if (big) {  // --big: 100K segments of one task
+    std::vector<instruct::IndexEntry> hundred;
+    for (int i = 0; i < 100000; ++i)
+      hundred.push_back({"open the drawer", i, "s" + std::to_string(i), caps, RandomEmbedding(rng)});
+    auto ins100 = instruct::EmbeddedInstructor::FromEntries(std::move(hundred), t1, {});
+    if (!ins100.ok()) return std::fprintf(stderr, "%s\n", ins100.status().ToString().c_str()), 1;
+    Measure("one_100k", std::max(1, answers / 10),
+            [&](int i) { (void)ins100->AskEmbedded("open the drawer", queries[i % 64]); });
+  }
 
   // 100 tasks x 100 segments
   std::vector<instruct::IndexEntry> many;

@@ -5,10 +5,11 @@
 // already holds for this backend/model/prompt, and submits the rest to the backend episode by
 // episode: per episode it reads the numeric columns once and, if the backend looks at pixels,
 // samples every segment's frames in one forward decoding pass. Completed annotations go to a
-// single writer thread that commits whatever has arrived in one transaction (group commit), so
-// a SIGKILL loses at most the annotations still in flight: the `concurrency` HTTP requests, and
-// the replies queued for or inside the current group commit (each at most `concurrency`, since
-// no more can arrive meanwhile). A rerun redoes exactly those.
+// single writer thread that commits in groups (one transaction per group): it waits until 20 ms
+// have passed since the first queued reply (or 4096 rows are queued), then commits everything
+// queued. A SIGKILL loses at most the annotations not yet committed: the `concurrency` HTTP
+// requests, the replies of the last 20 ms and the group being committed; never a committed row.
+// A rerun redoes exactly those.
 //
 // Memory: at most `max_episodes_in_flight` episodes' columns and frames are alive at once, so
 // peak RSS does not grow with the corpus.

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <mutex>
 #include <set>
@@ -51,18 +52,20 @@ Result<sql::Connection> NewConnection() {
 
 std::string ReadParquet(const std::string& file) { return "read_parquet(" + sql::Quote(file) + ")"; }
 
-// Loads a JSON document through DuckDB's read_text, bounded in size, and parses it.
-Result<nlohmann::json> LoadJson(sql::Connection& con, const std::string& path) {
+// Loads a JSON document, bounded in size, and parses it.
+Result<nlohmann::json> LoadJson(const std::string& path) {
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) return Status::NotFound(path + ": missing");
   uintmax_t size = fs::file_size(path, ec);
   if (ec) return Status::Io(path + ": cannot stat: " + ec.message());
   if (size > kMaxJsonBytes)
     return Status::Corrupt(path + ": " + std::to_string(size) + " bytes is too large for a JSON metadata file");
-  auto t = con.Query("SELECT content FROM read_text(" + sql::Quote(path) + ")");
-  if (!t.ok()) return Annotate(t.status(), StatusCode::kIo, path);
-  if (t->rows() != 1 || t->IsNull(0, 0)) return Status::Io(path + ": cannot read");
-  nlohmann::json j = nlohmann::json::parse(t->String(0, 0), nullptr, /*allow_exceptions=*/false);
+  // A plain read: a DuckDB query per small JSON file cost more than the parse.
+  std::ifstream in(path, std::ios::binary);
+  std::string text;
+  text.resize(static_cast<size_t>(size));
+  if (!in || !in.read(text.data(), static_cast<std::streamsize>(size))) return Status::Io(path + ": cannot read");
+  nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
   if (j.is_discarded()) return Status::Corrupt(path + ": not valid JSON");
   return j;
 }
@@ -327,7 +330,7 @@ Status LeRobotDataset::Load(const std::string& root) {
 
 Status LeRobotDataset::ParseInfo(sql::Connection& con) {
   const std::string path = MetaPath("meta/info.json");
-  DEMIAN_ASSIGN_OR_RETURN(info_.raw_info, LoadJson(con, path));
+  DEMIAN_ASSIGN_OR_RETURN(info_.raw_info, LoadJson(path));
   const auto& j = info_.raw_info;
   if (!j.is_object()) return Status::Corrupt(path + ": expected a JSON object");
 
@@ -857,8 +860,7 @@ Result<std::optional<EpisodeMeta>> LeRobotDataset::Metadata(int64_t episode_inde
   const std::string path = MetaPath(rel);
   std::error_code ec;
   if (!fs::exists(path, ec)) return std::optional<EpisodeMeta>();
-  DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
-  DEMIAN_ASSIGN_OR_RETURN(nlohmann::json j, LoadJson(con, path));
+  DEMIAN_ASSIGN_OR_RETURN(nlohmann::json j, LoadJson(path));
   try {
     return std::optional<EpisodeMeta>(ParseRoboCasaEpMeta(std::move(j)));
   } catch (const std::exception& e) {  // e.g. dump() of a value holding invalid UTF-8

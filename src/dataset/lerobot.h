@@ -38,7 +38,12 @@
 //   * id(): 16 hex digits, FNV-1a 64 of "lerobot\n<basename of root>\n<codebase_version>\n
 //     <episodes>\n<frames>\n<robot_type>" — independent of where the dataset is mounted.
 //
-// Thread-safety: as Dataset (const methods open their own DuckDB connection per call).
+// Reading frames: the dataset keeps one in-memory DuckDB database (const methods open a cheap
+// connection to it per call), and ReadFrames reads a data file's numeric columns once for every
+// episode in it (LeRobot v3 packs many episodes per file), keeping the last file's columns while
+// the next episodes come from it; files whose columns would exceed 64 MB are read episode by
+// episode instead.
+// Thread-safety: as Dataset (the file cache is guarded by a mutex).
 #pragma once
 
 #include <cstdint>

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <set>
 
 #include <nlohmann/json.hpp>
@@ -248,6 +249,64 @@ TEST(EmbeddedInstructor, KnownUnseenAbstainAndImages) {
   ASSERT_TRUE(f.ok() && f->text);
   EXPECT_EQ(*f->text, "arm_pose of button.");
   EXPECT_FALSE(ins->AskFixed("open the drawer", {}, "nonsense").ok());
+}
+
+// The scan screens rows with int8 copies; the answer must be the one an exact float scan gives,
+// including near-ties (rows that differ from the best by less than the quantisation error).
+TEST(EmbeddedInstructor, NearestIsTheExactArgmaxOverTheTask) {
+  std::mt19937_64 rng(7);
+  std::normal_distribution<float> n;
+  auto unit = [&](std::vector<float> v) {
+    double norm = 0;
+    for (float x : v) norm += static_cast<double>(x) * x;
+    for (auto& x : v) x = static_cast<float>(x / std::sqrt(norm));
+    return v;
+  };
+  std::map<std::string, std::string> caps;
+  for (const auto& a : eval::kAspects) caps[std::string(a)] = "caption";
+  std::vector<IndexEntry> entries;
+  std::vector<std::vector<float>> vecs;
+  for (int i = 0; i < 600; ++i) {
+    std::vector<float> v(kEmbeddingDim);
+    for (auto& x : v) x = n(rng);
+    if (i % 3 == 1) {  // a near-twin of the previous row
+      v = vecs.back();
+      v[static_cast<size_t>(i) % kEmbeddingDim] += 1e-3f;
+    }
+    vecs.push_back(unit(v));
+    entries.push_back({"open the drawer", i, "s" + std::to_string(i), caps, vecs.back()});
+  }
+  entries.push_back({"open the drawer", 600, "empty", caps, {}});  // no embedding: similarity 0
+  eval::RewardTable table;
+  table.tasks.push_back(Row("open the drawer", 0.4, {0.5, 0.6, 0.7, 0.8}));
+  auto ins = EmbeddedInstructor::FromEntries(entries, table, {});
+  ASSERT_TRUE(ins.ok()) << ins.status().ToString();
+  for (int q = 0; q < 40; ++q) {
+    std::vector<float> query = q % 2 ? vecs[static_cast<size_t>(q * 13) % vecs.size()] : std::vector<float>();
+    if (query.empty()) {
+      query.resize(kEmbeddingDim);
+      for (auto& x : query) x = n(rng);
+      query = unit(query);
+    }
+    int64_t skip = q % 4 == 1 ? static_cast<int64_t>(q * 13) % 600 : -1;  // leave-one-episode-out
+    long best = -1;
+    float best_sim = -2;
+    for (size_t i = 0; i < vecs.size(); ++i) {
+      if (static_cast<int64_t>(i) == skip) continue;
+      float s8[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+      for (int k = 0; k < kEmbeddingDim; k += 8)
+        for (int j = 0; j < 8; ++j) s8[j] += query[k + j] * vecs[i][k + j];
+      float s = ((s8[0] + s8[1]) + (s8[2] + s8[3])) + ((s8[4] + s8[5]) + (s8[6] + s8[7]));
+      if (s > best_sim) {
+        best_sim = s;
+        best = static_cast<long>(i);
+      }
+    }
+    auto a = ins->AskEmbedded("open the drawer", query, {skip, false});
+    ASSERT_TRUE(a.ok() && a->text) << q;
+    EXPECT_EQ(a->segment_id, "s" + std::to_string(best)) << "query " << q;
+    EXPECT_FLOAT_EQ(static_cast<float>(a->image_similarity), best_sim) << "query " << q;
+  }
 }
 
 // fixed:ASPECT and random run without a reward table: a reworded task still finds the store's

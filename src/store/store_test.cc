@@ -56,6 +56,31 @@ TEST(Store, UpsertNeverDuplicates) {
   EXPECT_FALSE((*anns)[0].tokens_cached.has_value());  // unknown stays unknown
 }
 
+TEST(Store, OneBatchHoldingAKeyTwiceKeepsItsLastRow) {
+  testing::TempDir dir("store");
+  auto st = Store::Open(dir / "s.duckdb");
+  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  SegmentRow renamed = Seg("a", 0, 0, 10);
+  renamed.segment.label = "close the drawer";
+  ASSERT_TRUE(st->PutSegments({Seg("a", 0, 0, 10), Seg("b", 0, 10, 20), renamed}).ok());
+  AnnotationRow cached = Ann("a", "arm_pose", "ok", "The gripper closes.");
+  cached.tokens_cached = 512;
+  cached.grounding = "consistent";
+  ASSERT_TRUE(st->PutAnnotations({Ann("a", "arm_pose", "failed"), Ann("b", "arm_pose", "ok", "It opens."), cached}).ok());
+  auto segs = st->Segments();
+  auto anns = st->Annotations();
+  ASSERT_TRUE(segs.ok() && anns.ok());
+  ASSERT_EQ(segs->size(), 2u);
+  EXPECT_EQ((*segs)[0].segment.label, "close the drawer");
+  ASSERT_EQ(anns->size(), 2u);
+  EXPECT_EQ((*anns)[0].segment_id, "a");
+  EXPECT_EQ((*anns)[0].status, "ok");
+  EXPECT_EQ((*anns)[0].text, "The gripper closes.");
+  EXPECT_EQ((*anns)[0].tokens_cached, std::optional<int64_t>(512));
+  EXPECT_EQ((*anns)[0].grounding, "consistent");
+  EXPECT_EQ((*anns)[1].text, "It opens.");
+}
+
 TEST(Store, DoneKeysRespectsPromptHashAndFailures) {
   testing::TempDir dir("store");
   auto st = Store::Open(dir / "s.duckdb");
