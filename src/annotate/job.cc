@@ -98,7 +98,10 @@ class Writer {
         batch.assign(std::make_move_iterator(queue_.begin()), std::make_move_iterator(queue_.end()));
         queue_.clear();
       }
+      const auto c0 = std::chrono::steady_clock::now();
       Status s = store_->PutAnnotations(batch);
+      spdlog::debug("writer: committed {} rows in {:.1f} ms", batch.size(),
+                    std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count());
       if (!s.ok()) {
         std::lock_guard<std::mutex> lock(mu_);
         if (error_.ok()) error_ = s.WithContext("writing annotations to " + store_->path());

@@ -1,5 +1,6 @@
 #include "store/store.h"
 
+#include <cctype>
 #include <filesystem>
 #include <unordered_map>
 
@@ -129,7 +130,28 @@ Status Store::PutSegments(const std::vector<SegmentRow>& rows) {
   });
 }
 
+namespace {
+
+bool IsConstraintViolation(const Status& s) {
+  std::string m = s.message();
+  for (auto& c : m) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return m.find("constraint") != std::string::npos;
+}
+
+}  // namespace
+
+// New keys (a run's normal case) go in with a plain INSERT: DuckDB's conflict handling costs
+// several ms per statement even when nothing conflicts. A batch that holds a key the store
+// already has (--retry-failed, a rerun with replaced rows) fails that INSERT as a whole; it is
+// rolled back and the batch upserted with INSERT OR REPLACE instead.
 Status Store::PutAnnotations(const std::vector<AnnotationRow>& rows) {
+  if (rows.empty()) return Status::Ok();
+  Status s = PutAnnotationsWith("INSERT INTO", rows);
+  if (s.ok() || !IsConstraintViolation(s)) return s;
+  return PutAnnotationsWith("INSERT OR REPLACE INTO", rows);
+}
+
+Status Store::PutAnnotationsWith(const char* verb, const std::vector<AnnotationRow>& rows) {
   if (rows.empty()) return Status::Ok();
   using T = sql::AppendType;
   const std::vector<size_t> keep = LastOfEachKey(rows.size(), [&](size_t i) {
@@ -145,7 +167,7 @@ Status Store::PutAnnotations(const std::vector<AnnotationRow>& rows) {
   return InTransaction(con_, [&]() -> Status {
     DEMIAN_ASSIGN_OR_RETURN(
         auto app,
-        con_.QueryAppender(std::string("INSERT OR REPLACE INTO annotations (") + kAnnotationColumns +
+        con_.QueryAppender(std::string(verb) + " annotations (" + kAnnotationColumns +
                                ") SELECT *, current_timestamp FROM appended_data",
                            {T::kVarchar, T::kVarchar, T::kVarchar, T::kVarchar, T::kVarchar, T::kVarchar, T::kVarchar,
                             T::kBigint, T::kBigint, T::kBigint, T::kDouble, T::kInteger, T::kVarchar, T::kVarchar}));

@@ -152,6 +152,8 @@ class Store {
   bool read_only() const { return read_only_; }
 
  private:
+  // One transaction: `verb` ("INSERT INTO" or "INSERT OR REPLACE INTO") over the batch.
+  Status PutAnnotationsWith(const char* verb, const std::vector<AnnotationRow>& rows);
   Store(sql::Connection con, std::string path) : con_(std::move(con)), path_(std::move(path)) {}
   mutable sql::Connection con_;
   std::string path_;
