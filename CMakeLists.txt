@@ -45,6 +45,9 @@ pkg_check_modules(HDF5 REQUIRED IMPORTED_TARGET hdf5)
 pkg_check_modules(LZF REQUIRED IMPORTED_TARGET liblzf)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
+# LibTorch (Debian's libtorch-dev 1.13, CPU): used by src/learn/ only. A GPU build of LibTorch
+# is found the same way with -DTorch_DIR=<libtorch>/share/cmake/Torch.
+find_package(Torch REQUIRED)
 
 set(DEMIAN_DUCKDB_DIR ${CMAKE_SOURCE_DIR}/third_party/duckdb)
 if(NOT EXISTS ${DEMIAN_DUCKDB_DIR}/lib/libduckdb.so)
@@ -126,6 +129,12 @@ demian_module(instruct DEPS common sql dataset video store backend eval)
 demian_module(serve    DEPS common instruct LIBS Boost::boost msgpackc-cxx PkgConfig::CURL PkgConfig::TURBOJPEG)
 demian_module(eval     DEPS common sql)
 demian_module(view     DEPS common sql dataset video segment store)
+demian_module(learn    DEPS common sql dataset video serve)
+# LibTorch stays private to src/learn/ (its headers and definitions reach no other target).
+target_link_libraries(demian_learn PRIVATE torch)
+if(TARGET demian_learn_test)
+  target_link_libraries(demian_learn_test PRIVATE torch)
+endif()
 
 # The source tree's absolute path is compiled into one file only (common/paths.cc, the
 # DataDir() default), so every other object is independent of where the tree is checked out.

@@ -1,0 +1,51 @@
+// config.h — the shape of the DeMiAn VLA in miniature (plain C++; no LibTorch here, so any module
+// may include it), saved as JSON with every checkpoint.
+//
+// The model (learn/nn.h builds it):
+//   prefix  = per camera image_grid^2 image tokens (learn/nn.h ImageEncoder, shared by all
+//             cameras, plus a camera embedding), one proprioceptive state token, 1 + task_tokens
+//             task tokens (<bos> + the task's words) and caption_tokens annotation tokens, under
+//             a bidirectional transformer (layers x heads, width `width`);
+//   suffix  = `horizon` action tokens (the noisy chunk + a sinusoidal flow-matching time
+//             embedding) through an action expert with its own weights whose layer-l attention
+//             reads the prefix's layer-l keys and values (pi0's blockwise attention: the prefix
+//             never sees the actions), then a linear map to the velocity.
+//   tied LM head over the annotation tokens' outputs for the auxiliary loss (seed, Training
+//   Details).
+//
+// Thread-safety: a value type.
+#pragma once
+
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "common/status.h"
+
+namespace demian::learn {
+
+struct ModelConfig {
+  int image_size = 64;     // pixels per side the cameras are shrunk to
+  int image_grid = 4;      // image tokens per camera = grid^2
+  int cameras = 2;
+  int state_dim = 4;
+  int action_dim = 4;
+  int vocab_size = 0;
+  int task_tokens = 16;    // words of the task kept (after <bos>)
+  int caption_tokens = 48; // words of the annotation kept
+  int width = 128;
+  int layers = 3;
+  int heads = 4;
+  int expert_width = 128;  // = width (one attention space shared by prefix and expert)
+  int horizon = 8;
+  int euler_steps = 10;    // flow-matching integration steps at inference
+
+  int prefix_length() const { return cameras * image_grid * image_grid + 1 + 1 + task_tokens + caption_tokens; }
+  nlohmann::json ToJson() const;
+  // Errors: Corrupt for a missing or out-of-range field.
+  static Result<ModelConfig> FromJson(const nlohmann::json& j);
+  // InvalidArgument naming the first field out of range.
+  Status Validate() const;
+};
+
+}  // namespace demian::learn

@@ -1,0 +1,145 @@
+// nn.h — the LibTorch modules of the DeMiAn VLA in miniature, and its two losses.
+//
+// INTERNAL to src/learn/: this header includes <torch/torch.h>, which costs tens of seconds per
+// translation unit. Other modules include the plain interfaces (learn/train.h, learn/policy.h,
+// learn/config.h) instead. The shape of the model is described in learn/config.h.
+//
+// ImageEncoder is meant to be shared: the policy encodes every camera with one instance; the
+// learned instructor (issue 15) builds the same module (ImageEncoderOptions) for its image input,
+// so a checkpoint's "encoder." parameters can be loaded into either.
+//
+// Thread-safety: modules are not thread-safe; one thread runs a module at a time (the policy
+// server serialises requests on a mutex). Ownership: torch's (modules hold shared_ptrs).
+#pragma once
+
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "learn/checkpoint.h"
+#include "learn/config.h"
+#include "learn/demos.h"
+
+namespace demian::learn {
+
+struct ImageEncoderOptions {
+  int image_size = 64;
+  int grid = 4;       // output tokens per image = grid^2
+  int width = 128;    // token width
+};
+
+// uint8 images [N, S, S, 3] -> tokens [N, grid^2, width]: three stride-2 convolutions (ReLU),
+// adaptive average pooling to grid x grid, a learned per-position embedding.
+class ImageEncoderImpl : public torch::nn::Module {
+ public:
+  explicit ImageEncoderImpl(const ImageEncoderOptions& o);
+  torch::Tensor forward(const torch::Tensor& images_u8);
+
+ private:
+  ImageEncoderOptions o_;
+  torch::nn::Conv2d c1_{nullptr}, c2_{nullptr}, c3_{nullptr};
+  torch::nn::AdaptiveAvgPool2d pool_{nullptr};
+  torch::Tensor position_;
+};
+TORCH_MODULE(ImageEncoder);
+
+// One pre-norm transformer layer's weights (attention projections + MLP). Used by both the
+// prefix stack and the action expert (each with its own instance).
+class LayerImpl : public torch::nn::Module {
+ public:
+  LayerImpl(int width, int heads);
+  torch::nn::LayerNorm ln1{nullptr}, ln2{nullptr};
+  torch::nn::Linear qkv{nullptr}, out{nullptr}, fc1{nullptr}, fc2{nullptr};
+  int heads = 1;
+};
+TORCH_MODULE(Layer);
+
+// One batch of model inputs (token ids already padded with Vocab::kPad).
+struct Batch {
+  torch::Tensor images;    // uint8 [B, cameras, S, S, 3]
+  torch::Tensor state;     // float [B, state_dim], normalised
+  torch::Tensor task;      // int64 [B, 1 + task_tokens]: <bos> + task words
+  torch::Tensor caption;   // int64 [B, caption_tokens]: annotation words
+  torch::Tensor actions;   // float [B, horizon, action_dim], normalised (training only)
+};
+
+// The prefix's outputs the action expert and the LM head read.
+struct Prefix {
+  torch::Tensor valid;                 // bool [B, P]: not padding
+  std::vector<torch::Tensor> keys;     // per layer [B, heads, P, head_dim]
+  std::vector<torch::Tensor> values;
+  torch::Tensor hidden;                // [B, P, width], after the final LayerNorm
+  int caption_offset = 0;              // first annotation position in P
+};
+
+class VlaImpl : public torch::nn::Module {
+ public:
+  explicit VlaImpl(const ModelConfig& config);
+  const ModelConfig& config() const { return config_; }
+
+  Prefix EncodePrefix(const Batch& batch);
+  // Velocity [B, H, A] of the flow at noisy chunk x_t [B, H, A] and time t [B] (1 = noise).
+  // When `attention` is given, the expert's attention probabilities per layer are appended
+  // ([B, heads, H, P + H]).
+  torch::Tensor Velocity(const Prefix& prefix, const torch::Tensor& x_t, const torch::Tensor& t,
+                         std::vector<torch::Tensor>* attention = nullptr);
+  // Integrates the flow from noise (fixed Euler steps, config().euler_steps) to an action chunk.
+  torch::Tensor Sample(const Prefix& prefix, const torch::Tensor& noise,
+                       std::vector<torch::Tensor>* attention = nullptr);
+
+  torch::Tensor embedding_weight() const { return token_embedding_->weight; }  // the tied LM head W
+
+  ImageEncoder encoder{nullptr};
+
+ private:
+  ModelConfig config_;
+  torch::nn::Embedding token_embedding_{nullptr};
+  torch::Tensor camera_embedding_, text_position_, segment_embedding_;
+  torch::nn::Linear state_in_{nullptr};
+  torch::nn::ModuleList prefix_layers_{nullptr}, expert_layers_{nullptr};
+  torch::nn::LayerNorm prefix_norm_{nullptr}, expert_norm_{nullptr};
+  torch::nn::Linear action_in_{nullptr}, time_mix1_{nullptr}, time_mix2_{nullptr}, action_out_{nullptr};
+  torch::Tensor action_position_;
+};
+TORCH_MODULE(Vla);
+
+// The seed's L_cap: -(1 / sum_i m_i) sum_{i=1}^{N-1} m_i log softmax(W h_i)[c_{i+1}], with
+// hidden [B, N, E] the annotation positions' outputs, W [V, E] the tied head, caption [B, N]
+// the annotation token ids and m_i = 1 where both c_i and c_{i+1} are annotation tokens (not
+// padding). Summed over the batch, normalised by the batch's total mask count; 0 (with a
+// gradient of 0) when no annotation has two tokens.
+torch::Tensor CaptionLmLoss(const torch::Tensor& hidden, const torch::Tensor& W, const torch::Tensor& caption);
+
+struct Losses {
+  torch::Tensor total, flow, caption;
+};
+// L = L_FM + lambda_lm * L_cap for one batch; noise and time drawn from torch's global generator
+// (pi0: t = 0.999 * Beta(1.5, 1) + 0.001, x_t = t * noise + (1 - t) * actions, target
+// noise - actions, mean squared error).
+Losses ComputeLosses(Vla& model, const Batch& batch, double lambda_lm);
+
+// Training batches from the in-memory demonstrations: `batch` frames drawn uniformly with a
+// generator seeded by (seed, step) alone, so a resumed run sees the same batches.
+class BatchBuilder {
+ public:
+  // Both must outlive the builder.
+  BatchBuilder(const Demos& demos, const CheckpointMeta& meta);
+  Batch Sample(uint64_t seed, int64_t step, int batch) const;
+  Batch Frames(const std::vector<int64_t>& frames) const;
+
+ private:
+  const Demos& demos_;
+  const CheckpointMeta& meta_;
+  std::vector<PromptTokens> tokens_;  // by prompt id
+};
+
+// A batch of one observation as a client sends it: images already shrunk to the model's size
+// (one per camera, in checkpoint order), the raw state (normalised here), the prompt split by
+// the checkpoint's tasks. `tokens`, when given, receives the prompt's tokens.
+Batch ObservationBatch(const CheckpointMeta& meta, const std::vector<Image>& images, const std::vector<float>& state,
+                       const std::string& prompt, PromptTokens* tokens = nullptr);
+
+// The threads LibTorch uses for `threads` (0 = the machine's cores).
+int ResolveThreads(int threads);
+
+}  // namespace demian::learn

@@ -1,0 +1,284 @@
+#include "learn/train.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <thread>
+
+#include <spdlog/spdlog.h>
+
+#include "learn/checkpoint.h"
+#include "learn/demos.h"
+#include "learn/nn.h"
+
+namespace demian::learn {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+Status WriteFileAtomic(const fs::path& path, const std::string& content) {
+  fs::path tmp = path;
+  tmp += ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    out << content;
+    out.close();
+    if (!out) return Status::Io("cannot write " + tmp.string());
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) return Status::Io("cannot rename " + tmp.string() + ": " + ec.message());
+  return Status::Ok();
+}
+
+Result<nlohmann::json> ReadJson(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Status::NotFound(path.string() + ": missing");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  auto j = nlohmann::json::parse(ss.str(), nullptr, false);
+  if (j.is_discarded()) return Status::Corrupt(path.string() + ": not JSON");
+  return j;
+}
+
+Normaliser ComputeNormaliser(const Demos& d) {
+  Normaliser n;
+  auto stats = [&](const std::vector<float>& v, int dim, std::vector<float>& mean, std::vector<float>& sd) {
+    mean.assign(static_cast<size_t>(dim), 0.f);
+    sd.assign(static_cast<size_t>(dim), 1.f);
+    std::vector<double> s(static_cast<size_t>(dim), 0), s2(static_cast<size_t>(dim), 0);
+    const int64_t frames = static_cast<int64_t>(v.size()) / dim;
+    for (int64_t f = 0; f < frames; ++f)
+      for (int i = 0; i < dim; ++i) {
+        double x = v[static_cast<size_t>(f * dim + i)];
+        s[static_cast<size_t>(i)] += x;
+        s2[static_cast<size_t>(i)] += x * x;
+      }
+    for (int i = 0; i < dim; ++i) {
+      double m = s[static_cast<size_t>(i)] / std::max<int64_t>(1, frames);
+      double var = s2[static_cast<size_t>(i)] / std::max<int64_t>(1, frames) - m * m;
+      mean[static_cast<size_t>(i)] = static_cast<float>(m);
+      // A constant dimension keeps unit scale instead of exploding.
+      sd[static_cast<size_t>(i)] = static_cast<float>(var > 1e-8 ? std::sqrt(var) : 1.0);
+    }
+  };
+  stats(d.state, d.state_dim, n.state_mean, n.state_std);
+  stats(d.action, d.action_dim, n.action_mean, n.action_std);
+  return n;
+}
+
+// The fields of config.json a resumed run must agree on.
+nlohmann::json Identity(const nlohmann::json& meta) {
+  nlohmann::json id = meta;
+  for (const char* k : {"steps", "threads", "log_every", "checkpoint_every"}) id["train"].erase(k);
+  return id;
+}
+
+std::string StepName(int64_t step) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "step-%08lld", static_cast<long long>(step));
+  return buf;
+}
+
+Status SaveCheckpoint(const fs::path& out, int64_t step, Vla& model, torch::optim::AdamW& optimizer,
+                      const nlohmann::json& state) {
+  const std::string name = StepName(step);
+  const fs::path tmp = out / (".tmp-" + name), dir = out / name;
+  std::error_code ec;
+  fs::remove_all(tmp, ec);
+  fs::create_directories(tmp, ec);
+  if (ec) return Status::Io("cannot create " + tmp.string() + ": " + ec.message());
+  torch::save(model, (tmp / "model.pt").string());
+  torch::save(optimizer, (tmp / "optimizer.pt").string());
+  DEMIAN_RETURN_IF_ERROR(WriteFileAtomic(tmp / "state.json", state.dump(2) + "\n"));
+  fs::remove_all(dir, ec);
+  fs::rename(tmp, dir, ec);
+  if (ec) return Status::Io("cannot rename " + tmp.string() + " to " + dir.string() + ": " + ec.message());
+  DEMIAN_RETURN_IF_ERROR(WriteFileAtomic(out / "latest", name + "\n"));
+  // Keep the two newest step directories.
+  std::vector<fs::path> steps;
+  for (const auto& e : fs::directory_iterator(out, ec))
+    if (e.is_directory() && e.path().filename().string().rfind("step-", 0) == 0) steps.push_back(e.path());
+  std::sort(steps.begin(), steps.end());
+  for (size_t i = 0; i + 2 < steps.size(); ++i) fs::remove_all(steps[i], ec);
+  return Status::Ok();
+}
+
+double LearningRate(const TrainOptions& o, int64_t step) {
+  if (o.warmup > 0 && step < o.warmup) return o.lr * static_cast<double>(step + 1) / static_cast<double>(o.warmup);
+  const double span = static_cast<double>(std::max<int64_t>(1, o.steps - o.warmup));
+  const double p = std::min(1.0, static_cast<double>(step - o.warmup) / span);
+  return o.lr * (0.1 + 0.9 * 0.5 * (1.0 + std::cos(M_PI * p)));
+}
+
+Status CheckOptions(const TrainOptions& o) {
+  if (o.dataset.empty()) return Status::InvalidArgument("--dataset is required");
+  if (o.out.empty()) return Status::InvalidArgument("--out is required");
+  if (o.steps < 1) return Status::InvalidArgument("--steps must be at least 1");
+  if (o.batch < 1 || o.batch > 4096) return Status::InvalidArgument("--batch must be in [1, 4096]");
+  if (!(o.lr > 0) || o.lr > 1) return Status::InvalidArgument("--lr must be in (0, 1]");
+  if (o.weight_decay < 0) return Status::InvalidArgument("--weight-decay must be >= 0");
+  if (o.warmup < 0) return Status::InvalidArgument("--warmup must be >= 0");
+  if (o.lambda_lm < 0) return Status::InvalidArgument("--lambda-lm must be >= 0");
+  if (o.threads < 0) return Status::InvalidArgument("--threads must be >= 0");
+  if (o.checkpoint_every < 1 || o.log_every < 1) return Status::InvalidArgument("--checkpoint-every and --log-every must be >= 1");
+  return Status::Ok();
+}
+
+}  // namespace
+
+int ResolveThreads(int threads) {
+  if (threads > 0) return threads;
+  unsigned hc = std::thread::hardware_concurrency();
+  return hc > 0 ? static_cast<int>(hc) : 1;
+}
+
+Result<TrainSummary> Train(const TrainOptions& o) {
+  DEMIAN_RETURN_IF_ERROR(CheckOptions(o));
+  const int threads = ResolveThreads(o.threads);
+  torch::set_num_threads(threads);
+  const auto t0 = std::chrono::steady_clock::now();
+
+  DEMIAN_ASSIGN_OR_RETURN(Demos demos, LoadDemos(o.dataset, DemoOptions{o.model.image_size, o.max_episodes, threads}));
+  CheckpointMeta meta;
+  meta.model = o.model;
+  meta.model.cameras = static_cast<int>(demos.cameras.size());
+  meta.model.state_dim = demos.state_dim;
+  meta.model.action_dim = demos.action_dim;
+  meta.vocab = Vocab::Build(demos.prompts);
+  meta.model.vocab_size = meta.vocab.size();
+  meta.model.expert_width = meta.model.width;
+  DEMIAN_RETURN_IF_ERROR(meta.model.Validate());
+  meta.tasks = demos.tasks;
+  meta.cameras = demos.cameras;
+  meta.observation_keys = CameraObservationKeys(demos.cameras);
+  meta.norm = ComputeNormaliser(demos);
+  meta.train = {{"dataset", fs::absolute(o.dataset).lexically_normal().string()},
+                {"frames", demos.frames},
+                {"episodes", demos.episode_start.size()},
+                {"prompts", demos.prompts.size()},
+                {"steps", o.steps},
+                {"batch", o.batch},
+                {"lr", o.lr},
+                {"weight_decay", o.weight_decay},
+                {"warmup", o.warmup},
+                {"lambda_lm", o.lambda_lm},
+                {"seed", o.seed},
+                {"threads", threads},
+                {"fixed_batch", o.fixed_batch},
+                {"max_episodes", o.max_episodes},
+                {"log_every", o.log_every},
+                {"checkpoint_every", o.checkpoint_every}};
+  const nlohmann::json meta_json = meta.ToJson();
+
+  const fs::path out = o.out;
+  std::error_code ec;
+  fs::create_directories(out, ec);
+  if (ec) return Status::Io("cannot create " + out.string() + ": " + ec.message());
+  if (fs::exists(out / "config.json", ec)) {
+    DEMIAN_ASSIGN_OR_RETURN(auto old, ReadJson(out / "config.json"));
+    if (Identity(old) != Identity(meta_json))
+      return Status::InvalidArgument(out.string() + " holds a checkpoint trained with another dataset or configuration; "
+                                     "use a new --out (or delete it)");
+  }
+  DEMIAN_RETURN_IF_ERROR(WriteFileAtomic(out / "config.json", meta_json.dump(2) + "\n"));
+
+  TrainSummary sum;
+  sum.frames = demos.frames;
+  sum.episodes = static_cast<int64_t>(demos.episode_start.size());
+  sum.prompts = static_cast<int64_t>(demos.prompts.size());
+  sum.vocab = meta.vocab.size();
+  try {
+    torch::manual_seed(o.seed);
+    Vla model(meta.model);
+    for (const auto& p : model->parameters()) sum.parameters += p.numel();
+    torch::optim::AdamW optimizer(model->parameters(), torch::optim::AdamWOptions(o.lr)
+                                                            .betas({0.9, 0.95})
+                                                            .weight_decay(o.weight_decay));
+    int64_t start = 0;
+    if (auto latest = LatestStepDir(out.string()); latest.ok()) {
+      DEMIAN_ASSIGN_OR_RETURN(auto state, ReadJson(fs::path(*latest) / "state.json"));
+      torch::load(model, (fs::path(*latest) / "model.pt").string());
+      torch::load(optimizer, (fs::path(*latest) / "optimizer.pt").string());
+      start = state.value("step", int64_t{0});
+      sum.resumed_from = start;
+      spdlog::info("resuming from {} (step {})", *latest, start);
+    }
+    BatchBuilder builder(demos, meta);
+    std::ofstream log(out / "train_log.jsonl", std::ios::app);
+    double acc_loss = 0, acc_flow = 0, acc_cap = 0;
+    int64_t acc_n = 0;
+    auto window_start = std::chrono::steady_clock::now();
+    int64_t window_steps = 0;
+    const auto run_start = window_start;
+    bool first_report = true;
+    model->train();
+    for (int64_t step = start; step < o.steps; ++step) {
+      Batch batch = builder.Sample(o.seed, o.fixed_batch ? 0 : step, o.batch);
+      torch::manual_seed(o.seed * 1000003ull + static_cast<uint64_t>(step) + 1);
+      const double lr = LearningRate(o, step);
+      for (auto& group : optimizer.param_groups())
+        static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
+      Losses losses = ComputeLosses(model, batch, o.lambda_lm);
+      optimizer.zero_grad();
+      losses.total.backward();
+      torch::nn::utils::clip_grad_norm_(model->parameters(), 1.0);
+      optimizer.step();
+      acc_loss += losses.total.item<double>();
+      acc_flow += losses.flow.item<double>();
+      acc_cap += losses.caption.item<double>();
+      ++acc_n;
+      ++window_steps;
+      const int64_t done = step + 1;
+      if (done % o.log_every == 0 || done == o.steps) {
+        auto now = std::chrono::steady_clock::now();
+        double dt = std::chrono::duration<double>(now - window_start).count();
+        TrainProgress p;
+        p.step = done;
+        p.steps = o.steps;
+        p.loss = acc_loss / acc_n;
+        p.flow = acc_flow / acc_n;
+        p.caption = acc_cap / acc_n;
+        p.lr = lr;
+        p.steps_per_s = dt > 0 ? window_steps / dt : 0;
+        p.samples_per_s = p.steps_per_s * o.batch;
+        p.elapsed_s = std::chrono::duration<double>(now - t0).count();
+        if (first_report) sum.first_loss = p.loss;
+        first_report = false;
+        sum.last_loss = p.loss;
+        nlohmann::json line = {{"step", p.step}, {"loss", p.loss}, {"flow", p.flow}, {"caption", p.caption},
+                               {"lr", p.lr}, {"steps_per_s", p.steps_per_s}, {"samples_per_s", p.samples_per_s}};
+        log << line.dump() << "\n";
+        log.flush();
+        if (o.on_progress) o.on_progress(p);
+        acc_loss = acc_flow = acc_cap = 0;
+        acc_n = 0;
+        window_steps = 0;
+        window_start = now;
+      }
+      if (done % o.checkpoint_every == 0 || done == o.steps) {
+        nlohmann::json state = {{"step", done}, {"loss", sum.last_loss}};
+        DEMIAN_RETURN_IF_ERROR(SaveCheckpoint(out, done, model, optimizer, state));
+        sum.checkpoint = (out / StepName(done)).string();
+      }
+    }
+    const double run_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - run_start).count();
+    sum.steps = o.steps;
+    sum.samples_per_s = run_s > 0 ? (o.steps - start) * static_cast<double>(o.batch) / run_s : 0;
+    if (sum.checkpoint.empty()) {
+      auto latest = LatestStepDir(out.string());
+      if (latest.ok()) sum.checkpoint = *latest;
+    }
+  } catch (const std::exception& e) {
+    return Status::Internal(std::string("LibTorch: ") + e.what());
+  }
+  sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return sum;
+}
+
+}  // namespace demian::learn
