@@ -29,8 +29,9 @@
 // An "oracle" row is never used as data; reports compare it with the computed oracle.
 //
 // Errors: NotFound (file), Corrupt (unparseable CSV/JSON, with path:line), InvalidArgument (a
-// value out of range or a missing column, with path:line). Thread-safety: values; LoadResults is
-// reentrant.
+// value out of range or a missing column, with path:line). Ownership: Results owns its records;
+// the pointer Find returns is valid while the Results lives and is not added to.
+// Thread-safety: values; LoadResults is reentrant.
 #pragma once
 
 #include <cstdint>
@@ -39,13 +40,14 @@
 #include <string_view>
 #include <vector>
 
+#include "common/aspects.h"
 #include "common/status.h"
 #include "eval/ratio.h"
 
 namespace demian::eval {
 
-// The four annotation aspects, in the paper's row order.
-inline constexpr std::string_view kAspects[] = {"physical_motion", "scene_composition", "arm_pose", "reasoning"};
+// The four annotation aspects, in the paper's row order (common/aspects.h).
+using ::demian::kAspects;
 // The five training-time conditions (baseline + aspects), in row order.
 inline constexpr std::string_view kTrainingConditions[] = {"baseline", "physical_motion", "scene_composition",
                                                            "arm_pose", "reasoning"};
@@ -56,7 +58,7 @@ std::string CanonicalCondition(std::string_view name);
 // The paper's row label for a canonical condition ("Physical Motion"); others unchanged.
 std::string DisplayCondition(std::string_view canonical);
 bool IsTrainingCondition(std::string_view canonical);
-bool IsAspect(std::string_view canonical);
+using ::demian::IsAspect;  // common/aspects.h
 
 enum class Units { kFraction, kPercent };
 

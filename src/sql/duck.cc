@@ -107,6 +107,32 @@ std::string StringAt(const void* data, idx_t i) {
   return std::string(p, len);
 }
 
+// DuckDB reports a file held by another process as an IO error naming the lock; the C API has
+// no finer type for it, so the text is read here, once, and nowhere else in the tree.
+bool IsLockConflict(std::string_view message) {
+  return message.find("Could not set lock") != std::string_view::npos ||
+         message.find("Conflicting lock") != std::string_view::npos;
+}
+
+// The Status of a failed statement (see the table in duck.h).
+Status StatementError(duckdb_result* res, const char* fallback) {
+  const char* e = duckdb_result_error(res);
+  std::string message = e ? e : fallback;
+  switch (duckdb_result_error_type(res)) {
+    case DUCKDB_ERROR_IO:
+      if (IsLockConflict(message)) return Status::Locked(std::move(message));
+      break;
+    case DUCKDB_ERROR_PERMISSION:
+    case DUCKDB_ERROR_OUT_OF_MEMORY:
+      return Status::Io(std::move(message));
+    case DUCKDB_ERROR_INTERRUPT:
+      return Status::Unavailable(std::move(message));
+    default:
+      break;
+  }
+  return Status::Corrupt(std::move(message));
+}
+
 bool RowValid(uint64_t* validity, idx_t row) {
   return validity == nullptr || duckdb_validity_row_is_valid(validity, row);
 }
@@ -278,7 +304,8 @@ Result<Connection> Connection::Open(const std::string& path) {
   if (st == DuckDBError) {
     std::string msg = err ? err : "unknown error";
     if (err) duckdb_free(err);
-    return Status::Io("cannot open DuckDB database '" + path + "': " + msg);
+    std::string what = "cannot open DuckDB database '" + path + "': " + msg;
+    return IsLockConflict(msg) ? Status::Locked(std::move(what)) : Status::Io(std::move(what));
   }
   Connection c;
   c.db_ = std::make_shared<Database>(db);
@@ -325,10 +352,7 @@ Status Connection::Execute(const std::string& sql) {
   duckdb_result res;
   duckdb_state st = duckdb_query(static_cast<duckdb_connection>(con_), sql.c_str(), &res);
   Status s;
-  if (st == DuckDBError) {
-    const char* e = duckdb_result_error(&res);
-    s = Status::Corrupt(e ? e : "query failed");
-  }
+  if (st == DuckDBError) s = StatementError(&res, "query failed");
   duckdb_destroy_result(&res);
   return s;
 }
@@ -337,8 +361,7 @@ Result<Table> Connection::Query(const std::string& sql) {
   duckdb_result res;
   duckdb_state st = duckdb_query(static_cast<duckdb_connection>(con_), sql.c_str(), &res);
   if (st == DuckDBError) {
-    const char* e = duckdb_result_error(&res);
-    Status s = Status::Corrupt(e ? e : "query failed");
+    Status s = StatementError(&res, "query failed");
     duckdb_destroy_result(&res);
     return s;
   }
@@ -359,6 +382,81 @@ Result<Prepared> Connection::Prepare(const std::string& sql) {
   p.sql_ = sql;
   return p;
 }
+
+Result<Appender> Connection::QueryAppender(const std::string& sql, const std::vector<AppendType>& types) {
+  std::vector<duckdb_logical_type> logical;
+  logical.reserve(types.size());
+  for (AppendType t : types) {
+    duckdb_type id = DUCKDB_TYPE_VARCHAR;
+    switch (t) {
+      case AppendType::kVarchar: id = DUCKDB_TYPE_VARCHAR; break;
+      case AppendType::kBigint: id = DUCKDB_TYPE_BIGINT; break;
+      case AppendType::kInteger: id = DUCKDB_TYPE_INTEGER; break;
+      case AppendType::kDouble: id = DUCKDB_TYPE_DOUBLE; break;
+    }
+    logical.push_back(duckdb_create_logical_type(id));
+  }
+  duckdb_appender app = nullptr;
+  duckdb_state st = duckdb_appender_create_query(static_cast<duckdb_connection>(con_), sql.c_str(), logical.size(),
+                                                 logical.data(), nullptr, nullptr, &app);
+  for (auto& t : logical) duckdb_destroy_logical_type(&t);
+  if (st == DuckDBError) {
+    std::string e = "cannot create an appender";
+    if (app) {
+      duckdb_error_data err = duckdb_appender_error_data(app);
+      if (err && duckdb_error_data_has_error(err)) e += std::string(": ") + duckdb_error_data_message(err);
+      if (err) duckdb_destroy_error_data(&err);
+      duckdb_appender_destroy(&app);
+    }
+    return Status::InvalidArgument(e + " for: " + sql);
+  }
+  Appender a;
+  a.app_ = app;
+  return a;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+Appender::~Appender() {
+  if (app_) {
+    auto a = static_cast<duckdb_appender>(app_);
+    duckdb_appender_destroy(&a);  // flushes rows still buffered (see duck.h)
+  }
+}
+Appender::Appender(Appender&& o) noexcept : app_(o.app_) { o.app_ = nullptr; }
+Appender& Appender::operator=(Appender&& o) noexcept {
+  if (this != &o) {
+    if (app_) {
+      auto a = static_cast<duckdb_appender>(app_);
+      duckdb_appender_destroy(&a);
+    }
+    app_ = o.app_;
+    o.app_ = nullptr;
+  }
+  return *this;
+}
+
+Status Appender::Check(int state, const char* what) {
+  if (state != DuckDBError) return Status::Ok();
+  std::string e = std::string("appender: ") + what;
+  duckdb_error_data err = duckdb_appender_error_data(static_cast<duckdb_appender>(app_));
+  if (err && duckdb_error_data_has_error(err)) e += std::string(": ") + duckdb_error_data_message(err);
+  if (err) duckdb_destroy_error_data(&err);
+  return Status::Corrupt(e);
+}
+
+Status Appender::AppendString(std::string_view v) {
+  return Check(duckdb_append_varchar_length(static_cast<duckdb_appender>(app_), v.data(), v.size()), "append");
+}
+Status Appender::AppendInt(int64_t v) {
+  return Check(duckdb_append_int64(static_cast<duckdb_appender>(app_), v), "append");
+}
+Status Appender::AppendDouble(double v) {
+  return Check(duckdb_append_double(static_cast<duckdb_appender>(app_), v), "append");
+}
+Status Appender::AppendNull() { return Check(duckdb_append_null(static_cast<duckdb_appender>(app_)), "append"); }
+Status Appender::EndRow() { return Check(duckdb_appender_end_row(static_cast<duckdb_appender>(app_)), "end row"); }
+Status Appender::Flush() { return Check(duckdb_appender_flush(static_cast<duckdb_appender>(app_)), "flush"); }
 
 // ---------------------------------------------------------------------------------------------
 
@@ -413,10 +511,7 @@ Status Prepared::Execute() {
   duckdb_result res;
   duckdb_state st = duckdb_execute_prepared(static_cast<duckdb_prepared_statement>(stmt_), &res);
   Status s;
-  if (st == DuckDBError) {
-    const char* e = duckdb_result_error(&res);
-    s = Status::Corrupt(e ? e : "statement failed");
-  }
+  if (st == DuckDBError) s = StatementError(&res, "statement failed");
   duckdb_destroy_result(&res);
   return s;
 }
@@ -425,8 +520,7 @@ Result<Table> Prepared::ExecuteQuery() {
   duckdb_result res;
   duckdb_state st = duckdb_execute_prepared(static_cast<duckdb_prepared_statement>(stmt_), &res);
   if (st == DuckDBError) {
-    const char* e = duckdb_result_error(&res);
-    Status s = Status::Corrupt(e ? e : "statement failed");
+    Status s = StatementError(&res, "statement failed");
     duckdb_destroy_result(&res);
     return s;
   }
