@@ -106,7 +106,7 @@ int RunFrames(int argc, char** argv) {
     auto png = demian::video::EncodePng((*frames)[k]);
     if (!png.ok()) return demian::cli::Fail("frames", png.status());
     auto path = std::filesystem::path(out_dir) / ("frame_" + std::to_string(indices[k]) + ".png");
-    Status s = WriteFileAtomically(path, *png);
+    Status s = demian::WriteFileAtomically(path, *png);
     if (!s.ok()) return demian::cli::Fail("frames", s);
     std::printf("%s\n", path.string().c_str());  // one written file per line, for scripts
   }

@@ -62,16 +62,18 @@ TEST(DemosTest, DownscaleAveragesBlocks) {
             (std::vector<std::string>{"observation/image", "observation/wrist_image", "observation/image_2"}));
 }
 
-// sample (3 episodes, 32x32) -> annotate (kinematic) -> mix, once per binary.
+// The shared sample (3 episodes, 32x32; testing::SampleDataset) -> annotate (kinematic) -> mix,
+// once per test process.
 const std::string& MixedDataset() {
   static std::unique_ptr<TempDir> dir;
   static std::string path;
   if (!dir) {
     dir = std::make_unique<TempDir>("learn");
-    const std::string sample = *dir / "sample", store = *dir / "ann.duckdb", mixed = *dir / "mixed";
-    auto r = RunDemian({"sample", "--out", sample, "--episodes", "3", "--size", "32x32"});
-    EXPECT_EQ(r.exit_code, 0) << r.err;
-    r = RunDemian({"annotate", sample, "--store", store, "--backend", "kinematic", "--strategy", "gripper"});
+    std::string error;
+    const std::string sample = demian::testing::SampleDataset({"--episodes", "3", "--size", "32x32"}, "ds", &error);
+    EXPECT_FALSE(sample.empty()) << error;
+    const std::string store = *dir / "ann.duckdb", mixed = *dir / "mixed";
+    auto r = RunDemian({"annotate", sample, "--store", store, "--backend", "kinematic", "--strategy", "gripper"});
     EXPECT_EQ(r.exit_code, 0) << r.err;
     r = RunDemian({"mix", "--store", store, "--out", mixed, "--seed", "1"});
     EXPECT_EQ(r.exit_code, 0) << r.err;

@@ -99,12 +99,14 @@ void PackFloats(Packer& pk, const std::vector<float>& v, const std::vector<int64
                      std::string_view(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(float)));
 }
 
-std::string Reply(const PolicyOutput& out) {
+std::string Reply(const PolicyOutput& out, const std::string& prompt) {
   msgpack::sbuffer buf;
   Packer pk(buf);
-  pk.pack_map(out.has_attention ? 4 : 3);
+  pk.pack_map(out.has_attention ? 5 : 4);
   PackStr(pk, "actions");
   PackFloats(pk, out.actions, {out.horizon, out.action_dim});
+  PackStr(pk, "demian/prompt");
+  PackStr(pk, prompt);
   for (const char* timing : {"policy_timing", "server_timing"}) {
     PackStr(pk, timing);
     pk.pack_map(1);
@@ -219,7 +221,7 @@ struct PolicyServer::Impl {
         } else {
           auto out = policy->Infer(parsed->observation, parsed->attention);
           if (!out.ok()) error = out.status();
-          else reply = Reply(*out);
+          else reply = Reply(*out, parsed->observation.prompt);
         }
       }
       if (!error.ok()) {

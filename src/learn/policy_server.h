@@ -7,6 +7,7 @@
 // {"policy": "demian-vla", "step", "action_horizon", "action_dim", "state_dim", "image_size",
 // "image_keys": [...], "state_key"} — then answers each binary msgpack observation with a map:
 //   "actions"        float32 [horizon, action_dim] (numpy bin-key encoding)
+//   "demian/prompt"  str: the prompt the policy acted on (`demian eval` logs it)
 //   "policy_timing"  {"infer_ms": float}   "server_timing" {"infer_ms": float}
 //   "demian/attention" (only when the request carries "demian/attention": true)
 //                    {"tokens": [str], "kinds": [str], "layers": int, "heads": int,
