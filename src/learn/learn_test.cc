@@ -168,9 +168,9 @@ TEST(CheckpointTest, ResumeEqualsAnUninterruptedRunAndServesTheSameActions) {
   // Uninterrupted: 20 steps.
   auto full = Train(TinyOptions(out / "full"));
   ASSERT_TRUE(full.ok()) << full.status().ToString();
-  // Stopped after 10, then the same command with --steps 20 resumes.
+  // Stopped after 10 (as a kill would), then the same command resumes.
   TrainOptions half = TinyOptions(out / "resumed");
-  half.steps = 10;
+  half.stop_at = 10;
   ASSERT_TRUE(Train(half).ok());
   auto resumed = Train(TinyOptions(out / "resumed"));
   ASSERT_TRUE(resumed.ok()) << resumed.status().ToString();
@@ -296,6 +296,37 @@ TEST(PolicyCliTest, TrainsAndServesFromTheCommandLine) {
   ASSERT_TRUE(client.ok());
   EXPECT_TRUE((*client)->Infer(serve::MakeObservation("press the button", 2, 128, 4, 2)).ok());
   (*client)->Close();
+
+  // Behind `demian serve` (an instructor appending an annotation): answers, echoes the prompt it
+  // acted on, and its error frame reaches the client as openpi's (close 1011).
+  const std::string upstream = "ws://127.0.0.1:" + std::to_string(port);
+  demian::testing::Background proxy({demian::testing::DemianBin(), "serve", "--upstream", upstream, "--listen",
+                                     "127.0.0.1:0", "--instructor", "text:The gripper moves forward.", "--mode", "sync"});
+  auto proxy_ready = nlohmann::json::parse(proxy.ReadLine(20000), nullptr, false);
+  ASSERT_TRUE(proxy_ready.is_object());
+  const std::string via = "ws://127.0.0.1:" + std::to_string(proxy_ready.value("port", 0));
+  auto pc = serve::OpenpiClient::Connect(via);
+  ASSERT_TRUE(pc.ok()) << pc.status().ToString();
+  auto reply = (*pc)->Infer(serve::MakeObservation("press the button", 2, 64, 4, 3));
+  ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+  auto re = serve::ScanMap(*reply);
+  ASSERT_TRUE(re.ok());
+  int a = serve::FindKey(*reply, *re, "actions");
+  ASSERT_GE(a, 0);
+  EXPECT_EQ(serve::DecodeNdArray((*re)[a].value.In(*reply))->shape, (std::vector<int64_t>{8, 4}));
+  int echo = serve::FindKey(*reply, *re, "demian/prompt");
+  ASSERT_GE(echo, 0);
+  EXPECT_EQ(std::string(*serve::DecodeStr((*re)[echo].value.In(*reply))), "press the button The gripper moves forward.");
+  msgpack::sbuffer buf;
+  serve::Packer pk(buf);
+  pk.pack_map(1);
+  serve::PackStr(pk, "prompt");
+  serve::PackStr(pk, "press the button");
+  auto bad = (*pc)->Infer(std::string_view(buf.data(), buf.size()));
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("observation has no"), std::string::npos) << bad.status().message();
+  EXPECT_EQ((*pc)->close_code(), 1011);
+  EXPECT_EQ(proxy.Stop(15), 0);
   EXPECT_EQ(server.Stop(15), 0);
 }
 

@@ -126,6 +126,7 @@ Status CheckOptions(const TrainOptions& o) {
   if (o.warmup < 0) return Status::InvalidArgument("--warmup must be >= 0");
   if (o.lambda_lm < 0) return Status::InvalidArgument("--lambda-lm must be >= 0");
   if (o.threads < 0) return Status::InvalidArgument("--threads must be >= 0");
+  if (o.stop_at < 0) return Status::InvalidArgument("--stop-at must be >= 0");
   if (o.checkpoint_every < 1 || o.log_every < 1) return Status::InvalidArgument("--checkpoint-every and --log-every must be >= 1");
   return Status::Ok();
 }
@@ -218,7 +219,8 @@ Result<TrainSummary> Train(const TrainOptions& o) {
     const auto run_start = window_start;
     bool first_report = true;
     model->train();
-    for (int64_t step = start; step < o.steps; ++step) {
+    const int64_t end = o.stop_at > 0 ? std::min(o.steps, o.stop_at) : o.steps;
+    for (int64_t step = start; step < end; ++step) {
       Batch batch = builder.Sample(o.seed, o.fixed_batch ? 0 : step, o.batch);
       torch::manual_seed(o.seed * 1000003ull + static_cast<uint64_t>(step) + 1);
       const double lr = LearningRate(o, step);
@@ -235,7 +237,7 @@ Result<TrainSummary> Train(const TrainOptions& o) {
       ++acc_n;
       ++window_steps;
       const int64_t done = step + 1;
-      if (done % o.log_every == 0 || done == o.steps) {
+      if (done % o.log_every == 0 || done == end) {
         auto now = std::chrono::steady_clock::now();
         double dt = std::chrono::duration<double>(now - window_start).count();
         TrainProgress p;
@@ -261,15 +263,15 @@ Result<TrainSummary> Train(const TrainOptions& o) {
         window_steps = 0;
         window_start = now;
       }
-      if (done % o.checkpoint_every == 0 || done == o.steps) {
+      if (done % o.checkpoint_every == 0 || done == end) {
         nlohmann::json state = {{"step", done}, {"loss", sum.last_loss}};
         DEMIAN_RETURN_IF_ERROR(SaveCheckpoint(out, done, model, optimizer, state));
         sum.checkpoint = (out / StepName(done)).string();
       }
     }
     const double run_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - run_start).count();
-    sum.steps = o.steps;
-    sum.samples_per_s = run_s > 0 ? (o.steps - start) * static_cast<double>(o.batch) / run_s : 0;
+    sum.steps = std::max(start, end);
+    sum.samples_per_s = run_s > 0 && end > start ? (end - start) * static_cast<double>(o.batch) / run_s : 0;
     if (sum.checkpoint.empty()) {
       auto latest = LatestStepDir(out.string());
       if (latest.ok()) sum.checkpoint = *latest;

@@ -63,12 +63,14 @@ struct TrainOptions {
   int64_t log_every = 25;
   int max_episodes = 0;          // 0 = all
   bool fixed_batch = false;      // every step trains on step 0's batch (tests: the loss must fall)
+  int64_t stop_at = 0;           // > 0: stop (checkpointed) once this many steps are done, as a kill
+                                 // would, keeping the schedule of `steps`; rerun to continue
   ModelConfig model;             // cameras/state/action/vocab sizes are taken from the data
   std::function<void(const TrainProgress&)> on_progress;  // called every log_every steps
 };
 
 struct TrainSummary {
-  int64_t steps = 0;             // total steps of the checkpoint
+  int64_t steps = 0;             // steps done (the checkpoint's step)
   int64_t resumed_from = 0;      // 0 = fresh
   int64_t frames = 0, episodes = 0, prompts = 0, vocab = 0;
   int64_t parameters = 0;
