@@ -14,12 +14,14 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <thread>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
 #include "common/log.h"
 #include "learn/policy.h"
+#include "learn/runtime.h"
 #include "learn/policy_server.h"
 #include "learn/train.h"
 #include "serve/openpi_client.h"
@@ -43,6 +45,7 @@ double PeakRssMb() {
 }  // namespace
 
 int main(int argc, char** argv) {
+  demian::learn::RelaunchWithPassiveOpenMp(argc, argv);  // as demian train/policy do
   demian::InitLogging();
   CLI::App app{"Training throughput, peak RSS and policy latency of the miniature DeMiAn VLA"};
   std::string dataset, out = "/tmp/demian-learn-bench";
@@ -83,12 +86,18 @@ int main(int argc, char** argv) {
   }
   obs.state = {0.3f, 0.0f, 0.2f, 1.0f};
   obs.prompt = "pick up the red cube and place it on the green pad The gripper moves forward and down to the cube.";
-  std::vector<double> direct_ms, wire_ms;
-  for (int i = 0; i < requests + 5; ++i) {
-    auto a = Clock::now();
-    if (!(*policy)->Infer(obs).ok()) return 1;
-    if (i >= 5) direct_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - a).count());
-  }
+  std::vector<double> direct_ms, thread_ms, wire_ms;
+  bool ok = true;
+  auto direct = [&](std::vector<double>& ms) {
+    for (int i = 0; i < requests + 5 && ok; ++i) {
+      auto a = Clock::now();
+      ok = (*policy)->Infer(obs).ok();
+      if (i >= 5) ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - a).count());
+    }
+  };
+  direct(direct_ms);                                       // on the thread that trained
+  std::thread([&] { direct(thread_ms); }).join();          // on a fresh thread, as the server does
+  if (!ok) return 1;
   demian::learn::PolicyServerOptions so;
   so.port = 0;
   auto server = demian::learn::PolicyServer::Start(**policy, so);
@@ -113,6 +122,8 @@ int main(int argc, char** argv) {
                       {"peak_rss_mb", PeakRssMb()},
                       {"infer_ms_p50", Pct(direct_ms, 0.5)},
                       {"infer_ms_p99", Pct(direct_ms, 0.99)},
+                      {"infer_fresh_thread_ms_p50", Pct(thread_ms, 0.5)},
+                      {"infer_fresh_thread_ms_p99", Pct(thread_ms, 0.99)},
                       {"openpi_roundtrip_ms_p50", Pct(wire_ms, 0.5)},
                       {"openpi_roundtrip_ms_p99", Pct(wire_ms, 0.99)}};
   std::printf("%s\n", j.dump(2).c_str());

@@ -9,6 +9,7 @@
 #include <spdlog/spdlog.h>
 
 #include "cli/command.h"
+#include "learn/runtime.h"
 #include "learn/policy.h"
 #include "learn/policy_server.h"
 
@@ -16,6 +17,7 @@ namespace demian::cli {
 namespace {
 
 int RunPolicy(int argc, char** argv) {
+  learn::RelaunchWithPassiveOpenMp(argc, argv, "demian");  // see learn/runtime.h
   CLI::App app{"Serve a trained DeMiAn VLA checkpoint as an openpi policy server (websocket + msgpack, /healthz)"};
   std::string checkpoint, listen = "127.0.0.1:8000";
   learn::PolicyOptions po;

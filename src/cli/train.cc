@@ -7,12 +7,14 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/command.h"
+#include "learn/runtime.h"
 #include "learn/train.h"
 
 namespace demian::cli {
 namespace {
 
 int RunTrain(int argc, char** argv) {
+  learn::RelaunchWithPassiveOpenMp(argc, argv, "demian");  // see learn/runtime.h
   CLI::App app{"Train the DeMiAn VLA in miniature (image + prompt + state prefix, flow-matching action expert,\n"
                "annotation LM auxiliary loss) on a LeRobot dataset; rerun the same command to resume"};
   learn::TrainOptions o;

@@ -19,6 +19,7 @@
 #include "learn/checkpoint.h"
 #include "learn/config.h"
 #include "learn/demos.h"
+#include "learn/runtime.h"
 
 namespace demian::learn {
 
@@ -139,7 +140,8 @@ class BatchBuilder {
 Batch ObservationBatch(const CheckpointMeta& meta, const std::vector<Image>& images, const std::vector<float>& state,
                        const std::string& prompt, PromptTokens* tokens = nullptr);
 
-// The threads LibTorch uses for `threads` (0 = the machine's cores).
-int ResolveThreads(int threads);
+// LibTorch's intra-op threads = ResolveThreads(threads), OpenBLAS's pool one thread
+// (learn/runtime.h). Process-wide.
+void ConfigureThreads(int threads);
 
 }  // namespace demian::learn

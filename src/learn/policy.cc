@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <sstream>
 
 #include <ATen/CPUGeneratorImpl.h>
 
@@ -41,7 +42,7 @@ Result<std::unique_ptr<Policy>> Policy::Load(const std::string& dir, const Polic
     auto j = nlohmann::json::parse(ss.str(), nullptr, false);
     if (j.is_object()) impl->step = j.value("step", int64_t{0});
   }
-  torch::set_num_threads(ResolveThreads(options.threads));
+  ConfigureThreads(options.threads);
   try {
     impl->model = Vla(impl->meta.model);
     torch::load(impl->model, (fs::path(impl->step_dir) / "model.pt").string());

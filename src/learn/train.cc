@@ -1,5 +1,7 @@
 #include "learn/train.h"
 
+#include <dlfcn.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -14,6 +16,7 @@
 #include "learn/checkpoint.h"
 #include "learn/demos.h"
 #include "learn/nn.h"
+#include "learn/runtime.h"
 
 namespace demian::learn {
 
@@ -133,16 +136,17 @@ Status CheckOptions(const TrainOptions& o) {
 
 }  // namespace
 
-int ResolveThreads(int threads) {
-  if (threads > 0) return threads;
-  unsigned hc = std::thread::hardware_concurrency();
-  return hc > 0 ? static_cast<int>(hc) : 1;
+void ConfigureThreads(int threads) {
+  torch::set_num_threads(ResolveThreads(threads));
+  // OpenBLAS's own pool: one thread (learn/runtime.h). Looked up at run time, so any BLAS works.
+  using SetThreads = void (*)(int);
+  if (auto set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) set(1);
 }
 
 Result<TrainSummary> Train(const TrainOptions& o) {
   DEMIAN_RETURN_IF_ERROR(CheckOptions(o));
   const int threads = ResolveThreads(o.threads);
-  torch::set_num_threads(threads);
+  ConfigureThreads(threads);
   const auto t0 = std::chrono::steady_clock::now();
 
   DEMIAN_ASSIGN_OR_RETURN(Demos demos, LoadDemos(o.dataset, DemoOptions{o.model.image_size, o.max_episodes, threads}));
