@@ -23,15 +23,12 @@ using testing::RunDemian;
 using testing::TempDir;
 
 // One small sample dataset per test binary run (generation renders with MuJoCo).
+// Shared by every test process of the run (testing::SampleDataset); read-only.
 const std::string& SampleDataset() {
   static std::string path = [] {
-    static TempDir* dir = new TempDir("annotate-sample");  // lives for the whole binary
-    std::string out = *dir / "sample";
-    auto r = RunDemian({"sample", "--out", out, "--episodes", "4", "--size", "64x64"});
-    if (r.exit_code != 0) {
-      ADD_FAILURE() << "demian sample failed: " << r.err;
-      return std::string();
-    }
+    std::string error;
+    std::string out = demian::testing::SampleDataset({"--episodes", "4", "--size", "64x64"}, "sample", &error);
+    if (out.empty()) ADD_FAILURE() << "demian sample failed: " << error;
     return out;
   }();
   return path;
@@ -171,7 +168,7 @@ TEST(Annotate, ExportsJsonlParquetAndLeRobot) {
   // Column types are unchanged; language rows sit on the frames of their segment.
   std::string src_glob = sql::Quote(ds + "/data/*/*.parquet"), out_glob = sql::Quote(dir / "lerobot/data/*/*.parquet");
   auto src_types = con->Query("SELECT column_name, column_type FROM (DESCRIBE SELECT * FROM read_parquet(" + src_glob + ")) ORDER BY 1");
-  auto out_types = con->Query("SELECT column_name, column_type FROM (DESCRIBE SELECT * EXCLUDE (language_persistent) FROM read_parquet(" + out_glob + ")) ORDER BY 1");
+  auto out_types = con->Query("SELECT column_name, column_type FROM (DESCRIBE SELECT * EXCLUDE (language_persistent, language_events) FROM read_parquet(" + out_glob + ")) ORDER BY 1");
   ASSERT_TRUE(src_types.ok() && out_types.ok()) << out_types.status().ToString();
   ASSERT_EQ(src_types->rows(), out_types->rows());
   for (size_t r = 0; r < src_types->rows(); ++r) {
