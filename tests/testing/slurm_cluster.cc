@@ -268,7 +268,10 @@ bool SlurmCluster::Shutdown() {
     }
     munged_ = -1;
   }
-  // Anything left (a slurmstepd or a job process that outlived its daemons) is killed by pid.
+  // A slurmstepd still finishing a cancelled step gets up to 10 s to exit on its own (a loaded
+  // machine is slow to reap); anything left after that is killed by pid and counts as unclean.
+  for (int i = 0; i < 100 && !LeftoverPids().empty(); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
   for (int round = 0; round < 20; ++round) {
     auto left = LeftoverPids();
     if (left.empty()) break;
