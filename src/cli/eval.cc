@@ -2,6 +2,7 @@
 #include <signal.h>
 
 #include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <ctime>
 #include <fstream>
@@ -18,6 +19,9 @@
 namespace {
 
 using namespace demian;
+
+std::atomic<bool> g_stop{false};  // lock-free: safe to set from a signal handler
+extern "C" void OnStopSignal(int) { g_stop = true; }
 
 int RunEval(int argc, char** argv) {
   CLI::App app{"Closed-loop evaluation on the sample world: render, send openpi observations to --policy,\n"
@@ -72,22 +76,23 @@ int RunEval(int argc, char** argv) {
   if (o.policy.empty() || o.out.empty())
     return cli::Fail("eval", Status::InvalidArgument("--policy and --out are required"));
 
-  // Ctrl-C / SIGTERM: every thread inherits the blocked mask; one thread waits for the signal
-  // and raises the stop flag, the harness then writes what is done.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
-  std::atomic<bool> stop{false}, finished{false};
+  // Ctrl-C / SIGTERM: a handler raises the stop flag (whichever thread the signal lands on:
+  // libraries may start threads before main, so blocking the signal is not enough); a watcher
+  // thread says so once, and the harness then writes what is done.
+  struct sigaction action {};
+  action.sa_handler = OnStopSignal;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+  std::atomic<bool>& stop = g_stop;
+  std::atomic<bool> finished{false};
   std::thread waiter([&] {
-    timespec tick{0, 100 * 1000 * 1000};
     while (!finished) {
-      if (sigtimedwait(&signals, nullptr, &tick) > 0) {
+      if (stop) {
         std::fprintf(stderr, "demian eval: interrupted; writing the finished episodes\n");
-        stop = true;
         return;
       }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
   });
   o.stop = &stop;
