@@ -17,7 +17,6 @@ namespace demian::cli {
 namespace {
 
 int RunPolicy(int argc, char** argv) {
-  learn::RelaunchWithPassiveOpenMp(argc, argv, "demian");  // see learn/runtime.h
   CLI::App app{"Serve a trained DeMiAn VLA checkpoint as an openpi policy server (websocket + msgpack, /healthz)"};
   std::string checkpoint, listen = "127.0.0.1:8000";
   learn::PolicyOptions po;
@@ -26,6 +25,7 @@ int RunPolicy(int argc, char** argv) {
   app.add_option("--threads", po.threads, "LibTorch threads (0 = all cores)")->capture_default_str();
   app.add_option("--seed", po.seed, "seed of the flow's initial noise (the same for every request)")->capture_default_str();
   DEMIAN_PARSE(app, argc, argv);
+  learn::RelaunchWithPassiveOpenMp(argc, argv, "demian");  // see learn/runtime.h
   learn::PolicyServerOptions so;
   auto colon = listen.rfind(':');
   if (colon == std::string::npos) return Fail("policy", Status::InvalidArgument("--listen must be HOST:PORT"));

@@ -14,7 +14,6 @@ namespace demian::cli {
 namespace {
 
 int RunTrain(int argc, char** argv) {
-  learn::RelaunchWithPassiveOpenMp(argc, argv, "demian");  // see learn/runtime.h
   CLI::App app{"Train the DeMiAn VLA in miniature (image + prompt + state prefix, flow-matching action expert,\n"
                "annotation LM auxiliary loss) on a LeRobot dataset; rerun the same command to resume"};
   learn::TrainOptions o;
@@ -46,6 +45,7 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--caption-tokens", m.caption_tokens, "annotation words kept")->capture_default_str();
   app.add_option("--euler-steps", m.euler_steps, "flow integration steps at inference")->capture_default_str();
   DEMIAN_PARSE(app, argc, argv);
+  learn::RelaunchWithPassiveOpenMp(argc, argv, "demian");  // see learn/runtime.h
   o.on_progress = [](const learn::TrainProgress& p) {
     std::fprintf(stderr, "step %lld/%lld  loss %.4f  fm %.4f  lm %.4f  lr %.2e  %.2f steps/s  %.0f samples/s\n",
                  static_cast<long long>(p.step), static_cast<long long>(p.steps), p.loss, p.flow, p.caption, p.lr,

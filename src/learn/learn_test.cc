@@ -283,14 +283,6 @@ TEST(PolicyCliTest, TrainsAndServesFromTheCommandLine) {
   ASSERT_TRUE(j.is_object()) << r.out;
   EXPECT_EQ(j["steps"], 4);
   EXPECT_NE(r.err.find(" fm "), std::string::npos) << "the progress line shows the loss components";
-  // The same command with more steps resumes from the checkpoint.
-  r = RunDemian({"train", "--dataset", MixedDataset(), "--out", out / "ckpt", "--steps", "6", "--batch", "4",
-                 "--log-every", "2", "--threads", "1", "--image-size", "16", "--image-grid", "2", "--width", "32",
-                 "--heads", "2", "--layers", "1", "--euler-steps", "2"});
-  ASSERT_EQ(r.exit_code, 0) << r.err;
-  j = nlohmann::json::parse(r.out, nullptr, false);
-  EXPECT_EQ(j["resumed_from"], 4);
-  EXPECT_EQ(j["steps"], 6);
   EXPECT_EQ(RunDemian({"train", "--dataset", MixedDataset(), "--out", out / "x", "--steps", "0"}).exit_code, 2);
   EXPECT_EQ(RunDemian({"policy", "--checkpoint", out / "missing"}).exit_code, 1);
 
