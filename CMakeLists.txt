@@ -146,6 +146,8 @@ add_custom_command(OUTPUT ${CMAKE_BINARY_DIR}/generated/view_assets.cc
   DEPENDS ${CMAKE_SOURCE_DIR}/src/view/page.css ${CMAKE_SOURCE_DIR}/src/view/page.js ${CMAKE_SOURCE_DIR}/cmake/embed.cmake
   VERBATIM)
 target_sources(demian_view PRIVATE ${CMAKE_BINARY_DIR}/generated/view_assets.cc)
+# Closed-loop evaluation: the sample world driven by a policy over the openpi protocol.
+demian_module(rollout  DEPS common dataset video segment sample backend eval serve)
 
 # The fake openpi policy server (serve tests, tools/fake_policy_server, the serve benchmark):
 # test code, so it lives in tests/testing/ and stays out of libdemian_serve.
