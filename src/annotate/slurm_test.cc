@@ -206,7 +206,7 @@ TEST_F(SlurmShards, CancelledTaskResubmittedAloneCompletesTheMerge) {
   FakeVlm fast;
   ASSERT_GT(fast.port, 0);
   const StoreContent single = ReadContent(SingleRun(fast));
-  FakeVlm vlm({"--delay-ms", "300"});
+  FakeVlm vlm({"--delay-ms", "500"});
   ASSERT_GT(vlm.port, 0);
 
   const int victim = 1;
@@ -226,7 +226,12 @@ TEST_F(SlurmShards, CancelledTaskResubmittedAloneCompletesTheMerge) {
   auto cancel = cluster_->Run({"scancel", task});
   ASSERT_EQ(cancel.exit_code, 0) << cancel.err;
   array.ReadLine(120000);  // EOF when sbatch --wait returns
-  EXPECT_NE(array.Stop(0), 0) << "sbatch --wait reports the cancelled task";
+  (void)array.Stop(0);
+  // sbatch --wait's exit code for an array with a cancelled task depends on how the batch script
+  // died (SIGTERM to bash or to demian), and the controller forgets finished jobs after
+  // MinJobAge; slurmstepd's line in the task's own log is the record checked.
+  EXPECT_NE(testing::ReadFile(JobLog(job, victim)).find("CANCELLED AT"), std::string::npos)
+      << testing::ReadFile(JobLog(job, victim));
 
   // The cancelled shard is incomplete; the others are complete.
   const StoreContent partial = ReadContent(Shard(victim));
