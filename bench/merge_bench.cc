@@ -35,15 +35,16 @@ bool WriteShard(const std::string& path, int shard, int stores, int64_t segments
     return false;
   }
   auto& con = st->connection();
-  const std::string where = "FROM range(" + std::to_string(segments) + ") t(k) WHERE k % " + std::to_string(stores) +
-                            " = " + std::to_string(shard);
+  const std::string range = "FROM range(" + std::to_string(segments) + ") t(k)";
+  const std::string filter = " WHERE k % " + std::to_string(stores) + " = " + std::to_string(shard);
+  const std::string where = range + filter;
   std::string sql =
       "INSERT INTO segments SELECT 'seg' || k, 'bench-dataset', '/data/bench', k // 10, (k % 10) * 30, "
       "(k % 10) * 30 + 30, 'pick the cube', 'pick the cube', '', '', 0, 1, 'gripper' " + where + ";"
       "INSERT INTO annotations SELECT 'seg' || k, a.aspect, 'ok', "
       "'The gripper moves forward and closes on the cube.', 'openai', 'bench-vl', 'h-' || a.aspect, 700, 40, 0, "
-      "120.0, 1, NULL, NULL, current_timestamp " + where +
-      ", (VALUES ('physical_motion'), ('scene_composition'), ('arm_pose'), ('reasoning')) a(aspect);";
+      "120.0, 1, NULL, NULL, current_timestamp " + range +
+      ", (VALUES ('physical_motion'), ('scene_composition'), ('arm_pose'), ('reasoning')) a(aspect)" + filter + ";";
   auto s = con.Execute(sql);
   if (!s.ok()) {
     std::fprintf(stderr, "%s: %s\n", path.c_str(), s.ToString().c_str());
