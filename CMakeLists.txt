@@ -28,6 +28,11 @@ endif()
 if(DEMIAN_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+  # ASan describes every global (string literals included) with pointers: a position-independent
+  # test binary carries ~5.6 million relative relocations, and every test process and every
+  # `demian` it spawns spends half a second applying them. The sanitizer build is not installed
+  # anywhere, so its executables are linked at a fixed address instead.
+  add_link_options(-no-pie)
 endif()
 if(DEMIAN_TSAN)
   add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
@@ -75,12 +80,13 @@ if(DEMIAN_BUILD_TESTS)
 endif()
 
 # --- modules ---------------------------------------------------------------------------------
-# demian_module(NAME DEPS <modules...> LIBS <targets...>)
+# demian_module(NAME [OUTSIDE_CORE] DEPS <modules...> LIBS <targets...>)
 # Builds src/NAME/*.cc (except *_test.cc) into the static library demian_NAME, and
-# src/NAME/*_test.cc into the test binary demian_NAME_test, registered with CTest.
+# src/NAME/*_test.cc into the test binary demian_NAME_test, registered with CTest. Every module
+# is part of demian::core except an OUTSIDE_CORE one, which only its own binary links.
 set(DEMIAN_MODULES "" CACHE INTERNAL "")
 function(demian_module name)
-  cmake_parse_arguments(M "" "" "DEPS;LIBS" ${ARGN})
+  cmake_parse_arguments(M "OUTSIDE_CORE" "" "DEPS;LIBS" ${ARGN})
   file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${name}/*.cc)
   file(GLOB tests CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${name}/*_test.cc)
   if(tests)
@@ -99,7 +105,9 @@ function(demian_module name)
   endif()
   target_include_directories(demian_${name} ${scope} ${CMAKE_SOURCE_DIR}/src)
   target_link_libraries(demian_${name} ${scope} ${deps} ${M_LIBS})
-  set(DEMIAN_MODULES ${DEMIAN_MODULES} demian_${name} CACHE INTERNAL "")
+  if(NOT M_OUTSIDE_CORE)
+    set(DEMIAN_MODULES ${DEMIAN_MODULES} demian_${name} CACHE INTERNAL "")
+  endif()
   if(DEMIAN_BUILD_TESTS AND tests)
     add_executable(demian_${name}_test ${tests})
     target_link_libraries(demian_${name}_test PRIVATE demian_${name} demian_testing GTest::gtest GTest::gmock GTest::gtest_main)
@@ -158,8 +166,10 @@ if(TARGET demian_serve_test)
   target_link_libraries(demian_serve_test PRIVATE demian_fake_policy_server)
 endif()
 
-demian_module(learn    DEPS common sql dataset video serve)
-# LibTorch stays private to src/learn/ (its headers and definitions reach no other target).
+# Training and serving the VLA: LibTorch stays inside src/learn/ and the demian-learn binary.
+# LibTorch and its ~280 shared libraries take about a second to load (three under ASan), so the
+# demian binary does not link them: `demian train` / `demian policy` exec demian-learn.
+demian_module(learn    OUTSIDE_CORE DEPS common sql dataset video serve)
 target_link_libraries(demian_learn PRIVATE torch)
 if(TARGET demian_learn_test)
   target_link_libraries(demian_learn_test PRIVATE torch)
@@ -175,15 +185,21 @@ target_link_libraries(demian_core INTERFACE ${DEMIAN_MODULES})
 add_library(demian::core ALIAS demian_core)
 
 # --- the binary ------------------------------------------------------------------------------
+# src/cli/learn/*.cc are the commands of demian-learn; src/cli/*.cc those of demian (main.cc is
+# both binaries' entry point).
 file(GLOB cli_srcs CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/cli/*.cc)
+file(GLOB cli_learn_srcs CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/cli/learn/*.cc)
 add_executable(demian ${cli_srcs})
 target_link_libraries(demian PRIVATE demian_core CLI11::CLI11)
 target_include_directories(demian PRIVATE ${CMAKE_SOURCE_DIR}/src)
+add_executable(demian-learn ${CMAKE_SOURCE_DIR}/src/cli/main.cc ${cli_learn_srcs})
+target_link_libraries(demian-learn PRIVATE demian_core demian_learn CLI11::CLI11)
+target_include_directories(demian-learn PRIVATE ${CMAKE_SOURCE_DIR}/src)
 
-# Black-box tests depend on the binary being current.
-foreach(m ${DEMIAN_MODULES})
+# Black-box tests depend on the binaries being current.
+foreach(m ${DEMIAN_MODULES} demian_learn)
   if(TARGET ${m}_test)
-    add_dependencies(${m}_test demian)
+    add_dependencies(${m}_test demian demian-learn)
   endif()
 endforeach()
 
@@ -209,5 +225,6 @@ if(DEMIAN_BUILD_BENCH)
       add_executable(${bn} ${b})
       target_link_libraries(${bn} PRIVATE demian_core demian_fake_policy_server benchmark::benchmark CLI11::CLI11)
     endforeach()
+    target_link_libraries(learn_bench PRIVATE demian_learn)
   endif()
 endif()

@@ -42,10 +42,10 @@ int main(int argc, char** argv) {
 
   auto suite = sample::LoadTaskSuite("sample");
   if (!suite.ok()) return std::fprintf(stderr, "%s\n", suite.status().ToString().c_str()), 1;
-  std::atomic<uint64_t> connection{0};
-  auto server = rollout::PolicyServer::Start({}, [&]() -> std::unique_ptr<rollout::PolicySession> {
+  auto server = serve::OpenpiServer::Start(rollout::ReferenceServerOptions("demian-" + policy),
+                                           [&](int64_t connection) -> std::unique_ptr<rollout::PolicySession> {
     if (policy == "expert") return rollout::MakeExpertSession(*suite, rollout::ExpertOptions{});
-    return rollout::MakeRandomSession(connection++, 10);
+    return rollout::MakeRandomSession(static_cast<uint64_t>(connection), 10);
   });
   if (!server.ok()) return std::fprintf(stderr, "%s\n", server.status().ToString().c_str()), 1;
   const std::filesystem::path dir =

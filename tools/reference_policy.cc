@@ -43,19 +43,17 @@ int main(int argc, char** argv) {
   sigaddset(&signals, SIGINT);
   sigaddset(&signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
-  rollout::PolicyServerOptions so;
+  auto so = rollout::ReferenceServerOptions("demian-" + policy);
   so.host = host;
   so.port = static_cast<uint16_t>(port);
-  so.name = "demian-" + policy;
   so.latency = std::chrono::milliseconds(latency_ms);
   rollout::ExpertOptions eo;
   eo.horizon = horizon;
   eo.replan_steps = replan;
-  std::atomic<uint64_t> connection{0};
   const sample::TaskSuite& s = *suite;
-  auto server = rollout::PolicyServer::Start(so, [&]() -> std::unique_ptr<rollout::PolicySession> {
+  auto server = serve::OpenpiServer::Start(so, [&](int64_t connection) -> std::unique_ptr<rollout::PolicySession> {
     if (policy == "expert") return rollout::MakeExpertSession(s, eo);
-    return rollout::MakeRandomSession(seed * 1000003 + connection++, horizon);
+    return rollout::MakeRandomSession(seed * 1000003 + static_cast<uint64_t>(connection - 1), horizon);
   });
   if (!server.ok()) {
     std::fprintf(stderr, "reference_policy: %s\n", server.status().ToString().c_str());

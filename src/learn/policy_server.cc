@@ -1,29 +1,13 @@
 #include "learn/policy_server.h"
 
-#include <sys/socket.h>
-
-#include <atomic>
-#include <map>
-#include <mutex>
-#include <optional>
-#include <thread>
+#include <string_view>
 #include <vector>
 
-#include <boost/asio.hpp>
-#include <boost/beast/core.hpp>
-#include <boost/beast/http.hpp>
-#include <boost/beast/websocket.hpp>
-#include <spdlog/spdlog.h>
-
 #include "serve/openpi_codec.h"
+#include "serve/openpi_server.h"
 
 namespace demian::learn {
 
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace websocket = beast::websocket;
-namespace net = boost::asio;
-using tcp = net::ip::tcp;
 using serve::Packer;
 using serve::PackStr;
 
@@ -135,148 +119,46 @@ std::string Reply(const PolicyOutput& out, const std::string& prompt) {
   return std::string(buf.data(), buf.size());
 }
 
+// One connection's session: observations in, actions out (inference is serialised by Policy).
+class VlaSession : public serve::OpenpiSession {
+ public:
+  explicit VlaSession(Policy& policy) : policy_(policy) {}
+  Result<std::string> Answer(std::string_view request) override {
+    DEMIAN_ASSIGN_OR_RETURN(auto parsed, ParseObservation(request, policy_.meta()));
+    DEMIAN_ASSIGN_OR_RETURN(auto out, policy_.Infer(parsed.observation, parsed.attention));
+    return Reply(out, parsed.observation.prompt);
+  }
+
+ private:
+  Policy& policy_;
+};
+
 }  // namespace
 
 struct PolicyServer::Impl {
-  Policy* policy = nullptr;
-  PolicyServerOptions options;
-  std::string metadata;
-  net::io_context ioc;
-  tcp::acceptor acceptor{ioc};
-  uint16_t port = 0;
-  std::thread accept_thread;
-  std::atomic<bool> stopping{false};
-  std::atomic<int64_t> answered{0};
-  std::mutex mu;
-  std::map<int64_t, std::thread> threads;
-  std::vector<int64_t> finished;  // connections whose thread has ended, to be joined
-  std::map<int64_t, int> open_fds;
-  int64_t connections = 0;
-
-  void AcceptLoop() {
-    while (!stopping) {
-      beast::error_code ec;
-      tcp::socket socket(ioc);
-      acceptor.accept(socket, ec);
-      if (ec || stopping) break;
-      std::vector<std::thread> done;
-      std::lock_guard lock(mu);
-      for (int64_t f : finished) {
-        done.push_back(std::move(threads[f]));
-        threads.erase(f);
-      }
-      finished.clear();
-      for (auto& t : done) t.join();  // already ended: joins at once
-      int64_t id = ++connections;
-      open_fds[id] = socket.native_handle();
-      threads[id] = std::thread([this, id, s = std::move(socket)]() mutable { Serve(id, std::move(s)); });
-    }
-  }
-
-  void Serve(int64_t id, tcp::socket socket) {
-    std::optional<websocket::stream<tcp::socket>> ws;
-    struct Forget {  // runs before the socket closes, so Stop never shuts down a reused descriptor
-      Impl* impl;
-      int64_t id;
-      ~Forget() {
-        std::lock_guard lock(impl->mu);
-        impl->open_fds.erase(id);
-        impl->finished.push_back(id);
-      }
-    } forget{this, id};
-    beast::error_code ec;
-    socket.set_option(tcp::no_delay(true), ec);
-    beast::flat_buffer buf;
-    http::request<http::string_body> req;
-    http::read(socket, buf, req, ec);
-    if (ec) return;
-    if (!websocket::is_upgrade(req)) {
-      const bool health = req.target() == "/healthz";
-      http::response<http::string_body> res(health ? http::status::ok : http::status::upgrade_required, req.version());
-      res.body() = health ? "OK\n" : "websocket endpoint\n";
-      res.keep_alive(false);
-      res.prepare_payload();
-      http::write(socket, res, ec);
-      return;
-    }
-    ws.emplace(std::move(socket));
-    ws->read_message_max(options.max_frame_bytes);
-    ws->accept(req, ec);
-    if (ec) return;
-    ws->binary(true);
-    ws->write(net::buffer(metadata), ec);
-    while (!ec) {
-      beast::flat_buffer in;
-      ws->read(in, ec);
-      if (ec) return;
-      std::string frame = beast::buffers_to_string(in.data());
-      Status error;
-      std::string reply;
-      if (!ws->got_binary()) {
-        error = Status::InvalidArgument("expected a binary msgpack frame, got a text frame");
-      } else {
-        auto parsed = ParseObservation(frame, policy->meta());
-        if (!parsed.ok()) {
-          error = parsed.status();
-        } else {
-          auto out = policy->Infer(parsed->observation, parsed->attention);
-          if (!out.ok()) error = out.status();
-          else reply = Reply(*out, parsed->observation.prompt);
-        }
-      }
-      if (!error.ok()) {
-        // openpi's form: the traceback as a text frame, then close 1011.
-        spdlog::warn("policy request on connection {} rejected: {}", id, error.ToString());
-        std::string msg = "Traceback (most recent call last):\n  demian policy: " + error.ToString() + "\n";
-        ws->text(true);
-        ws->write(net::buffer(msg), ec);
-        ws->close(websocket::close_reason(websocket::close_code::internal_error, "Internal server error"), ec);
-        return;
-      }
-      ++answered;
-      ws->binary(true);
-      ws->write(net::buffer(reply), ec);
-    }
-  }
+  std::unique_ptr<serve::OpenpiServer> server;
 };
 
 PolicyServer::PolicyServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 PolicyServer::~PolicyServer() { Stop(); }
-uint16_t PolicyServer::port() const { return impl_->port; }
-int64_t PolicyServer::requests() const { return impl_->answered; }
+uint16_t PolicyServer::port() const { return impl_->server->port(); }
+int64_t PolicyServer::requests() const { return impl_->server->answered(); }
 
 Result<std::unique_ptr<PolicyServer>> PolicyServer::Start(Policy& policy, const PolicyServerOptions& options) {
+  serve::OpenpiServerOptions o;
+  o.host = options.host;
+  o.port = options.port;
+  o.name = "demian policy";
+  o.metadata = Metadata(policy);
+  o.max_frame_bytes = options.max_frame_bytes;
   auto impl = std::make_unique<Impl>();
-  impl->policy = &policy;
-  impl->options = options;
-  impl->metadata = Metadata(policy);
-  beast::error_code ec;
-  auto address = net::ip::make_address(options.host, ec);
-  if (ec) return Status::InvalidArgument("host '" + options.host + "' is not an IP address");
-  tcp::endpoint ep(address, options.port);
-  impl->acceptor.open(ep.protocol(), ec);
-  if (!ec) impl->acceptor.set_option(net::socket_base::reuse_address(true), ec);
-  if (!ec) impl->acceptor.bind(ep, ec);
-  if (!ec) impl->acceptor.listen(net::socket_base::max_listen_connections, ec);
-  if (ec) return Status::Io("cannot listen on " + options.host + ":" + std::to_string(options.port) + ": " + ec.message());
-  impl->port = impl->acceptor.local_endpoint().port();
-  impl->accept_thread = std::thread([p = impl.get()] { p->AcceptLoop(); });
+  DEMIAN_ASSIGN_OR_RETURN(impl->server,
+                          serve::OpenpiServer::Start(o, [&policy](int64_t) { return std::make_unique<VlaSession>(policy); }));
   return std::unique_ptr<PolicyServer>(new PolicyServer(std::move(impl)));
 }
 
 void PolicyServer::Stop() {
-  if (!impl_ || impl_->stopping.exchange(true)) return;
-  ::shutdown(impl_->acceptor.native_handle(), SHUT_RDWR);
-  if (impl_->accept_thread.joinable()) impl_->accept_thread.join();
-  std::map<int64_t, std::thread> threads;
-  {
-    std::lock_guard lock(impl_->mu);
-    for (const auto& [id, fd] : impl_->open_fds) ::shutdown(fd, SHUT_RDWR);
-    threads.swap(impl_->threads);
-  }
-  for (auto& [id, t] : threads) t.join();
-  beast::error_code ec;
-  impl_->acceptor.close(ec);
+  if (impl_ && impl_->server) impl_->server->Stop();
 }
 
 }  // namespace demian::learn

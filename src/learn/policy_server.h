@@ -18,8 +18,9 @@
 // text frame — gets openpi's error form: a text frame with a traceback-style message naming the
 // problem, then close code 1011; the server keeps serving other connections.
 //
-// Threading: one accept thread and one thread per connection; inference is serialised by the
-// Policy. Ownership: the server borrows the Policy, which must outlive it.
+// The websocket side is serve::OpenpiServer. Threading: one accept thread and one thread per
+// connection; inference is serialised by the Policy. Ownership: the server borrows the Policy,
+// which must outlive it.
 #pragma once
 
 #include <cstdint>

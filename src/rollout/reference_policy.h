@@ -14,35 +14,23 @@
 // z 0.05..0.30 m) and a random gripper command, repeated over the chunk. It never descends to
 // the button, so it stays near 0% on every task.
 //
-// PolicyServer: like openpi's WebsocketPolicyServer — `GET /healthz` 200, metadata frame first,
-// one reply per request, errors in openpi's form (text frame, close 1011). One thread per
-// connection, each with its own PolicySession from the factory. `latency` delays every reply
-// (a slow policy, for tests).
+// Both are sessions of serve::OpenpiServer (one per connection), which speaks openpi's protocol;
+// ReferenceServerOptions gives it their metadata frame.
 //
-// Ownership: the server owns its sessions and threads; Stop() (or the destructor) joins them.
-// Thread-safety: PolicyServer's methods are thread-safe; a PolicySession is used by one thread.
-// Errors: Start: InvalidArgument (bad host), Io (cannot listen). Sessions: InvalidArgument for an
-// observation they cannot act on (the expert without the privileged key), sent as openpi errors.
+// Thread-safety: a session is used by one thread. Errors: InvalidArgument for an observation a
+// session cannot act on (the expert without the privileged key), sent as openpi errors.
 #pragma once
 
-#include <chrono>
 #include <cstdint>
-#include <functional>
 #include <memory>
 #include <string>
-#include <string_view>
 
-#include "common/status.h"
 #include "sample/tasks.h"
+#include "serve/openpi_server.h"
 
 namespace demian::rollout {
 
-class PolicySession {
- public:
-  virtual ~PolicySession() = default;
-  // One reply frame for one request frame.
-  virtual Result<std::string> Answer(std::string_view request) = 0;
-};
+using PolicySession = serve::OpenpiSession;
 
 struct ExpertOptions {
   int horizon = 10;
@@ -55,32 +43,7 @@ std::unique_ptr<PolicySession> MakeRandomSession(uint64_t seed, int horizon);
 // The atomic task whose text occurs earliest in `prompt` (ties: the longest text), or -1.
 int MatchPrompt(const sample::TaskSuite& suite, const std::string& prompt);
 
-struct PolicyServerOptions {
-  std::string host = "127.0.0.1";
-  uint16_t port = 0;  // 0 = a free port
-  std::string name = "policy";          // metadata {"policy": name}
-  std::chrono::milliseconds latency{0}; // added before every reply
-  size_t max_frame_bytes = 64u << 20;
-};
-
-class PolicyServer {
- public:
-  using SessionFactory = std::function<std::unique_ptr<PolicySession>()>;
-  static Result<std::unique_ptr<PolicyServer>> Start(const PolicyServerOptions& options, SessionFactory factory);
-  ~PolicyServer();  // Stop()
-
-  uint16_t port() const;
-  std::string url() const;  // ws://127.0.0.1:PORT
-  int64_t connections() const;
-  // Drops every open connection (TCP shutdown, no close frame): a crashed policy server.
-  void DropConnections();
-  void Stop();
-
-  struct Impl;
-
- private:
-  explicit PolicyServer(std::unique_ptr<Impl> impl);
-  std::unique_ptr<Impl> impl_;
-};
+// Server options for a reference policy: metadata frame {"policy": name}, errors signed `name`.
+serve::OpenpiServerOptions ReferenceServerOptions(const std::string& name);
 
 }  // namespace demian::rollout

@@ -32,10 +32,10 @@ const sample::TaskSuite& Suite() {
   return suite;
 }
 
-std::unique_ptr<PolicyServer> StartExpert(std::chrono::milliseconds latency = std::chrono::milliseconds(0)) {
-  PolicyServerOptions so;
+std::unique_ptr<serve::OpenpiServer> StartExpert(std::chrono::milliseconds latency = std::chrono::milliseconds(0)) {
+  auto so = ReferenceServerOptions("demian-expert");
   so.latency = latency;
-  auto server = PolicyServer::Start(so, [] { return MakeExpertSession(Suite(), ExpertOptions{}); });
+  auto server = serve::OpenpiServer::Start(so, [](int64_t) { return MakeExpertSession(Suite(), ExpertOptions{}); });
   EXPECT_TRUE(server.ok()) << server.status().ToString();
   return std::move(server).value();
 }
@@ -244,9 +244,8 @@ TEST(Eval, ExpertWithoutPrivilegedKeyFailsWithItsReason) {
 
 TEST(Eval, RandomPolicyStaysNearZero) {
   TempDir dir("eval");
-  PolicyServerOptions so;
-  std::atomic<int> n{0};
-  auto server = PolicyServer::Start(so, [&] { return MakeRandomSession(n++, 10); });
+  auto server = serve::OpenpiServer::Start(ReferenceServerOptions("demian-random"),
+                                           [](int64_t connection) { return MakeRandomSession(connection, 10); });
   ASSERT_TRUE(server.ok());
   EvalOptions o = Small((*server)->url(), dir);
   o.tasks = {"pick_red_green", "open_drawer", "press_button", "close_drawer"};

@@ -1,29 +1,16 @@
 #include "testing/fake_policy_server.h"
 
-#include <sys/socket.h>
-
-#include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <mutex>
-#include <optional>
-#include <map>
-#include <thread>
+#include <string_view>
 
-#include <boost/asio.hpp>
-#include <boost/beast/core.hpp>
-#include <boost/beast/http.hpp>
-#include <boost/beast/websocket.hpp>
 #include <nlohmann/json.hpp>
 
 #include "serve/openpi_codec.h"
+#include "serve/openpi_server.h"
 
 namespace demian::serve {
-
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace websocket = beast::websocket;
-namespace net = boost::asio;
-using tcp = net::ip::tcp;
 
 namespace {
 
@@ -53,111 +40,21 @@ void PackJson(Packer& pk, const nlohmann::json& j) {
 
 struct FakePolicyServer::Impl {
   FakePolicyOptions options;
-  std::string metadata;
-  net::io_context ioc;
-  tcp::acceptor acceptor{ioc};
-  uint16_t port = 0;
-  std::thread accept_thread;
-  std::atomic<bool> stopping{false};
+  std::unique_ptr<OpenpiServer> server;
 
   mutable std::mutex mu;
-  std::vector<std::thread> threads;
-  std::map<int64_t, int> open_fds;  // connection -> descriptor
   std::vector<ReceivedRequest> requests;
   std::string last_request, last_reply;
-  int64_t connections = 0;
   std::FILE* log = nullptr;
 
-  void AcceptLoop() {
-    while (!stopping) {
-      beast::error_code ec;
-      tcp::socket socket(ioc);
-      acceptor.accept(socket, ec);
-      if (ec || stopping) break;
-      std::lock_guard lock(mu);
-      int64_t id = ++connections;
-      open_fds[id] = socket.native_handle();
-      threads.emplace_back([this, id, s = std::move(socket)]() mutable { Serve(id, std::move(s)); });
-    }
+  ~Impl() {
+    if (log) std::fclose(log);
   }
 
-  void Serve(int64_t id, tcp::socket socket) {
-    std::optional<websocket::stream<tcp::socket>> ws;
-    // Declared after the socket and the stream, so it runs before they close the descriptor:
-    // DropConnections must never shut down a descriptor number that was reused.
-    struct Forget {
-      Impl* impl;
-      int64_t id;
-      ~Forget() {
-        std::lock_guard lock(impl->mu);
-        impl->open_fds.erase(id);
-      }
-    } forget{this, id};
-    beast::error_code ec;
-    socket.set_option(tcp::no_delay(true), ec);
-    beast::flat_buffer buf;
-    http::request<http::string_body> req;
-    http::read(socket, buf, req, ec);
-    if (ec) return;
-    if (!websocket::is_upgrade(req)) {
-      const bool health = req.target() == "/healthz";
-      http::response<http::string_body> res(health ? http::status::ok : http::status::upgrade_required, req.version());
-      res.body() = health ? "OK\n" : "websocket endpoint\n";
-      res.keep_alive(false);
-      res.prepare_payload();
-      http::write(socket, res, ec);
-      return;
-    }
-    ws.emplace(std::move(socket));
-    ws->read_message_max(options.max_frame_bytes);
-    ws->auto_fragment(false);
-    ws->accept(req, ec);
-    if (!ec) ServeWebsocket(id, *ws);
-  }
-
-  void ServeWebsocket(int64_t id, websocket::stream<tcp::socket>& ws) {
-    beast::error_code ec;
-    ws.binary(true);
-    ws.write(net::buffer(metadata), ec);
-    for (int64_t index = 0; !ec; ++index) {
-      beast::flat_buffer buf;
-      ws.read(buf, ec);
-      if (ec) return;
-      auto received = std::chrono::steady_clock::now();
-      std::string frame = beast::buffers_to_string(buf.data());
-      auto parsed = ParseRequest(frame, "");
-      if (!parsed.ok() || !ws.got_binary()) {
-        std::string msg = "Traceback (most recent call last):\n  fake policy server: " +
-                          (parsed.ok() ? std::string("text frame") : parsed.status().ToString()) + "\n";
-        ws.text(true);
-        ws.write(net::buffer(msg), ec);
-        ws.close(websocket::close_reason(websocket::close_code::internal_error, "Internal server error"), ec);
-        return;
-      }
-      ReceivedRequest r;
-      r.connection = id;
-      r.index = index;
-      r.has_prompt = parsed->prompt_index >= 0;
-      r.prompt = std::string(parsed->prompt);
-      r.bytes = frame.size();
-      r.received = received;
-      for (const auto& e : parsed->entries) r.keys.emplace_back(e.key_text.value_or(""));
-      Record(r, frame);
-      if (options.latency.count() > 0) std::this_thread::sleep_for(options.latency);
-      std::string reply = Reply(index, r.prompt, options.latency);
-      {
-        std::lock_guard lock(mu);
-        last_reply = reply;
-      }
-      ws.binary(true);
-      ws.write(net::buffer(reply), ec);
-    }
-  }
-
-  void Record(const ReceivedRequest& r, const std::string& frame) {
+  void Record(const ReceivedRequest& r, std::string_view frame) {
     std::lock_guard lock(mu);
     requests.push_back(r);
-    last_request = frame;
+    last_request = std::string(frame);
     if (log) {
       nlohmann::json j = {{"connection", r.connection}, {"request", r.index}, {"prompt", r.prompt},
                           {"bytes", r.bytes}};
@@ -167,7 +64,7 @@ struct FakePolicyServer::Impl {
     }
   }
 
-  std::string Reply(int64_t index, const std::string& prompt, std::chrono::microseconds latency) {
+  std::string Reply(int64_t index, const std::string& prompt) const {
     msgpack::sbuffer buf;
     Packer pk(buf);
     bool done = !options.done_key.empty();
@@ -180,7 +77,7 @@ struct FakePolicyServer::Impl {
     PackStr(pk, "server_timing");
     pk.pack_map(1);
     PackStr(pk, "infer_ms");
-    pk.pack_double(latency.count() / 1000.0);
+    pk.pack_double(options.latency.count() / 1000.0);
     if (options.echo_prompt) {
       PackStr(pk, "demian_fake/prompt");
       PackStr(pk, prompt);
@@ -194,6 +91,39 @@ struct FakePolicyServer::Impl {
   }
 };
 
+namespace {
+
+// One connection: records each request and answers it with the canned reply.
+class FakeSession : public OpenpiSession {
+ public:
+  FakeSession(FakePolicyServer::Impl& impl, int64_t connection) : impl_(impl), connection_(connection) {}
+
+  Result<std::string> Answer(std::string_view frame) override {
+    auto received = std::chrono::steady_clock::now();
+    DEMIAN_ASSIGN_OR_RETURN(auto parsed, ParseRequest(frame, ""));
+    ReceivedRequest r;
+    r.connection = connection_;
+    r.index = index_;
+    r.has_prompt = parsed.prompt_index >= 0;
+    r.prompt = std::string(parsed.prompt);
+    r.bytes = frame.size();
+    r.received = received;
+    for (const auto& e : parsed.entries) r.keys.emplace_back(e.key_text.value_or(""));
+    impl_.Record(r, frame);
+    std::string reply = impl_.Reply(index_++, r.prompt);
+    std::lock_guard lock(impl_.mu);
+    impl_.last_reply = reply;
+    return reply;
+  }
+
+ private:
+  FakePolicyServer::Impl& impl_;
+  int64_t connection_;
+  int64_t index_ = 0;
+};
+
+}  // namespace
+
 FakePolicyServer::FakePolicyServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 FakePolicyServer::~FakePolicyServer() { Stop(); }
 
@@ -205,29 +135,27 @@ Result<std::unique_ptr<FakePolicyServer>> FakePolicyServer::Start(const FakePoli
   msgpack::sbuffer mb;
   Packer pk(mb);
   PackJson(pk, meta);
-  impl->metadata.assign(mb.data(), mb.size());
   if (options.horizon <= 0 || options.action_dim <= 0) return Status::InvalidArgument("horizon and action dim must be positive");
   if (!options.prompts_log.empty()) {
     impl->log = std::fopen(options.prompts_log.c_str(), "a");
     if (!impl->log) return Status::Io("cannot open " + options.prompts_log + " for appending");
   }
-  beast::error_code ec;
-  auto address = net::ip::make_address(options.host, ec);
-  if (ec) return Status::InvalidArgument("host '" + options.host + "' is not an IP address");
-  tcp::endpoint ep(address, options.port);
-  impl->acceptor.open(ep.protocol(), ec);
-  if (!ec) impl->acceptor.set_option(net::socket_base::reuse_address(true), ec);
-  if (!ec) impl->acceptor.bind(ep, ec);
-  if (!ec) impl->acceptor.listen(net::socket_base::max_listen_connections, ec);
-  if (ec) return Status::Io("fake policy server cannot listen on " + options.host + ":" + std::to_string(options.port) +
-                            ": " + ec.message());
-  impl->port = impl->acceptor.local_endpoint().port();
-  impl->accept_thread = std::thread([p = impl.get()] { p->AcceptLoop(); });
+  OpenpiServerOptions so;
+  so.host = options.host;
+  so.port = options.port;
+  so.name = "fake policy server";
+  so.metadata.assign(mb.data(), mb.size());
+  so.latency = options.latency;
+  so.max_frame_bytes = options.max_frame_bytes;
+  Impl* p = impl.get();
+  DEMIAN_ASSIGN_OR_RETURN(impl->server, OpenpiServer::Start(so, [p](int64_t connection) {
+                            return std::make_unique<FakeSession>(*p, connection);
+                          }));
   return std::unique_ptr<FakePolicyServer>(new FakePolicyServer(std::move(impl)));
 }
 
-uint16_t FakePolicyServer::port() const { return impl_->port; }
-std::string FakePolicyServer::url() const { return "ws://127.0.0.1:" + std::to_string(impl_->port); }
+uint16_t FakePolicyServer::port() const { return impl_->server->port(); }
+std::string FakePolicyServer::url() const { return impl_->server->url(); }
 
 std::vector<ReceivedRequest> FakePolicyServer::Requests() const {
   std::lock_guard lock(impl_->mu);
@@ -241,38 +169,15 @@ std::string FakePolicyServer::LastRawReply() const {
   std::lock_guard lock(impl_->mu);
   return impl_->last_reply;
 }
-int64_t FakePolicyServer::connections() const {
-  std::lock_guard lock(impl_->mu);
-  return impl_->connections;
-}
+int64_t FakePolicyServer::connections() const { return impl_->server->connections(); }
 
-void FakePolicyServer::DropConnections() {
-  std::lock_guard lock(impl_->mu);
-  // shutdown() (not close) wakes the blocked reads and leaves the descriptor to its owner thread.
-  for (const auto& [id, fd] : impl_->open_fds) ::shutdown(fd, SHUT_RDWR);
-}
-
-bool FakePolicyServer::DropConnection(int64_t connection) {
-  std::lock_guard lock(impl_->mu);
-  auto it = impl_->open_fds.find(connection);
-  if (it == impl_->open_fds.end()) return false;
-  ::shutdown(it->second, SHUT_RDWR);
-  return true;
-}
+void FakePolicyServer::DropConnections() { impl_->server->DropConnections(); }
+bool FakePolicyServer::DropConnection(int64_t connection) { return impl_->server->DropConnection(connection); }
 
 void FakePolicyServer::Stop() {
-  if (!impl_ || impl_->stopping.exchange(true)) return;
-  ::shutdown(impl_->acceptor.native_handle(), SHUT_RDWR);  // wakes the blocking accept
-  if (impl_->accept_thread.joinable()) impl_->accept_thread.join();
-  DropConnections();
-  std::vector<std::thread> threads;
-  {
-    std::lock_guard lock(impl_->mu);
-    threads.swap(impl_->threads);
-  }
-  for (auto& t : threads) t.join();
-  beast::error_code ec;
-  impl_->acceptor.close(ec);
+  if (!impl_ || !impl_->server) return;
+  impl_->server->Stop();  // joins the sessions before the log closes
+  std::lock_guard lock(impl_->mu);
   if (impl_->log) std::fclose(impl_->log);
   impl_->log = nullptr;
 }
