@@ -69,6 +69,10 @@ struct Info {
   nlohmann::json raw_info;  // meta/info.json as read (LeRobot), or the file's attributes
 };
 
+// Longest episode any reader accepts (frames): bounds what a hostile file's declared length can
+// make a reader allocate.
+inline constexpr int64_t kMaxEpisodeFrames = 10'000'000;
+
 struct Episode {
   int64_t index = 0;
   int64_t length = 0;           // frames

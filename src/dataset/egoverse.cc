@@ -22,7 +22,6 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 constexpr size_t kMaxEpisodes = 1'000'000;
-constexpr int64_t kMaxFrames = 10'000'000;
 constexpr int64_t kMaxSpans = 100'000;
 constexpr int kMaxJpegSide = 16384;
 constexpr double kMissingAbove = 1e8;  // the writers' "not tracked" sentinel is 1e9
@@ -61,11 +60,11 @@ Result<EpisodeGroup> ReadEpisode(const std::string& dir, const zarr::NodeMeta& m
   const json& a = ep.attrs;
   const json& tf = a["total_frames"];
   if (!tf.is_number_integer() && !tf.is_number_unsigned()) return Bad(where, "attribute total_frames is " + Dump(tf) + ", not an integer");
-  if (tf.is_number_unsigned() && tf.get<uint64_t>() > static_cast<uint64_t>(kMaxFrames)) {
+  if (tf.is_number_unsigned() && tf.get<uint64_t>() > static_cast<uint64_t>(kMaxEpisodeFrames)) {
     return Bad(where, "attribute total_frames " + Dump(tf) + " is above 10000000");
   }
   ep.total_frames = tf.get<int64_t>();
-  if (ep.total_frames < 0 || ep.total_frames > kMaxFrames) return Bad(where, "attribute total_frames " + Dump(tf) + " is outside [0, 10000000]");
+  if (ep.total_frames < 0 || ep.total_frames > kMaxEpisodeFrames) return Bad(where, "attribute total_frames " + Dump(tf) + " is outside [0, 10000000]");
   auto fps = a.find("fps");
   if (fps == a.end()) return Bad(where, "no attribute fps");
   if (!fps->is_number() || !(fps->get<double>() > 0) || !std::isfinite(fps->get<double>()) || fps->get<double>() > 10000) {

@@ -20,7 +20,6 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 constexpr hsize_t kMaxDemos = 1'000'000;
-constexpr hsize_t kMaxFrames = 10'000'000;
 constexpr hsize_t kMaxWidth = 4096;
 constexpr hsize_t kMaxImageSide = 4096;
 constexpr hsize_t kMaxReadElements = hsize_t{1} << 27;  // one ReadFrames call: 1 GiB of doubles
@@ -244,13 +243,13 @@ Result<std::unique_ptr<Dataset>> Hdf5Dataset::Open(const std::string& path) {
     if (!demo.ok()) return Status::Corrupt(where + ": not a group");
     hsize_t frames = 0;
     if (auto ns = IntAttribute(demo.get(), "num_samples")) {
-      if (*ns < 0 || static_cast<hsize_t>(*ns) > kMaxFrames) {
+      if (*ns < 0 || static_cast<hsize_t>(*ns) > static_cast<hsize_t>(kMaxEpisodeFrames)) {
         return Status::Corrupt(where + ": num_samples " + std::to_string(*ns) + " out of range");
       }
       frames = static_cast<hsize_t>(*ns);
     } else if (HasLink(demo.get(), "actions")) {
       DEMIAN_ASSIGN_OR_RETURN(Shape s, DatasetShape(demo.get(), "actions", where + "/actions"));
-      if (s.dims.empty() || s.dims[0] > kMaxFrames) return Status::Corrupt(where + "/actions: bad shape " + DimsText(s.dims));
+      if (s.dims.empty() || s.dims[0] > static_cast<hsize_t>(kMaxEpisodeFrames)) return Status::Corrupt(where + "/actions: bad shape " + DimsText(s.dims));
       frames = s.dims[0];
     }
     DEMIAN_RETURN_IF_ERROR(ds->CheckDemo(demo.get(), where, frames, ds->demos_.empty()));

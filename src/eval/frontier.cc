@@ -25,12 +25,6 @@ Result<double> ParseNumber(const std::string& text, const std::string& what) {
   return v;
 }
 
-std::string Sci(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.1e", v);
-  return buf;
-}
-
 Status AddPoint(std::map<std::string, Curve>& by_condition, std::vector<std::string>& order,
                 const std::map<std::string, std::string>& row, const std::string& where, Units units) {
   auto get = [&](std::initializer_list<const char*> keys) -> std::string {

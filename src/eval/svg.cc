@@ -5,18 +5,14 @@
 #include <cstdio>
 #include <sstream>
 
+#include "common/text.h"
+
 namespace demian::eval {
 namespace {
 
 std::string Num(double v) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.1f", v);
-  return buf;
-}
-
-std::string Sci(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.1e", v);
   return buf;
 }
 

@@ -28,16 +28,16 @@ constexpr const char* kBatchSuffix = "_batch_1_of_1";
 const char* const kPhaseNames[] = {"unknown", "gripper-open", "pregrasp", "grasp",   "gripper-close",
                                    "lift",    "preplace",     "place",    "retreat", "go_home"};
 
-struct Vec3 {
+struct Point {
   double x = 0, y = 0, z = 0;
 };
-Vec3 Lerp(const Vec3& a, const Vec3& b, double t) {
+Point Lerp(const Point& a, const Point& b, double t) {
   return {a.x + (b.x - a.x) * t, a.y + (b.y - a.y) * t, a.z + (b.z - a.z) * t};
 }
 
 // One scripted step: the pose the TCP is at, the gripper command issued there, its phase.
 struct Step {
-  Vec3 tcp;
+  Point tcp;
   bool close = false;  // gripper command: closed (255) or open (0)
   double finger = 0;   // measured finger joint (0 open .. 0.824 closed; 0.45 on the object)
   int64_t phase = 0;
@@ -51,10 +51,10 @@ std::vector<std::pair<int64_t, int>> Script(int traj) {
 }
 
 std::vector<Step> Simulate(int traj) {
-  const Vec3 home{0.40, 0.0, 0.40};
-  const Vec3 object{0.55, 0.10 + 0.05 * traj, 0.05};
-  const Vec3 bowl{0.45, -0.20, 0.05};
-  auto target = [&](int64_t phase, const Vec3& at) -> Vec3 {
+  const Point home{0.40, 0.0, 0.40};
+  const Point object{0.55, 0.10 + 0.05 * traj, 0.05};
+  const Point bowl{0.45, -0.20, 0.05};
+  auto target = [&](int64_t phase, const Point& at) -> Point {
     switch (phase) {
       case 2:
         return {object.x, object.y, 0.20};  // pregrasp: above the object
@@ -75,11 +75,11 @@ std::vector<Step> Simulate(int traj) {
     }
   };
   std::vector<Step> steps;
-  Vec3 at = home;
+  Point at = home;
   bool closed = false;
   double finger = 0;
   for (const auto& [phase, n] : Script(traj)) {
-    Vec3 from = at, to = target(phase, at);
+    Point from = at, to = target(phase, at);
     if (phase == 4) closed = true;
     if (phase == 1) closed = false;
     for (int i = 0; i < n; ++i) {

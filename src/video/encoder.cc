@@ -1,4 +1,5 @@
 #include "video/encoder.h"
+#include "video/av_error.h"
 
 #include <string>
 #include <utility>
@@ -11,16 +12,6 @@ extern "C" {
 }
 
 namespace demian::video {
-
-namespace {
-
-std::string AvError(int err) {
-  char buf[AV_ERROR_MAX_STRING_SIZE] = {0};
-  av_strerror(err, buf, sizeof(buf));
-  return buf;
-}
-
-}  // namespace
 
 struct Mp4Writer::State {
   std::string path;

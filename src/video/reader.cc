@@ -17,15 +17,10 @@ extern "C" {
 }
 
 #include "common/log.h"
+#include "video/av_error.h"
 
 namespace demian::video {
 namespace {
-
-std::string AvError(int err) {
-  char buf[AV_ERROR_MAX_STRING_SIZE] = {0};
-  av_strerror(err, buf, sizeof(buf));
-  return buf;
-}
 
 // Largest picture we convert: bounds the memory a hostile file can make us allocate.
 constexpr int kMaxDimension = 16384;
