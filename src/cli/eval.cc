@@ -36,6 +36,9 @@ int RunEval(int argc, char** argv) {
   app.add_option("--tasks", o.tasks, "task names or texts, comma-separated (default: every task of the condition's kind)")
       ->delimiter(',');
   app.add_option("--seeds", o.seeds, "layout seeds per task (default: the suite's, 5)");
+  app.add_option("--first-seed", o.first_seed,
+                 "first layout seed (seeds FIRST .. FIRST+SEEDS-1; e.g. held-out seeds for a reward table)")
+      ->check(CLI::Range(0, 1 << 30));
   app.add_option("--episodes", o.episodes, "episodes per seed (default: the suite's, 20)");
   app.add_option("--condition", o.condition,
                  "baseline | fixed:ASPECT | random | instructor | fix | dynamic | dynamic-instructor (composite);\n"

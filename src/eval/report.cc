@@ -1,6 +1,8 @@
 #include "eval/report.h"
 
 #include <algorithm>
+#include <cmath>
+#include <cstdio>
 #include <map>
 #include <set>
 #include <sstream>
@@ -35,6 +37,36 @@ int ColumnIndex(const std::vector<SuiteColumn>& cols, const std::string& name) {
   for (size_t i = 0; i < cols.size(); ++i)
     if (cols[i].name == name) return static_cast<int>(i);
   return -1;
+}
+
+struct Counts {
+  std::optional<int64_t> successes, trials;
+};
+
+// Episode counts of one condition's row (ReportCell::successes/trials).
+std::vector<Counts> RowCounts(const Results& results, const std::string& arch, const std::string& condition,
+                              const std::vector<SuiteColumn>& cols) {
+  std::vector<Counts> counts(cols.size());
+  for (size_t c = 0; c < cols.size(); ++c) {
+    int64_t k = 0, n = 0;
+    bool all = true;
+    auto add = [&](const std::optional<int64_t>& s, const std::optional<int64_t>& t) {
+      if (!s || !t) all = false; else { k += *s; n += *t; }
+    };
+    if (cols[c].IsSummary()) {
+      for (const auto& name : cols[c].summary_of) {
+        const Counts& part = counts[ColumnIndex(cols, name)];
+        add(part.successes, part.trials);
+      }
+    } else {
+      for (const auto& key : cols[c].from) {
+        const Record* r = results.Find(arch, key, condition);
+        if (r) add(r->successes, r->trials); else all = false;
+      }
+    }
+    if (all && n > 0) counts[c] = {k, n};
+  }
+  return counts;
 }
 
 // Values of one condition's row, before markers.
@@ -112,6 +144,16 @@ std::string ArchLabel(const std::string& a) { return a.empty() ? "(all)" : a; }
 
 }  // namespace
 
+std::pair<double, double> WilsonInterval(int64_t successes, int64_t trials, double z) {
+  if (trials <= 0) return {0.0, 1.0};
+  const double n = static_cast<double>(trials);
+  const double p = static_cast<double>(successes) / n;
+  const double z2 = z * z;
+  const double centre = (p + z2 / (2 * n)) / (1 + z2 / n);
+  const double half = z / (1 + z2 / n) * std::sqrt(p * (1 - p) / n + z2 / (4 * n * n));
+  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+}
+
 Result<Report> BuildReport(const Results& results, const Suite& suite, const ReportOptions& options) {
   Report report;
   report.suite = suite;
@@ -152,7 +194,14 @@ Result<Report> BuildReport(const Results& results, const Suite& suite, const Rep
       ReportRow row;
       row.condition = c;
       row.label = DisplayCondition(c);
-      for (auto& v : RowValues(results, arch, c, cols)) { ReportCell cell; cell.value = v; row.cells.push_back(cell); }
+      auto counts = RowCounts(results, arch, c, cols);
+      for (auto& v : RowValues(results, arch, c, cols)) {
+        ReportCell cell;
+        cell.value = v;
+        cell.successes = counts[row.cells.size()].successes;
+        cell.trials = counts[row.cells.size()].trials;
+        row.cells.push_back(cell);
+      }
       block.rows.push_back(std::move(row));
     }
     bool any_value = false;
@@ -345,6 +394,34 @@ std::string ReportToMarkdown(const Report& report) {
         << (names.empty() ? "—" : Join(names, " = ")) << " " << Display(b.best_fixed_value) << "; oracle "
         << Display(b.oracle.cells[b.headline].value) << "; oracle - best fixed " << DisplaySigned(b.oracle_gap) << "\n";
   }
+  bool any_counts = false;
+  for (const auto& b : report.blocks)
+    for (const auto& r : b.rows)
+      for (const auto& cell : r.cells) any_counts |= cell.trials.has_value();
+  if (any_counts) {
+    out << "\n#### Episodes and 95% Wilson intervals\n\nsuccesses/episodes [low, high] per cell; summary columns pool "
+           "their tasks' episodes.\n\n| Block | Condition |";
+    for (const auto& c : cols) out << " " << MdEscape(ColumnLabel(c)) << " |";
+    out << "\n|---|---|";
+    for (size_t i = 0; i < cols.size(); ++i) out << "---:|";
+    out << "\n";
+    for (const auto& b : report.blocks)
+      for (const auto& r : b.rows) {
+        out << "| " << MdEscape(ArchLabel(b.architecture)) << " | " << MdEscape(r.label) << " |";
+        for (const auto& cell : r.cells) {
+          if (!cell.trials) {
+            out << " — |";
+            continue;
+          }
+          auto [lo, hi] = WilsonInterval(*cell.successes, *cell.trials);
+          char buf[96];
+          std::snprintf(buf, sizeof buf, " %lld/%lld [%.2f, %.2f] |", static_cast<long long>(*cell.successes),
+                        static_cast<long long>(*cell.trials), lo, hi);
+          out << buf;
+        }
+        out << "\n";
+      }
+  }
   if (!report.warnings.empty()) {
     out << "\n#### Warnings\n\n";
     for (const auto& w : report.warnings) out << "- " << MdEscape(w) << "\n";
@@ -438,6 +515,12 @@ nlohmann::json ReportToJson(const Report& report) {
     cj["underline"] = cell.underline;
     cj["bold"] = cell.bold;
     cj["delta_vs_baseline"] = cell.delta ? nlohmann::json(cell.delta->ToDouble()) : nlohmann::json(nullptr);
+    if (cell.trials) {
+      auto [lo, hi] = WilsonInterval(*cell.successes, *cell.trials);
+      cj["successes"] = *cell.successes;
+      cj["trials"] = *cell.trials;
+      cj["wilson95"] = {lo, hi};
+    }
     return cj;
   };
   nlohmann::json blocks = nlohmann::json::array();

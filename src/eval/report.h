@@ -23,6 +23,9 @@
 // computed one or is exceeded by a training-time row; values that look like percent read as
 // fractions or vice versa.
 //
+// Intervals: when cells carry episode counts, the Markdown and JSON outputs add k/n and the 95%
+// Wilson score interval of each cell (WilsonInterval), so differences can be read against noise.
+//
 // Composite suites make a CompositeReport instead: per configuration, mean over tasks of
 // phase-k success and of full-task success, with the per-row best bold.
 //
@@ -31,6 +34,7 @@
 #pragma once
 
 #include <optional>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -45,6 +49,10 @@ namespace demian::eval {
 
 struct ReportCell {
   std::optional<Ratio> value;
+  // Episode counts behind the value, when every constituent record has them (per-episode or
+  // count rows): task columns sum their task keys, summary columns pool their constituents (for
+  // equal trials per task the pooled rate is the mean). Not set for the oracle row.
+  std::optional<int64_t> successes, trials;
   bool underline = false;
   bool bold = false;
   std::optional<Ratio> delta;  // value - baseline, when both exist (not for the baseline row)
@@ -84,6 +92,10 @@ struct Report {
 struct ReportOptions {
   Units units = Units::kFraction;  // how the results were read, for the percent heuristic
 };
+
+// The Wilson score interval of k successes in n trials (n > 0) at normal quantile z (95%: 1.96),
+// as {low, high} fractions in [0, 1].
+std::pair<double, double> WilsonInterval(int64_t successes, int64_t trials, double z = 1.959964);
 
 Result<Report> BuildReport(const Results& results, const Suite& suite, const ReportOptions& options = {});
 

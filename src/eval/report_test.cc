@@ -248,6 +248,48 @@ TEST(Report, CompositeFromEpisodes) {
   EXPECT_EQ(*b.values[3][1], Ratio(1, 1));
 }
 
+TEST(Report, CompositeWithNoPhaseReachedHasAZeroPhaseOne) {
+  auto results = ParseResultsCsv("task,condition,episode,success,phases_reached\nT1,ours-fix,0,0,0\nT1,ours-fix,1,0,0\n", "c.csv");
+  ASSERT_TRUE(results.ok()) << results.status().ToString();
+  auto report = BuildCompositeReport(*results, BuiltIn("composite"));
+  ASSERT_TRUE(report.ok());
+  EXPECT_TRUE(report->warnings.empty());
+  ASSERT_EQ(report->blocks[0].metrics, (std::vector<std::string>{"phase-1", "full-task"}));
+  EXPECT_EQ(*report->blocks[0].values[0][0], Ratio(0, 1));
+}
+
+TEST(Report, WilsonIntervalsOfEpisodeCounts) {
+  // Known values: 0/10 -> [0, .278], 5/10 -> [.237, .763], 10/10 -> [.722, 1].
+  auto [lo0, hi0] = WilsonInterval(0, 10);
+  EXPECT_NEAR(lo0, 0.0, 1e-9);
+  EXPECT_NEAR(hi0, 0.2775, 1e-3);
+  auto [lo5, hi5] = WilsonInterval(5, 10);
+  EXPECT_NEAR(lo5, 0.2366, 1e-3);
+  EXPECT_NEAR(hi5, 0.7634, 1e-3);
+  auto [lo10, hi10] = WilsonInterval(10, 10);
+  EXPECT_NEAR(lo10, 0.7225, 1e-3);
+  EXPECT_NEAR(hi10, 1.0, 1e-9);
+
+  // Cells carry counts; the Avg. column pools the tasks' episodes.
+  std::string csv = "task,condition,seed,episode,success\n";
+  for (int e = 0; e < 4; ++e) csv += "A,baseline,0," + std::to_string(e) + "," + (e < 1 ? "1" : "0") + "\n";
+  for (int e = 0; e < 4; ++e) csv += "B,baseline,0," + std::to_string(e) + "," + (e < 3 ? "1" : "0") + "\n";
+  auto results = ParseResultsCsv(csv, "r.csv");
+  ASSERT_TRUE(results.ok()) << results.status().ToString();
+  auto report = BuildReport(*results, DefaultSuite());
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  const auto& cells = report->blocks[0].rows[0].cells;
+  ASSERT_EQ(cells.size(), 3u);  // A, B, Avg.
+  EXPECT_EQ(*cells[0].successes, 1);
+  EXPECT_EQ(*cells[0].trials, 4);
+  EXPECT_EQ(*cells[2].successes, 4);
+  EXPECT_EQ(*cells[2].trials, 8);
+  const std::string md = ReportToMarkdown(*report);
+  EXPECT_NE(md.find("Wilson"), std::string::npos);
+  EXPECT_NE(md.find("| (all) | Baseline | 1/4 [0.05, 0.70] | 3/4 [0.30, 0.95] | 4/8 [0.22, 0.78] |"), std::string::npos) << md;
+  EXPECT_EQ(ReportToJson(*report)["blocks"][0]["rows"][0]["cells"][2]["trials"], 8);
+}
+
 TEST(Suite, BadSuitesAreRejected) {
   EXPECT_FALSE(ParseSuite(nlohmann::json::parse(R"({"columns": [{"name": "X"}]})"), "s.json").ok());
   EXPECT_FALSE(ParseSuite(nlohmann::json::parse(R"({"kind": "pie"})"), "s.json").ok());

@@ -358,7 +358,8 @@ class Aggregator {
         r.sr = Ratio(acc.successes, acc.trials);
       }
       if (acc.has_phases) {
-        int64_t max_phase = *std::max_element(acc.phases.begin(), acc.phases.end());
+        // A composite task has at least one phase: when no episode reached any, phase-1 is 0.
+        int64_t max_phase = std::max<int64_t>(1, *std::max_element(acc.phases.begin(), acc.phases.end()));
         for (int64_t k = 1; k <= max_phase; ++k) {
           int64_t reached = std::count_if(acc.phases.begin(), acc.phases.end(), [k](int64_t p) { return p >= k; });
           r.phase_sr.push_back(Ratio(reached, acc.trials));

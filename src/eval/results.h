@@ -16,7 +16,7 @@
 // successes/trials (a repeated (seed, episode) is an error), while two rate or count rows for the
 // same key are an error, as is mixing shapes for one key. phases_reached (an integer per episode,
 // how many composite milestones the episode reached) gives phase-k SR = fraction of the key's
-// episodes with phases_reached >= k.
+// episodes with phases_reached >= k, for k = 1 .. max(1, the largest phases_reached).
 //
 // Values are exact (see ratio.h): "0.475" stays 475/1000. Rates are fractions in [0,1]; with
 // Units::kPercent they are percent and divided by 100. Under kFraction a rate above 1 is an error

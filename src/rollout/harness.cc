@@ -602,7 +602,7 @@ Result<std::vector<EpisodeSpec>> MakeSpecs(const EvalOptions& o, const sample::T
     const Condition& c = conditions[ci];
     DEMIAN_ASSIGN_OR_RETURN(std::vector<int> chosen, ChosenTasks(o, suite, c, conditions));
     for (int k : chosen) {
-      for (int seed = 0; seed < seeds; ++seed) {
+      for (int seed = o.first_seed; seed < o.first_seed + seeds; ++seed) {
         for (int e = 0; e < episodes; ++e) {
           EpisodeSpec s;
           s.index = static_cast<int>(specs.size());

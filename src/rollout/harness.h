@@ -68,6 +68,7 @@ struct EvalOptions {
   std::string suite = "sample";
   std::vector<std::string> tasks;     // names or texts; empty = every task of the condition's kind
   int seeds = 0;                      // 0 = the suite's default (5)
+  int first_seed = 0;                 // layout seeds first_seed .. first_seed + seeds - 1
   int episodes = 0;                   // per seed; 0 = the suite's default (20)
   std::string condition = "baseline";  // one condition or a comma-separated list
   std::string label = "baseline";     // composite conditions: results condition LABEL-MODE
