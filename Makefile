@@ -1,6 +1,6 @@
 # DeMiAn — top-level entry points. `make run` and `make test` work on a fresh Debian 12 machine:
 # they bootstrap (install packages + pinned DuckDB), configure and build as needed.
-.PHONY: all bootstrap build build-bin build-asan run test test-fast test-tsan bench fuzz clean
+.PHONY: all bootstrap build build-bin build-asan run test test-fast test-tsan bench fuzz experiment clean
 
 JOBS ?= $(shell nproc)
 BUILD ?= build
@@ -56,6 +56,12 @@ test-tsan: .bootstrap-stamp
 	cmake -S . -B $(TSAN_BUILD) -G Ninja $(CMAKE_LAUNCHER) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DDEMIAN_TSAN=ON -DDEMIAN_BUILD_BENCH=OFF
 	cmake --build $(TSAN_BUILD) -j $(JOBS) --target demian_serve_test
 	TSAN_OPTIONS=halt_on_error=1 $(TSAN_BUILD)/demian_serve_test
+
+# The paper's experiment in miniature (docs/experiment.md): sample -> annotate -> mix -> train ->
+# eval under every condition -> rewards -> report. EXPERIMENT_FLAGS=--quick for a small run.
+EXPERIMENT_FLAGS ?=
+experiment: build-bin
+	bash scripts/experiment --build $(BUILD) $(EXPERIMENT_FLAGS)
 
 bench: build
 	bash bench/run-all $(BUILD)

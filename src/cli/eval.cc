@@ -55,6 +55,10 @@ int RunEval(int argc, char** argv) {
   app.add_option("--replan-steps", o.replan_steps, "actions executed per reply")->capture_default_str();
   app.add_option("--step-limit", o.step_limit, "control steps per episode (default: each task's, 400)");
   app.add_option("--timeout", timeout_s, "seconds to wait for one reply before failing the attempt")->capture_default_str();
+  app.add_option("--attention-at", o.attention_at,
+                 "ask the policy for the action expert's attention over the prefix tokens at the first request at "
+                 "or after this control step of each episode (demian policy answers; written to OUT.attention.json)")
+      ->check(CLI::Range(0, 100000));
   app.add_option("--retries", o.retries, "retries of an episode whose policy connection failed")->capture_default_str();
   app.add_option("--write-phases", phases_out, "write the suite's composite phases (for demian serve --phases) and exit");
   DEMIAN_PARSE(app, argc, argv);

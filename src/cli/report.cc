@@ -1,5 +1,6 @@
 // `demian report RESULTS [--suite NAME|FILE] [--format md|latex|csv|json] [--svg DIR]`:
 // paper-style success-rate tables and plots (see eval/report.h, eval/suite.h, eval/svg.h).
+// `demian report --attention FILE [--attention FILE2] [--svg DIR]`: the seed's Figure 3 (eval/attention.h).
 #include <CLI/CLI.hpp>
 
 #include <cstdio>
@@ -9,6 +10,7 @@
 
 #include "cli/command.h"
 #include "common/file.h"
+#include "eval/attention.h"
 #include "eval/report.h"
 #include "eval/svg.h"
 
@@ -24,7 +26,11 @@ std::string FileSafe(const std::string& s) {
 int RunReport(int argc, char** argv) {
   CLI::App app{"Paper-style success-rate tables (Markdown, LaTeX, CSV, JSON) and SVG plots from rollout results"};
   std::string results_path, suite_name, format = "md", svg_dir, units = "fraction";
-  app.add_option("RESULTS", results_path, "rollout results (CSV or JSONL; per episode, counts or rates)")->required();
+  std::vector<std::string> attention_files;
+  app.add_option("RESULTS", results_path, "rollout results (CSV or JSONL; per episode, counts or rates)");
+  app.add_option("--attention", attention_files,
+                 "instead of RESULTS: attention files of demian eval --attention-at (repeat to compare policies); "
+                 "writes attention.svg (the seed's Figure 3) into --svg and a Markdown table");
   app.add_option("--suite", suite_name,
                  "column rules: robocasa, molmospaces, molmospaces-detail, composite, or a suite file "
                  "(default: every task a column plus Avg.)");
@@ -32,6 +38,27 @@ int RunReport(int argc, char** argv) {
   app.add_option("--svg", svg_dir, "write heatmap_<arch>.svg and averages.svg (composite suites: composite_<arch>.svg) into this directory");
   app.add_option("--units", units, "unit of rate values in RESULTS")->check(CLI::IsMember({"fraction", "percent"}));
   DEMIAN_PARSE(app, argc, argv);
+  if (!attention_files.empty()) {
+    if (!results_path.empty()) return Fail("report", Status::InvalidArgument("give RESULTS or --attention, not both"));
+    std::vector<eval::AttentionPanel> panels;
+    for (const auto& f : attention_files) {
+      auto loaded = eval::LoadAttention(f);
+      if (!loaded.ok()) return Fail("report", loaded.status());
+      panels.insert(panels.end(), loaded->begin(), loaded->end());
+    }
+    if (!svg_dir.empty()) {
+      std::error_code ec;
+      std::filesystem::create_directories(svg_dir, ec);
+      if (ec) return Fail("report", Status::Io(svg_dir + ": cannot create: " + ec.message()));
+      auto path = std::filesystem::path(svg_dir) / "attention.svg";
+      Status s = WriteFileAtomically(path, eval::AttentionSvg(panels));
+      if (!s.ok()) return Fail("report", s);
+      std::fprintf(stderr, "demian report: wrote %s\n", path.string().c_str());
+    }
+    std::fputs(eval::AttentionMarkdown(panels).c_str(), stdout);
+    return 0;
+  }
+  if (results_path.empty()) return Fail("report", Status::InvalidArgument("RESULTS is required (or --attention FILE)"));
 
   eval::LoadOptions options;
   options.units = units == "percent" ? eval::Units::kPercent : eval::Units::kFraction;

@@ -10,8 +10,10 @@
 // always gives the same actions (and two loads of one checkpoint agree).
 //
 // Attention (the seed's Figure 3): on request, the action expert's attention probabilities over
-// the prefix tokens, averaged over the action tokens and the Euler steps, per layer and head, and
-// their mean over layers and heads; one entry per non-padding prefix token, labelled.
+// the prefix tokens, averaged over the action tokens and the Euler steps and normalised over the
+// prefix tokens (each layer's and head's row sums to 1; the action tokens' attention to each other
+// is left out), per layer and head, and their mean over layers and heads; one entry per
+// non-padding prefix token, labelled.
 //
 // Thread-safety: Infer may be called from several threads; calls are serialised internally.
 // Errors: Load — those of ReadCheckpointMeta/LatestStepDir, Corrupt when the weights do not fit

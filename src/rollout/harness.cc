@@ -107,6 +107,9 @@ struct EpisodeOutcome {
   int attempts = 0;
   bool aborted = false;  // stopped by the stop flag: not recorded
   std::string video;     // file name inside the record dir
+  int attention_step = -1;                // control step of the attention request (-1: none sent)
+  std::string attention_prompt;
+  std::optional<AttentionReply> attention;  // the reply's, when it had one
 };
 
 sample::Layout LayoutFor(const sample::TaskSuite& suite, const EpisodeSpec& s) {
@@ -491,6 +494,8 @@ class Worker {
                    static_cast<float>(state.opening)};
       obs.prompt = prompt;
       if (o_.privileged) obs.privileged = Privileged(sim_->World());
+      const bool ask_attention = o_.attention_at >= 0 && out.attention_step < 0 && out.steps >= o_.attention_at;
+      obs.attention = ask_attention;
       if (composite) {
         obs.subgoal_done = pending_switches > 0;
         if (pending_switches > 0) --pending_switches;
@@ -506,6 +511,13 @@ class Worker {
       auto actions = DecodeActions(*reply);
       if (!actions.ok()) return finish("policy reply: " + actions.status().message());
       const std::string seen = EchoedPrompt(*reply).value_or(prompt);
+      if (ask_attention) {
+        auto attention = DecodeAttention(*reply);
+        if (!attention.ok()) return finish("policy reply: " + attention.status().message());
+        out.attention_step = out.steps;
+        out.attention_prompt = seen;
+        out.attention = std::move(attention).value();
+      }
       if (out.prompts.empty() || seen != last_prompt) {
         out.prompts.emplace_back(out.steps, seen);
         last_prompt = seen;
@@ -653,6 +665,40 @@ std::string JsonlPathFor(const std::string& csv) {
   return (p.parent_path() / (p.stem().string() + ".jsonl")).string();
 }
 
+std::string AttentionPathFor(const std::string& csv) {
+  fs::path p(csv);
+  return (p.parent_path() / (p.stem().string() + ".attention.json")).string();
+}
+
+Json AttentionJson(const EvalOptions& o, const std::vector<EpisodeOutcome>& outcomes) {
+  Json episodes = Json::array();
+  for (const auto& out : outcomes) {
+    Json e = {{"task", out.spec.text}, {"task_name", out.spec.name}, {"condition", out.condition},
+              {"seed", out.spec.seed}, {"episode", out.spec.episode}, {"success", out.success}};
+    e["step"] = out.attention_step >= 0 ? Json(out.attention_step) : Json(nullptr);
+    e["prompt"] = out.attention_step >= 0 ? Json(out.attention_prompt) : Json(nullptr);
+    if (!out.attention) {
+      e["attention"] = nullptr;
+    } else {
+      const AttentionReply& a = *out.attention;
+      const size_t n = a.tokens.size();
+      Json per_head = Json::array();
+      for (int l = 0; l < a.layers; ++l) {
+        Json layer = Json::array();
+        for (int h = 0; h < a.heads; ++h) {
+          const size_t at = (static_cast<size_t>(l) * a.heads + h) * n;
+          layer.push_back(std::vector<float>(a.per_head.begin() + at, a.per_head.begin() + at + n));
+        }
+        per_head.push_back(layer);
+      }
+      e["attention"] = {{"tokens", a.tokens}, {"kinds", a.kinds}, {"layers", a.layers},
+                        {"heads", a.heads},   {"mean", a.mean},   {"per_head", per_head}};
+    }
+    episodes.push_back(e);
+  }
+  return {{"attention_at", o.attention_at}, {"policy", o.policy}, {"episodes", episodes}};
+}
+
 }  // namespace
 
 Json EvalSummary::ToJson() const {
@@ -670,6 +716,7 @@ Json EvalSummary::ToJson() const {
                       {"policy", std::round(timing.policy_s / steps * 1e6) / 1e3}};
   j["results"] = csv;
   j["log"] = jsonl;
+  if (!attention.empty()) j["attention"] = attention;
   j["per_condition"] = per_condition;
   return j;
 }
@@ -722,6 +769,18 @@ Result<EvalSummary> RunEvaluation(const EvalOptions& o) {
   DEMIAN_RETURN_IF_ERROR(sink->Finish());
   if (!shared.worker_error.ok()) return shared.worker_error;
   if (!o.record_dir.empty()) DEMIAN_RETURN_IF_ERROR(WriteRecordIndex(o.record_dir, sink->Lines()));
+  if (o.attention_at >= 0) {
+    summary.attention = AttentionPathFor(o.out);
+    const std::string text = AttentionJson(o, sink->outcomes()).dump() + "\n";
+    const std::string tmp = summary.attention + ".tmp";
+    {
+      std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+      f << text;
+      if (!f) return Status::Io(tmp + ": write failed");
+    }
+    fs::rename(tmp, summary.attention, ec);
+    if (ec) return Status::Io(summary.attention + ": cannot replace: " + ec.message());
+  }
   for (const auto& w : workers) {
     summary.timing.steps += w->timing().steps;
     summary.timing.requests += w->timing().requests;

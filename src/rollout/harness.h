@@ -37,6 +37,11 @@
 //                 took effect; the policy's echo "demian/prompt" or "demian_fake/prompt" when it
 //                 sends one, else what the harness sent), wall_s, requests, latency_ms {mean,
 //                 p50, max}, render_s, physics_s, error, attempts
+//   OUT.attention.json  with `attention_at` >= 0: {"attention_at", "policy", "episodes": [{task,
+//                 task_name, condition, seed, episode, step (the control step of the request),
+//                 prompt (as the policy echoed it), success, attention: {tokens, kinds, layers,
+//                 heads, mean [tokens], per_head [layers][heads][tokens]} or null when the policy
+//                 sent none}]} in (condition, task, seed, episode) order; eval/attention.h reads it
 //   RECORD/       with `record_dir`: <id>.mp4 (front camera, every control step), <id>.json
 //                 (prompts with steps, outcome) and index.html listing every episode of OUT.jsonl;
 //                 <id> = <task name>_<condition>_s<seed>_e<episode, 3 digits>
@@ -83,6 +88,10 @@ struct EvalOptions {
   int fps = 20;
   std::chrono::milliseconds timeout{60000};  // per reply (and per connect)
   int retries = 1;
+  // >= 0: the first request at or after this control step of every episode asks for the action
+  // expert's attention (protocol.h kAttentionKey); the replies' attention goes to
+  // OUT.attention.json. -1 = never.
+  int attention_at = -1;
   const std::atomic<bool>* stop = nullptr;
 };
 
@@ -102,6 +111,7 @@ struct EvalSummary {
   double wall_s = 0;
   EvalTiming timing;
   std::string csv, jsonl;
+  std::string attention;  // OUT.attention.json when attention_at >= 0
   // {"condition": {"task text": {"successes", "trials", "sr", "phase_sr": [...] (composite)}}},
   // this run's conditions only (not the rows kept by `append`).
   nlohmann::ordered_json per_condition;

@@ -40,7 +40,8 @@ Result<std::vector<float>> FloatVector(std::string_view frame, const std::vector
 std::string EncodeObservation(const Observation& o) {
   msgpack::sbuffer buf(64 * 1024);
   Packer pk(buf);
-  uint32_t n = 2 + (o.front ? 1 : 0) + (o.wrist ? 1 : 0) + (o.privileged.empty() ? 0 : 1) + (o.subgoal_done ? 1 : 0);
+  uint32_t n = 2 + (o.front ? 1 : 0) + (o.wrist ? 1 : 0) + (o.privileged.empty() ? 0 : 1) + (o.subgoal_done ? 1 : 0) +
+               (o.attention ? 1 : 0);
   pk.pack_map(n);
   if (o.front) PackImage(pk, kImageKey, *o.front);
   if (o.wrist) PackImage(pk, kWristImageKey, *o.wrist);
@@ -51,6 +52,10 @@ std::string EncodeObservation(const Observation& o) {
   if (o.subgoal_done) {
     serve::PackStr(pk, kSubgoalDoneKey);
     pk.pack(*o.subgoal_done);
+  }
+  if (o.attention) {
+    serve::PackStr(pk, kAttentionKey);
+    pk.pack(true);
   }
   return std::string(buf.data(), buf.size());
 }
@@ -115,6 +120,50 @@ std::string EncodeActions(const std::vector<Action>& actions, std::optional<bool
     serve::PackStr(pk, *echo);
   }
   return std::string(buf.data(), buf.size());
+}
+
+Result<std::optional<AttentionReply>> DecodeAttention(std::string_view reply) {
+  DEMIAN_ASSIGN_OR_RETURN(auto entries, serve::ScanMap(reply));
+  int i = serve::FindKey(reply, entries, kAttentionKey);
+  if (i < 0) return std::optional<AttentionReply>();
+  const std::string_view value = entries[i].value.In(reply);
+  auto fields = serve::ScanMap(value);
+  if (!fields.ok()) return Status::InvalidArgument("\"demian/attention\" is not a map");
+  AttentionReply a;
+  auto strings = [&](std::string_view key, std::vector<std::string>* out) -> Status {
+    int k = serve::FindKey(value, *fields, key);
+    if (k < 0) return Status::InvalidArgument("\"demian/attention\" has no \"" + std::string(key) + "\"");
+    try {
+      msgpack::object_handle h = msgpack::unpack((*fields)[k].value.In(value).data(), (*fields)[k].value.In(value).size());
+      *out = h.get().as<std::vector<std::string>>();
+    } catch (const std::exception&) {
+      return Status::InvalidArgument("\"demian/attention\" " + std::string(key) + " is not a list of strings");
+    }
+    return Status::Ok();
+  };
+  auto integer = [&](std::string_view key, int* out) -> Status {
+    int k = serve::FindKey(value, *fields, key);
+    if (k < 0) return Status::InvalidArgument("\"demian/attention\" has no \"" + std::string(key) + "\"");
+    auto v = serve::DecodeScalar((*fields)[k].value.In(value));
+    if (!v.ok() || *v < 1 || *v > 1024 || *v != std::floor(*v))
+      return Status::InvalidArgument("\"demian/attention\" " + std::string(key) + " is not a positive integer");
+    *out = static_cast<int>(*v);
+    return Status::Ok();
+  };
+  DEMIAN_RETURN_IF_ERROR(strings("tokens", &a.tokens));
+  DEMIAN_RETURN_IF_ERROR(strings("kinds", &a.kinds));
+  DEMIAN_RETURN_IF_ERROR(integer("layers", &a.layers));
+  DEMIAN_RETURN_IF_ERROR(integer("heads", &a.heads));
+  DEMIAN_ASSIGN_OR_RETURN(a.mean, FloatVector(value, *fields, "mean"));
+  DEMIAN_ASSIGN_OR_RETURN(a.per_head, FloatVector(value, *fields, "per_head"));
+  const size_t n = a.tokens.size();
+  if (a.kinds.size() != n || a.mean.size() != n ||
+      a.per_head.size() != static_cast<size_t>(a.layers) * static_cast<size_t>(a.heads) * n)
+    return Status::InvalidArgument("\"demian/attention\" sizes disagree: " + std::to_string(n) + " tokens, " +
+                                   std::to_string(a.kinds.size()) + " kinds, " + std::to_string(a.mean.size()) +
+                                   " means, " + std::to_string(a.per_head.size()) + " per-head values for " +
+                                   std::to_string(a.layers) + " layers x " + std::to_string(a.heads) + " heads");
+  return std::optional<AttentionReply>(std::move(a));
 }
 
 std::optional<std::string> EchoedPrompt(std::string_view reply) {

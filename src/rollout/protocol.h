@@ -66,6 +66,10 @@ inline constexpr std::string_view kSubgoalDoneKey = "demian/subgoal_done";
 inline constexpr std::string_view kActionsKey = "actions";
 inline constexpr std::string_view kDoneKey = "done";  // optional reply key (scripted expert)
 inline constexpr std::string_view kEchoKey = "demian/prompt";  // optional reply key: the prompt acted on
+// Request key (bool): ask the policy for the action expert's attention over the prefix tokens;
+// `demian policy` answers with a reply key of the same name (DecodeAttention), other openpi
+// servers ignore it.
+inline constexpr std::string_view kAttentionKey = "demian/attention";
 
 inline constexpr int kStateDim = 4;   // eef.x eef.y eef.z gripper.opening
 inline constexpr int kActionDim = 4;  // target.x target.y target.z gripper.command
@@ -98,6 +102,7 @@ struct Observation {
   std::string prompt;
   std::vector<float> privileged;
   std::optional<bool> subgoal_done;
+  bool attention = false;  // sends "demian/attention": true
 };
 std::string EncodeObservation(const Observation& observation);
 
@@ -117,6 +122,20 @@ Result<std::vector<Action>> DecodeActions(std::string_view reply);
 // (the prompt the policy acted on, which the harness logs) when `echo` is set.
 std::string EncodeActions(const std::vector<Action>& actions, std::optional<bool> done = std::nullopt,
                           const std::optional<std::string>& echo = std::nullopt);
+// A reply's "demian/attention" (learn/policy_server.h): the action expert's attention over the
+// prefix tokens, averaged over action tokens and flow steps, per layer and head ([layers, heads,
+// tokens] row-major) and their mean; one label and kind ("image", "state", "task", "annotation")
+// per non-padding prefix token.
+struct AttentionReply {
+  std::vector<std::string> tokens, kinds;
+  int layers = 0, heads = 0;
+  std::vector<float> mean;      // [tokens]
+  std::vector<float> per_head;  // [layers, heads, tokens]
+};
+// nullopt when the reply has no "demian/attention"; InvalidArgument when it is malformed (wrong
+// types, or sizes that do not agree with tokens x layers x heads).
+Result<std::optional<AttentionReply>> DecodeAttention(std::string_view reply);
+
 // The prompt a reply echoes ("demian/prompt", else the fake policy server's "demian_fake/prompt").
 std::optional<std::string> EchoedPrompt(std::string_view reply);
 
