@@ -60,7 +60,8 @@ test-tsan: .bootstrap-stamp
 # The paper's experiment in miniature (docs/experiment.md): sample -> annotate -> mix -> train ->
 # eval under every condition -> rewards -> report. EXPERIMENT_FLAGS=--quick for a small run.
 EXPERIMENT_FLAGS ?=
-experiment: build-bin
+experiment: $(BUILD)/build.ninja
+	cmake --build $(BUILD) -j $(JOBS) --target demian demian-learn
 	bash scripts/experiment --build $(BUILD) $(EXPERIMENT_FLAGS)
 
 bench: build
