@@ -228,3 +228,12 @@ if(DEMIAN_BUILD_BENCH)
     target_link_libraries(learn_bench PRIVATE demian_learn)
   endif()
 endif()
+
+if(DEMIAN_BUILD_TESTS)
+  # scripts/experiment parses (bash -n), answers --help and refuses an unknown option (exit 2).
+  # The run itself takes minutes even with --quick (docs/experiment.md); its pieces are tested
+  # in demian_eval_test (report intervals, attention figure) and demian_learn_test (attention).
+  add_test(NAME experiment_script
+    COMMAND bash -c "bash -n scripts/experiment && bash scripts/experiment --help > /dev/null && { bash scripts/experiment --no-such-option 2> /dev/null; test $? -eq 2; }"
+    WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+endif()
