@@ -1,6 +1,10 @@
 // `demian instruct`: one instructor answer (embedded retrieval instructor or a served model), or
 // the embedded instructor's leave-one-episode-out evaluation. See instruct/instructor.h.
 #include <CLI/CLI.hpp>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
 
 #include <cstdio>
 #include <cstdlib>
@@ -11,6 +15,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/command.h"
+#include "common/paths.h"
 #include "eval/rewards.h"
 #include "instruct/instructor.h"
 #include "serve/instructor.h"
@@ -36,9 +41,9 @@ int RunInstruct(int argc, char** argv) {
   CLI::App app{"One instructor answer for a task and up to three initial frames (nothing printed on abstain),\n"
                "or --evaluate: leave-one-episode-out agreement with the per-task oracle"};
   std::string store, rewards_path, dataset, task, backend = "embedded", endpoint, model, key_env = "OPENAI_API_KEY", units = "percent";
-  std::string task_map;
+  std::string task_map, checkpoint, sft;
   std::vector<std::string> image_paths;
-  bool explain = false, evaluate = false, sample = false;
+  bool explain = false, evaluate = false, sample = false, eval_all = false;
   uint64_t seed = 0;
   double timeout = 30;
   app.add_option("--store", store, "annotation store (embedded)");
@@ -53,7 +58,12 @@ int RunInstruct(int argc, char** argv) {
   app.add_option("--seed", seed, "seed for --sample");
   app.add_option("--reward-units", units, "fraction | percent: scale of w in the softmax (--sample)")
       ->capture_default_str()->check(CLI::IsMember({"fraction", "percent"}));
-  app.add_option("--backend", backend, "embedded | openai")->capture_default_str()->check(CLI::IsMember({"embedded", "openai"}));
+  app.add_option("--backend", backend, "embedded | learned | openai")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"embedded", "learned", "openai"}));
+  app.add_option("--checkpoint", checkpoint, "learned: demian train-instructor checkpoint");
+  app.add_flag("--all", eval_all, "learned --evaluate: every example, not only the held-out episodes");
+  app.add_option("--sft", sft, "learned --evaluate: SFT directory (default: the checkpoint's, its held-out episodes)");
   app.add_option("--endpoint", endpoint, "openai: base URL, e.g. http://127.0.0.1:8002/v1");
   app.add_option("--model", model, "openai: model name");
   app.add_option("--api-key-env", key_env, "openai: environment variable holding the API key")->capture_default_str();
@@ -70,14 +80,29 @@ int RunInstruct(int argc, char** argv) {
     images.push_back(std::move(*img));
   }
 
-  if (backend == "openai") {
-    if (evaluate) return Fail("instruct", Status::InvalidArgument("--evaluate works with the embedded instructor only"));
+  if (backend == "learned" && evaluate) {
+    // The evaluation runs inference in-process: demian-learn evaluate-instructor (LibTorch).
+    std::vector<std::string> args = {"demian", "evaluate-instructor", "--checkpoint", checkpoint};
+    if (checkpoint.empty()) return Fail("instruct", Status::InvalidArgument("--backend learned needs --checkpoint"));
+    if (!sft.empty()) args.insert(args.end(), {"--sft", sft});
+    if (eval_all) args.push_back("--all");
+    std::vector<char*> argv_learn;
+    for (auto& a : args) argv_learn.push_back(a.data());
+    argv_learn.push_back(nullptr);
+    const std::string bin = LearnBinary();
+    setenv("OMP_WAIT_POLICY", "PASSIVE", 0);
+    execv(bin.c_str(), argv_learn.data());
+    return Fail("instruct", Status::Unavailable("cannot run " + bin + ": " + std::strerror(errno)));
+  }
+  if (backend == "openai" || backend == "learned") {
+    if (evaluate) return Fail("instruct", Status::InvalidArgument("--evaluate works with the embedded and learned instructors"));
     serve::InstructionSourceOptions so;
+    so.checkpoint = checkpoint;
     so.endpoint = endpoint;
     so.model = model;
     if (const char* k = std::getenv(key_env.c_str())) so.api_key = k;
     so.timeout = std::chrono::milliseconds(static_cast<int64_t>(timeout * 1000));
-    auto source = serve::MakeInstructionSource("openai", so);
+    auto source = serve::MakeInstructionSource(backend, so);
     if (!source.ok()) return Fail("instruct", source.status());
     std::promise<serve::InstructorAnswer> promise;
     auto future = promise.get_future();

@@ -1,4 +1,5 @@
-// `demian train` and `demian policy`: run by the demian-learn binary beside this one.
+// `demian train`, `demian policy`, `demian train-instructor`, `demian instructor-server` and
+// `demian evaluate-instructor`: run by the demian-learn binary beside this one.
 //
 // They are the only commands that need LibTorch, whose ~280 shared libraries take about a second
 // to load; keeping them in their own binary keeps every other command's start-up short. The
@@ -9,25 +10,17 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <filesystem>
 #include <string>
 #include <vector>
 
 #include "cli/command.h"
+#include "common/paths.h"
 
 namespace demian::cli {
 namespace {
 
-// demian-learn in the directory of the running binary.
-std::string LearnBinary() {
-  std::error_code ec;
-  auto self = std::filesystem::read_symlink("/proc/self/exe", ec);
-  if (ec) return "demian-learn";
-  return (self.parent_path() / "demian-learn").string();
-}
-
 int ExecLearn(int argc, char** argv) {
-  std::string bin = LearnBinary();
+  std::string bin = LearnBinary();  // common/paths.h
   std::vector<char*> args;
   args.push_back(const_cast<char*>("demian"));
   for (int i = 0; i < argc; ++i) args.push_back(argv[i]);
@@ -48,5 +41,11 @@ DEMIAN_COMMAND("train", "train the miniature DeMiAn VLA (LibTorch) on a LeRobot 
 // A second registration of the same function needs a distinct registrar name.
 static Registrar demian_registrar_policy("policy", "serve a trained policy checkpoint over the openpi websocket protocol",
                                          ExecLearn);
+static Registrar demian_registrar_train_instructor("train-instructor",
+                                                   "train the learned instructor (LibTorch) on demian sft's data", ExecLearn);
+static Registrar demian_registrar_instructor_server(
+    "instructor-server", "serve a learned-instructor checkpoint over OpenAI chat-completions", ExecLearn);
+static Registrar demian_registrar_evaluate_instructor(
+    "evaluate-instructor", "offline figures of a learned instructor on held-out SFT episodes", ExecLearn);
 
 }  // namespace demian::cli

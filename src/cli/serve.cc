@@ -23,7 +23,7 @@ int RunServe(int argc, char** argv) {
   app.add_option("--upstream", s.upstream, "openpi policy server, ws://HOST:PORT")->required();
   app.add_option("--listen", s.listen, "address to listen on, HOST:PORT (port 0 = any free port)")->capture_default_str();
   app.add_option("--instructor", s.instructor,
-                 "instruction source: embedded | openai | fixed:ASPECT | random | text:TEXT (needed unless --mode off)");
+                 "instruction source: embedded | learned | openai | fixed:ASPECT | random | text:TEXT (needed unless --mode off)");
   app.add_option("--instructor-endpoint", s.endpoint, "openai: base URL of the chat-completions server, e.g. http://127.0.0.1:8002/v1");
   app.add_option("--instructor-model", s.model, "openai: model name");
   app.add_option("--instructor-api-key-env", s.key_env, "openai: environment variable holding the API key")->capture_default_str();
@@ -33,6 +33,7 @@ int RunServe(int argc, char** argv) {
   app.add_option("--instructor-delay-ms", s.delay_ms, "text: answer latency in milliseconds")->capture_default_str();
   app.add_option("--store", s.store, "annotation store (embedded, fixed:ASPECT, random)");
   app.add_option("--rewards", s.rewards, "reward table (embedded)");
+  app.add_option("--checkpoint", s.checkpoint, "learned: demian train-instructor checkpoint (served by a child demian-learn)");
   app.add_option("--seed", s.seed, "seed of the random source")->capture_default_str();
   app.add_option("--image-keys", s.image_keys, "comma-separated observation keys of the instructor's frames (default: "
                                                "the first three uint8 image arrays)");

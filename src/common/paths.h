@@ -11,4 +11,8 @@ namespace demian {
 // Root holding prompts/, presets/, suites/ (DEMIAN_DATA_DIR, else the source directory).
 std::string DataDir();
 
+// The demian-learn binary (the LibTorch commands: train, policy, train-instructor, ...): beside the
+// running executable, else "demian-learn" (looked up on PATH). DEMIAN_LEARN_BIN overrides.
+std::string LearnBinary();
+
 }  // namespace demian

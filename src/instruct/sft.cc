@@ -30,6 +30,7 @@ nlohmann::json LengthStats(std::vector<size_t> v) {
 struct Example {
   std::string task;
   std::vector<std::string> images;  // paths relative to DIR
+  int64_t episode = -1;
 };
 
 nlohmann::json OpenAiUser(const Example& e) {
@@ -47,7 +48,7 @@ std::string ImageTokens(const Example& e) {
 
 // What BuildSft accumulates over the corpus before writing the files.
 struct SftOutput {
-  std::string messages_jsonl, trl_jsonl;
+  std::string messages_jsonl, examples_jsonl, trl_jsonl;
   nlohmann::json sharegpt = nlohmann::json::array(), dpo_sharegpt = nlohmann::json::array();
   std::map<std::string, std::map<std::string, int64_t>> histogram;  // results task -> aspect|"" -> n
   std::vector<size_t> chosen_len, rejected_len;
@@ -75,7 +76,7 @@ Status TaskDistributions(const std::vector<CorpusEpisode>& corpus, const TaskMat
 // The initial frames of one segment, written as JPEG under out/images.
 Result<Example> WriteImages(const dataset::Dataset& ds, const CorpusEpisode& ep, const CorpusSegment& seg,
                             const SftOptions& o, const fs::path& out, std::string* frames_note) {
-  Example ex{ep.task, {}};
+  Example ex{ep.task, {}, ep.episode};
   std::string note;
   DEMIAN_ASSIGN_OR_RETURN(auto frames,
                           InitialFrames(ds, ep.episode, seg.from, seg.to, o.frame_width, o.frame_height, &note));
@@ -97,6 +98,12 @@ void AddSftExample(SftOutput& acc, const Example& ex, const eval::TaskRewards* t
   const std::string text = aspect.empty() ? "" : seg.captions.at(aspect);
   nlohmann::json msgs = {OpenAiUser(ex), {{"role", "assistant"}, {"content", text}}};
   acc.messages_jsonl += nlohmann::json{{"messages", msgs}}.dump() + "\n";
+  // What an offline evaluation needs to score an answer (demian evaluate-instructor).
+  acc.examples_jsonl += nlohmann::json{{"episode", ex.episode},       {"task", ex.task},
+                                       {"reward_task", tr->task},     {"aspect", aspect},
+                                       {"abstain", tr->abstain},      {"best_aspects", BestAspects(*tr)},
+                                       {"captions", seg.captions}}
+                            .dump() + "\n";
   acc.sharegpt.push_back({{"messages", {{{"role", "user"}, {"content", ImageTokens(ex)}},
                                         {{"role", "assistant"}, {"content", text}}}},
                           {"images", ex.images}});
@@ -157,6 +164,7 @@ Status WriteTrainingFiles(const fs::path& out, const SftOptions& o, const SftOut
         {"columns", {{"messages", "conversations"}, {"chosen", "chosen"}, {"rejected", "rejected"}, {"images", "images"}}}};
   } else {
     DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "messages.jsonl", acc.messages_jsonl));
+    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "examples.jsonl", acc.examples_jsonl));
     DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(out / "sharegpt.json", acc.sharegpt.dump(1) + "\n"));
     info["demian_instructor"] = {
         {"file_name", "sharegpt.json"}, {"formatting", "sharegpt"},

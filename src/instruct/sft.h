@@ -21,6 +21,9 @@
 //   images/*.jpg                 the input frames
 //   messages.jsonl               OpenAI-style chat: user content = image_url parts (relative
 //                                paths) + text part; assistant content = the target (softmax/top1)
+//   examples.jsonl               one line per messages.jsonl line: episode, task, reward_task, aspect
+//                                ("" = abstain), abstain, best_aspects (the argmax), captions
+//                                (aspect -> text of the segment); for offline evaluation
 //   sharegpt.json, dataset_info.json   LLaMA-Factory: messages with "<image>" tokens + images list
 //   dpo_trl.jsonl                TRL conversational preference rows (prompt/chosen/rejected/images)
 //   dpo_sharegpt.json            LLaMA-Factory ranking rows; dataset_info.json names it (ranking)

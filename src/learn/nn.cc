@@ -78,6 +78,12 @@ torch::Tensor TimeEmbedding(const torch::Tensor& t, int width) {
 
 }  // namespace
 
+torch::Tensor LayerForward(LayerImpl& layer, const torch::Tensor& x, const torch::Tensor& mask) {
+  auto [q, k, v] = Project(layer, x);
+  auto y = x + layer.out(Attend(q, k, v, mask).first);
+  return y + Mlp(layer, y);
+}
+
 VlaImpl::VlaImpl(const ModelConfig& c) : config_(c) {
   const int w = c.width;
   encoder = register_module("encoder", ImageEncoder(ImageEncoderOptions{c.image_size, c.image_grid, w}));

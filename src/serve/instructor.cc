@@ -19,6 +19,7 @@
 #include "common/aspects.h"
 #include "eval/rewards.h"
 #include "instruct/instructor.h"
+#include "serve/learned_source.h"
 #include "video/frames.h"
 
 namespace demian::serve {
@@ -328,8 +329,9 @@ Result<std::unique_ptr<InstructionSource>> MakeInstructionSource(const std::stri
     }
   }
   if (name == "embedded" || name == "fixed" || name == "random") return MakeStoreSource(name, arg, options);
+  if (name == "learned") return MakeLearnedSource(options);
   return Status::InvalidArgument("unknown instructor '" + spec +
-                                 "': expected embedded, openai, fixed:ASPECT, random or text:TEXT");
+                                 "': expected embedded, learned, openai, fixed:ASPECT, random or text:TEXT");
 }
 
 }  // namespace demian::serve

@@ -16,6 +16,9 @@
 //                table (options.rewards_path): reward-weighted aspect, nearest segment's caption
 //   fixed:ASPECT the store's caption of ASPECT for the task ("fixed-aspect GT injection")
 //   random       a uniformly random aspect per question (per episode), from options.seed, logged
+// A LibTorch-trained one (serve/learned_source.h):
+//   learned      a `demian train-instructor` checkpoint (options.checkpoint) served by a child
+//                `demian-learn instructor-server` and asked through the openai source
 //
 // Ownership: the caller owns the source and must keep it alive until every Ask has called back or
 // the source is destroyed; destroying a source drops answers not yet delivered (their `done` is
@@ -73,9 +76,14 @@ struct InstructionSourceOptions {
   std::string store_path;
   std::string rewards_path;
   uint64_t seed = 0;
+  // For the learned source.
+  std::string checkpoint;                              // demian train-instructor --out
+  int learned_threads = 1;                             // LibTorch threads of the child server
+  std::chrono::milliseconds learned_startup{120000};   // wait this long for it to listen
 };
 
-// Builds a source from its spec ("text:...", "openai", "embedded", "fixed:ASPECT", "random").
+// Builds a source from its spec ("text:...", "openai", "embedded", "fixed:ASPECT", "random",
+// "learned").
 // Errors: InvalidArgument for an unknown spec or missing options (e.g. openai without an
 // endpoint); Unavailable for a spec that names a source not available in this build.
 Result<std::unique_ptr<InstructionSource>> MakeInstructionSource(const std::string& spec,

@@ -94,6 +94,7 @@ Result<ServeSetup> PrepareServe(const ServeSettings& s) {
   so.store_path = s.store;
   so.rewards_path = s.rewards;
   so.seed = s.seed;
+  so.checkpoint = s.checkpoint;
   DEMIAN_ASSIGN_OR_RETURN(setup.source, MakeInstructionSource(s.instructor, so));
   return setup;
 }

@@ -27,6 +27,7 @@ struct ServeSettings {
   double instructor_timeout_s = 10.0;
   int delay_ms = 0;            // text source
   std::string store, rewards;  // store-backed sources
+  std::string checkpoint;      // learned source
   uint64_t seed = 0;
   std::string image_keys;  // comma-separated, at most three
   std::string mode = "async";
