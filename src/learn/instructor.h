@@ -63,7 +63,7 @@ struct InstructorConfig {
   int image_grid = 2;       // tokens per frame = grid^2
   int frames = 3;
   int task_tokens = 16;     // task words kept after <bos>
-  int caption_tokens = 48;  // caption pieces kept (then <eos>)
+  int caption_tokens = 96;  // caption pieces kept (then <eos>); the kinematic captions have <= 60
   int width = 64;
   int layers = 2;
   int heads = 4;

@@ -5,6 +5,7 @@
 #include <curl/curl.h>
 #include <signal.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -183,6 +184,56 @@ TEST(InstructorTest, CheckpointRoundTripsAndResumeEqualsAnUninterruptedRun) {
   other.model.width = 16;
   EXPECT_EQ(TrainInstructor(other).status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(LearnedInstructor::Load((dir.path() / "sft").string()).status().code(), StatusCode::kNotFound);
+}
+
+// dpo_trl.jsonl beside the toy SFT data: the target is chosen over a generic caption, and on the
+// abstain task silence over a caption.
+void WriteToyDpo(const fs::path& dir, int per_task) {
+  std::ofstream out(dir / "dpo_trl.jsonl");
+  int64_t episode = 0;
+  for (int k = 0; k < per_task; ++k)
+    for (const auto& t : ToyTasks()) {
+      std::vector<std::string> images;
+      for (int f = 0; f < 3; ++f) {
+        char name[64];
+        std::snprintf(name, sizeof name, "images/ep%06lld_f000000_%d.jpg", static_cast<long long>(episode), f);
+        images.push_back(name);
+      }
+      const std::string rejected = t.target.empty() ? "The arm pushes the block." : "The arm waves.";
+      auto turn = [](const std::string& text) {
+        return nlohmann::json::array({{{"role", "assistant"}, {"content", {{{"type", "text"}, {"text", text}}}}}});
+      };
+      out << nlohmann::json{{"images", images},
+                            {"prompt", {{{"role", "user"}, {"content", {{{"type", "image"}}, {{"type", "text"}, {"text", t.task}}}}}}},
+                            {"chosen", turn(t.target)},
+                            {"rejected", turn(rejected)}}
+                 .dump()
+          << "\n";
+      ++episode;
+    }
+}
+
+TEST(InstructorTest, DpoTrainsAgainstTheFrozenSftModel) {
+  TempDir dir("instructor-dpo");
+  const fs::path sft = fs::path(ToyCheckpoint()).parent_path() / "sft";
+  WriteToyDpo(sft, 4);
+  auto o = ToyOptions(sft, dir.path() / "dpo");
+  o.recipe = "dpo";
+  o.steps = 30;
+  o.warmup = 0;
+  o.lr = 1e-3;
+  o.log_every = 1;  // first_loss is step 1's: the policy still equals the reference
+  auto missing_ref = TrainInstructor(o);
+  EXPECT_EQ(missing_ref.status().code(), StatusCode::kInvalidArgument);
+  o.reference = ToyCheckpoint();
+  auto s = TrainInstructor(o);
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  EXPECT_EQ(s->examples, 12);
+  EXPECT_NEAR(s->first_loss, std::log(2.0), 1e-4);  // -log sigmoid(0)
+  EXPECT_LT(s->last_loss, s->first_loss);
+  auto ins = LearnedInstructor::Load(o.out, {1});
+  ASSERT_TRUE(ins.ok()) << ins.status().ToString();
+  EXPECT_EQ((*ins)->Answer(ToyTasks()[1].task, Frames(ToyTasks()[1]))->text, "");
 }
 
 std::string DataUrl(const Image& im) { return "data:image/jpeg;base64," + Base64Encode(*video::EncodeJpeg(im, 90)); }
