@@ -473,16 +473,18 @@ Status CheckOptions(const InstructorTrainOptions& o) {
   return Status::Ok();
 }
 
-// Episodes held out: every N-th distinct episode in file order.
+// Episodes held out: per task, every N-th of its distinct episodes in file order (so every task
+// with at least N episodes keeps N-1 of every N in training and is evaluated on the rest).
 std::set<int64_t> HeldOut(const std::vector<InstructorExample>& examples, int every) {
   std::set<int64_t> out;
   if (every <= 0) return out;
-  std::vector<int64_t> order;
+  std::map<std::string, std::vector<int64_t>> order;  // task -> its episodes in file order
   std::set<int64_t> seen;
   for (const auto& ex : examples)
-    if (ex.episode >= 0 && seen.insert(ex.episode).second) order.push_back(ex.episode);
-  for (size_t i = 0; i < order.size(); ++i)
-    if (static_cast<int>(i % every) == every - 1) out.insert(order[i]);
+    if (ex.episode >= 0 && seen.insert(ex.episode).second) order[ex.task].push_back(ex.episode);
+  for (const auto& [task, episodes] : order)
+    for (size_t i = 0; i < episodes.size(); ++i)
+      if (static_cast<int>(i % every) == every - 1) out.insert(episodes[i]);
   return out;
 }
 

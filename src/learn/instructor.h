@@ -27,8 +27,8 @@
 //     -log sigmoid(beta ((log pi(c) - log ref(c)) - (log pi(r) - log ref(r)))) against a frozen
 //     copy of it (sequence log-probabilities summed over pieces and <eos>).
 //   examples.jsonl (when present, written by `demian sft`) gives each example's episode; with
-//   holdout_every N > 0 every N-th distinct episode (in file order, the (N-1)-th, 2N-1-th, ...)
-//   is held out of training and listed in config.json for EvaluateInstructor.
+//   holdout_every N > 0, per task, every N-th of its distinct episodes (in file order) is held out
+//   of training and listed in config.json for EvaluateInstructor.
 // Batches: `batch` examples drawn uniformly with a generator seeded by (seed, step), so a
 // resumed run sees the same batches. AdamW, warmup + cosine (learn/train_io.h), gradient norm
 // clipped at 1. Checkpoints exactly as `demian train` writes them (learn/train.h: config.json,
