@@ -161,6 +161,14 @@ std::string AssistantText(const nlohmann::json& turns) {
 
 }  // namespace
 
+Result<Image> ReadImageFile(const std::string& path) {
+  DEMIAN_ASSIGN_OR_RETURN(std::string bytes, ReadBytes(path));
+  Result<Image> img = bytes.size() >= 8 && bytes.compare(1, 3, "PNG") == 0 ? video::DecodePng(bytes.data(), bytes.size())
+                                                                            : video::DecodeJpeg(bytes.data(), bytes.size());
+  if (!img.ok()) return img.status().WithContext(path);
+  return img;
+}
+
 Result<std::vector<InstructorExample>> ReadInstructorExamples(const std::string& dir_str, bool dpo) {
   const fs::path dir = dir_str;
   const fs::path file = dir / (dpo ? "dpo_trl.jsonl" : "messages.jsonl");
@@ -310,14 +318,6 @@ std::vector<uint8_t> FramePixels(const std::vector<Image>& images, const Instruc
   return px;
 }
 
-Result<Image> DecodeImageFile(const std::string& path) {
-  DEMIAN_ASSIGN_OR_RETURN(std::string bytes, ReadBytes(path));
-  Result<Image> img = bytes.size() >= 8 && bytes.compare(1, 3, "PNG") == 0 ? video::DecodePng(bytes.data(), bytes.size())
-                                                                            : video::DecodeJpeg(bytes.data(), bytes.size());
-  if (!img.ok()) return img.status().WithContext(path);
-  return img;
-}
-
 // Examples in memory, ready to batch.
 struct TrainSet {
   std::vector<std::vector<uint8_t>> pixels;  // per example
@@ -336,7 +336,7 @@ Result<TrainSet> LoadTrainSet(const std::vector<InstructorExample>& examples, co
     if (it == cache.end()) {
       std::vector<Image> images;
       for (const auto& p : ex.images) {
-        DEMIAN_ASSIGN_OR_RETURN(auto im, DecodeImageFile(p));
+        DEMIAN_ASSIGN_OR_RETURN(auto im, ReadImageFile(p));
         images.push_back(std::move(im));
       }
       it = cache.emplace(key, FramePixels(images, c)).first;
@@ -534,16 +534,7 @@ Result<InstructorTrainSummary> TrainInstructor(const InstructorTrainOptions& o) 
                 {"checkpoint_every", o.checkpoint_every}};
   const nlohmann::json meta_json = MetaJson(meta);
   const fs::path out = o.out;
-  std::error_code ec;
-  fs::create_directories(out, ec);
-  if (ec) return Status::Io("cannot create " + out.string() + ": " + ec.message());
-  if (fs::exists(out / "config.json", ec)) {
-    DEMIAN_ASSIGN_OR_RETURN(auto old, ReadJson(out / "config.json"));
-    if (CheckpointIdentity(old) != CheckpointIdentity(meta_json))
-      return Status::InvalidArgument(out.string() + " holds a checkpoint trained with other data or configuration; "
-                                     "use a new --out (or delete it)");
-  }
-  DEMIAN_RETURN_IF_ERROR(WriteFileAtomic(out / "config.json", meta_json.dump(2) + "\n"));
+  DEMIAN_RETURN_IF_ERROR(PrepareCheckpointDir(out, meta_json));
 
   InstructorTrainSummary sum;
   sum.examples = static_cast<int64_t>(examples.size());

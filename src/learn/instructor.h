@@ -79,6 +79,9 @@ struct InstructorConfig {
 std::vector<std::string> CaptionPieces(const std::string& text);
 std::string JoinPieces(const std::vector<std::string>& pieces);
 
+// A JPEG or PNG file (by its signature). Errors: NotFound, Corrupt.
+Result<Image> ReadImageFile(const std::string& path);
+
 // One SFT example or DPO pair as read from the SFT directory.
 struct InstructorExample {
   std::vector<std::string> images;  // absolute paths

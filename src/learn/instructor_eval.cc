@@ -5,11 +5,9 @@
 #include <fstream>
 #include <map>
 #include <set>
-#include <sstream>
 
 #include "learn/instructor.h"
 #include "learn/vocab.h"
-#include "video/frames.h"
 
 namespace demian::learn {
 
@@ -121,15 +119,8 @@ void Score(Scored& s, const EvalExample& e, const Generation& g) {
 Result<std::vector<Image>> LoadImages(const std::vector<std::string>& paths) {
   std::vector<Image> out;
   for (const auto& p : paths) {
-    std::ifstream in(p, std::ios::binary);
-    if (!in) return Status::NotFound(p + ": missing");
-    std::stringstream ss;
-    ss << in.rdbuf();
-    const std::string b = ss.str();
-    auto img = b.size() >= 8 && b.compare(1, 3, "PNG") == 0 ? video::DecodePng(b.data(), b.size())
-                                                             : video::DecodeJpeg(b.data(), b.size());
-    if (!img.ok()) return img.status().WithContext(p);
-    out.push_back(std::move(*img));
+    DEMIAN_ASSIGN_OR_RETURN(auto img, ReadImageFile(p));
+    out.push_back(std::move(img));
   }
   return out;
 }

@@ -116,16 +116,7 @@ Result<TrainSummary> Train(const TrainOptions& o) {
   const nlohmann::json meta_json = meta.ToJson();
 
   const fs::path out = o.out;
-  std::error_code ec;
-  fs::create_directories(out, ec);
-  if (ec) return Status::Io("cannot create " + out.string() + ": " + ec.message());
-  if (fs::exists(out / "config.json", ec)) {
-    DEMIAN_ASSIGN_OR_RETURN(auto old, ReadJson(out / "config.json"));
-    if (CheckpointIdentity(old) != CheckpointIdentity(meta_json))
-      return Status::InvalidArgument(out.string() + " holds a checkpoint trained with another dataset or configuration; "
-                                     "use a new --out (or delete it)");
-  }
-  DEMIAN_RETURN_IF_ERROR(WriteFileAtomic(out / "config.json", meta_json.dump(2) + "\n"));
+  DEMIAN_RETURN_IF_ERROR(PrepareCheckpointDir(out, meta_json));
 
   TrainSummary sum;
   sum.frames = demos.frames;

@@ -43,6 +43,19 @@ nlohmann::json CheckpointIdentity(const nlohmann::json& meta) {
   return id;
 }
 
+Status PrepareCheckpointDir(const fs::path& out, const nlohmann::json& meta) {
+  std::error_code ec;
+  fs::create_directories(out, ec);
+  if (ec) return Status::Io("cannot create " + out.string() + ": " + ec.message());
+  if (fs::exists(out / "config.json", ec)) {
+    DEMIAN_ASSIGN_OR_RETURN(auto old, ReadJson(out / "config.json"));
+    if (CheckpointIdentity(old) != CheckpointIdentity(meta))
+      return Status::InvalidArgument(out.string() + " holds a checkpoint trained with other data or configuration; "
+                                     "use a new --out (or delete it)");
+  }
+  return WriteFileAtomic(out / "config.json", meta.dump(2) + "\n");
+}
+
 std::string StepName(int64_t step) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "step-%08lld", static_cast<long long>(step));

@@ -28,6 +28,9 @@ Result<nlohmann::json> ReadJson(const std::filesystem::path& path);
 // The fields of config.json a resumed run must agree on: all but train.{steps, threads,
 // log_every, checkpoint_every}.
 nlohmann::json CheckpointIdentity(const nlohmann::json& meta);
+// Creates `out`, refuses (InvalidArgument) one whose config.json differs from `meta` in
+// CheckpointIdentity, then writes `meta` as out/config.json. Errors: Io, Corrupt.
+Status PrepareCheckpointDir(const std::filesystem::path& out, const nlohmann::json& meta);
 // "step-00000042".
 std::string StepName(int64_t step);
 // Writes out/step-NNNNNNNN (model, optimizer, state.json), points `latest` at it, keeps two.
