@@ -11,13 +11,12 @@
 //   instructor_bench [--steps 200] [--threads 1] [--requests 100] [--out DIR]
 #include <curl/curl.h>
 
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-
-#include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
 #include "common/base64.h"
@@ -77,8 +76,8 @@ void WriteSft(const fs::path& dir, int tasks, int episodes) {
       }
       content.push_back({{"type", "text"}, {"text", Task(t)}});
       const std::string target = t % 4 == 3 ? "" : Caption(t);
-      msgs << nlohmann::json{{"messages", {{{"role", "user"}, {"content", content}},
-                                           {{"role", "assistant"}, {"content", target}}}}}
+      msgs << nlohmann::json{{"messages",
+                              {{{"role", "user"}, {"content", content}}, {{"role", "assistant"}, {"content", target}}}}}
                   .dump()
            << "\n";
     }
@@ -145,8 +144,9 @@ int main(int argc, char** argv) {
     nlohmann::json content = nlohmann::json::array();
     for (int k = 0; k < 3; ++k)
       content.push_back({{"type", "image_url"},
-                         {"image_url", {{"url", "data:image/jpeg;base64," +
-                                                    demian::Base64Encode(*demian::video::EncodeJpeg(Frame(t, 0, k), 90))}}}});
+                         {"image_url",
+                          {{"url", "data:image/jpeg;base64," +
+                                       demian::Base64Encode(*demian::video::EncodeJpeg(Frame(t, 0, k), 90))}}}});
     content.push_back({{"type", "text"}, {"text", Task(t)}});
     const std::string body =
         nlohmann::json{{"model", "m"}, {"messages", {{{"role", "user"}, {"content", content}}}}}.dump();

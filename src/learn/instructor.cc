@@ -1,6 +1,8 @@
 // The learned instructor: data, model, training and decoding (see learn/instructor.h).
 #include "learn/instructor.h"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -12,8 +14,6 @@
 #include <random>
 #include <set>
 #include <sstream>
-
-#include <spdlog/spdlog.h>
 
 #include "backend/reply.h"
 #include "learn/demos.h"
@@ -51,8 +51,8 @@ nlohmann::json InstructorConfig::ToJson() const {
 Result<InstructorConfig> InstructorConfig::FromJson(const nlohmann::json& j) {
   InstructorConfig c;
   if (!j.is_object()) return Status::Corrupt("instructor config: not a JSON object");
-#define X(f)                                                                                 \
-  if (!j.contains(#f) || !j[#f].is_number_integer())                                         \
+#define X(f)                                                                               \
+  if (!j.contains(#f) || !j[#f].is_number_integer())                                       \
     return Status::Corrupt("instructor config: field '" #f "' missing or not an integer"); \
   c.f = j[#f].get<int>();
   DEMIAN_INSTRUCTOR_FIELDS(X)
@@ -163,8 +163,9 @@ std::string AssistantText(const nlohmann::json& turns) {
 
 Result<Image> ReadImageFile(const std::string& path) {
   DEMIAN_ASSIGN_OR_RETURN(std::string bytes, ReadBytes(path));
-  Result<Image> img = bytes.size() >= 8 && bytes.compare(1, 3, "PNG") == 0 ? video::DecodePng(bytes.data(), bytes.size())
-                                                                            : video::DecodeJpeg(bytes.data(), bytes.size());
+  Result<Image> img = bytes.size() >= 8 && bytes.compare(1, 3, "PNG") == 0
+                          ? video::DecodePng(bytes.data(), bytes.size())
+                          : video::DecodeJpeg(bytes.data(), bytes.size());
   if (!img.ok()) return img.status().WithContext(path);
   return img;
 }
@@ -231,7 +232,8 @@ class InstructorNetImpl : public torch::nn::Module {
     token_embedding_ = register_module("token_embedding", torch::nn::Embedding(c.vocab_size, w));
     torch::nn::init::normal_(token_embedding_->weight, 0.0, 0.02);
     frame_embedding_ = register_parameter("frame_embedding", torch::randn({c.frames, w}) * 0.02);
-    text_position_ = register_parameter("text_position", torch::randn({2 + c.task_tokens + c.caption_tokens, w}) * 0.02);
+    text_position_ =
+        register_parameter("text_position", torch::randn({2 + c.task_tokens + c.caption_tokens, w}) * 0.02);
     segment_embedding_ = register_parameter("segment_embedding", torch::randn({3, w}) * 0.02);
     layers_ = register_module("layers", torch::nn::ModuleList());
     for (int l = 0; l < c.layers; ++l) layers_->push_back(Layer(w, c.heads));
@@ -254,11 +256,12 @@ class InstructorNetImpl : public torch::nn::Module {
     auto tt = token_embedding_(task) + text_position_.slice(0, 0, lt).unsqueeze(0) + segment_embedding_[1];
     auto ct = token_embedding_(caption_in) + text_position_.slice(0, lt, lt + lc).unsqueeze(0) + segment_embedding_[2];
     auto x = torch::cat({image_tokens, tt, ct}, 1);
-    auto valid = torch::cat({torch::ones({b, image_tokens.size(1)}, torch::kBool), task.ne(Vocab::kPad),
-                             caption_in.ne(Vocab::kPad)}, 1);                       // [B, T]
+    auto valid = torch::cat(
+        {torch::ones({b, image_tokens.size(1)}, torch::kBool), task.ne(Vocab::kPad), caption_in.ne(Vocab::kPad)},
+        1);  // [B, T]
     auto idx = torch::arange(total, torch::kInt64);
     auto allowed = idx.unsqueeze(1).ge(idx.unsqueeze(0)).logical_or(idx.unsqueeze(0).lt(p));  // [T, T]
-    allowed = allowed.unsqueeze(0).logical_and(valid.unsqueeze(1));                 // [B, T, T]
+    allowed = allowed.unsqueeze(0).logical_and(valid.unsqueeze(1));                           // [B, T, T]
     auto mask = torch::zeros({b, total, total}, torch::kFloat32).masked_fill(allowed.logical_not(), -1e9).unsqueeze(1);
     for (const auto& m : *layers_) x = LayerForward(*m->as<LayerImpl>(), x, mask);
     auto h = norm_(x.slice(1, p, total));
@@ -277,9 +280,9 @@ class InstructorNetImpl : public torch::nn::Module {
 TORCH_MODULE(InstructorNet);
 
 struct Tokens {
-  std::vector<int64_t> task;     // 1 + task_tokens
-  std::vector<int64_t> input;    // 1 + caption_tokens: <bos> + pieces
-  std::vector<int64_t> target;   // 1 + caption_tokens: pieces + <eos>
+  std::vector<int64_t> task;    // 1 + task_tokens
+  std::vector<int64_t> input;   // 1 + caption_tokens: <bos> + pieces
+  std::vector<int64_t> target;  // 1 + caption_tokens: pieces + <eos>
 };
 
 std::vector<int64_t> TaskIds(const Vocab& v, const InstructorConfig& c, const std::string& task) {
@@ -321,8 +324,8 @@ std::vector<uint8_t> FramePixels(const std::vector<Image>& images, const Instruc
 // Examples in memory, ready to batch.
 struct TrainSet {
   std::vector<std::vector<uint8_t>> pixels;  // per example
-  std::vector<Tokens> tokens;                 // chosen / target
-  std::vector<Tokens> rejected;               // dpo
+  std::vector<Tokens> tokens;                // chosen / target
+  std::vector<Tokens> rejected;              // dpo
 };
 
 Result<TrainSet> LoadTrainSet(const std::vector<InstructorExample>& examples, const Vocab& v, const InstructorConfig& c,
@@ -432,7 +435,8 @@ Result<Meta> ReadMeta(const std::string& dir) {
   Meta m;
   DEMIAN_ASSIGN_OR_RETURN(m.model, InstructorConfig::FromJson((*j)["model"]));
   DEMIAN_ASSIGN_OR_RETURN(m.vocab, Vocab::FromJson((*j)["vocab"]));
-  if (m.vocab.size() != m.model.vocab_size) return Status::Corrupt(dir + "/config.json: vocabulary size differs from the model's");
+  if (m.vocab.size() != m.model.vocab_size)
+    return Status::Corrupt(dir + "/config.json: vocabulary size differs from the model's");
   m.train = j->value("train", nlohmann::json::object());
   return m;
 }
@@ -461,7 +465,8 @@ Status CheckOptions(const InstructorTrainOptions& o) {
   if (o.recipe != "sampled" && o.recipe != "top1" && o.recipe != "dpo")
     return Status::InvalidArgument("--recipe must be sampled, top1 or dpo (got '" + o.recipe + "')");
   if (o.recipe == "dpo" && o.reference.empty())
-    return Status::InvalidArgument("--recipe dpo needs --reference (the SFT checkpoint to start from and compare with)");
+    return Status::InvalidArgument(
+        "--recipe dpo needs --reference (the SFT checkpoint to start from and compare with)");
   if (!(o.dpo_beta > 0)) return Status::InvalidArgument("--dpo-beta must be positive");
   if (o.steps < 1) return Status::InvalidArgument("--steps must be at least 1");
   if (o.batch < 1 || o.batch > 4096) return Status::InvalidArgument("--batch must be in [1, 4096]");
@@ -603,7 +608,8 @@ Result<InstructorTrainSummary> TrainInstructor(const InstructorTrainOptions& o) 
         window = now;
       }
       if (done % o.checkpoint_every == 0 || done == end) {
-        DEMIAN_RETURN_IF_ERROR(SaveCheckpoint(out, done, net.ptr(), optimizer, {{"step", done}, {"loss", sum.last_loss}}));
+        DEMIAN_RETURN_IF_ERROR(
+            SaveCheckpoint(out, done, net.ptr(), optimizer, {{"step", done}, {"loss", sum.last_loss}}));
         sum.checkpoint = (out / StepName(done)).string();
       }
     }
@@ -646,7 +652,8 @@ Result<std::unique_ptr<LearnedInstructor>> LearnedInstructor::Load(const std::st
   } catch (const std::exception& e) {
     return Status::Corrupt(step_dir + "/model.pt: the weights do not fit config.json: " + e.what());
   }
-  if (auto state = ReadJson(fs::path(step_dir) / "state.json"); state.ok()) impl->step = state->value("step", int64_t{0});
+  if (auto state = ReadJson(fs::path(step_dir) / "state.json"); state.ok())
+    impl->step = state->value("step", int64_t{0});
   return std::unique_ptr<LearnedInstructor>(new LearnedInstructor(std::move(impl)));
 }
 
@@ -668,8 +675,9 @@ Result<Generation> LearnedInstructor::Answer(const std::string& task, const std:
     auto img_t = torch::from_blob(px.data(), {1, c.frames, c.image_size, c.image_size, 3}, torch::kUInt8);
     auto task_ids = TaskIds(v, c, task);
     auto task_t = torch::tensor(task_ids, torch::kInt64).unsqueeze(0);
-    g.prompt_tokens = c.frames * c.image_grid * c.image_grid +
-                      static_cast<int>(std::count_if(task_ids.begin(), task_ids.end(), [](int64_t t) { return t != Vocab::kPad; }));
+    g.prompt_tokens =
+        c.frames * c.image_grid * c.image_grid +
+        static_cast<int>(std::count_if(task_ids.begin(), task_ids.end(), [](int64_t t) { return t != Vocab::kPad; }));
     auto image_tokens = impl_->net->EncodeImages(img_t);
     std::vector<int64_t> input = {Vocab::kBos};
     std::vector<std::string> pieces;

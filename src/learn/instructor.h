@@ -48,10 +48,9 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "common/image.h"
 #include "common/status.h"
@@ -59,15 +58,15 @@
 namespace demian::learn {
 
 struct InstructorConfig {
-  int image_size = 32;      // frames are shrunk to this many pixels a side (DownscaleImage)
-  int image_grid = 2;       // tokens per frame = grid^2
+  int image_size = 32;  // frames are shrunk to this many pixels a side (DownscaleImage)
+  int image_grid = 2;   // tokens per frame = grid^2
   int frames = 3;
   int task_tokens = 16;     // task words kept after <bos>
   int caption_tokens = 96;  // caption pieces kept (then <eos>); the kinematic captions have <= 60
   int width = 64;
   int layers = 2;
   int heads = 4;
-  int vocab_size = 0;       // set from the data
+  int vocab_size = 0;  // set from the data
 
   nlohmann::json ToJson() const;
   // Errors: Corrupt naming the field.
@@ -86,9 +85,9 @@ Result<Image> ReadImageFile(const std::string& path);
 struct InstructorExample {
   std::vector<std::string> images;  // absolute paths
   std::string task;
-  std::string target;               // SFT target, or DPO chosen
-  std::string rejected;             // DPO only
-  int64_t episode = -1;             // from examples.jsonl; -1 when unknown
+  std::string target;    // SFT target, or DPO chosen
+  std::string rejected;  // DPO only
+  int64_t episode = -1;  // from examples.jsonl; -1 when unknown
 };
 
 // Reads DIR/messages.jsonl (dpo = false) or DIR/dpo_trl.jsonl (dpo = true), with the episodes of
@@ -101,10 +100,10 @@ struct InstructorProgress {
 };
 
 struct InstructorTrainOptions {
-  std::string sft;               // `demian sft --out` directory
-  std::string out;               // checkpoint directory
+  std::string sft;                 // `demian sft --out` directory
+  std::string out;                 // checkpoint directory
   std::string recipe = "sampled";  // sampled | top1 | dpo
-  std::string reference;         // dpo: the SFT checkpoint directory (its latest step)
+  std::string reference;           // dpo: the SFT checkpoint directory (its latest step)
   double dpo_beta = 0.1;
   int64_t steps = 400;
   int batch = 16;
@@ -115,9 +114,9 @@ struct InstructorTrainOptions {
   int threads = 0;
   int64_t checkpoint_every = 100;
   int64_t log_every = 20;
-  int64_t stop_at = 0;           // > 0: stop (checkpointed) once this many steps are done
-  int holdout_every = 0;         // 0 = train on every episode
-  InstructorConfig model;        // vocab_size from the data; ignored for dpo (the reference's)
+  int64_t stop_at = 0;     // > 0: stop (checkpointed) once this many steps are done
+  int holdout_every = 0;   // 0 = train on every episode
+  InstructorConfig model;  // vocab_size from the data; ignored for dpo (the reference's)
   std::function<void(const InstructorProgress&)> on_progress;
 };
 
@@ -126,7 +125,7 @@ struct InstructorTrainSummary {
   int64_t examples = 0, held_out = 0, vocab = 0, parameters = 0;
   double first_loss = 0, last_loss = 0;
   double seconds = 0;
-  std::string checkpoint;        // the step directory written last
+  std::string checkpoint;  // the step directory written last
 };
 
 // Errors: those of ReadInstructorExamples and of decoding the frames; InvalidArgument for options
@@ -141,8 +140,8 @@ struct InstructorOptions {
 };
 
 struct Generation {
-  std::string text;        // "" = abstain
-  int prompt_tokens = 0;   // image + task tokens
+  std::string text;           // "" = abstain
+  int prompt_tokens = 0;      // image + task tokens
   int completion_tokens = 0;  // pieces + <eos> (when produced)
   double ms = 0;
 };
@@ -178,7 +177,7 @@ std::string ParaphraseTask(const std::string& task);
 
 struct InstructorEvalOptions {
   std::string checkpoint;
-  std::string sft;          // a softmax/top1 SFT directory with examples.jsonl
+  std::string sft;            // a softmax/top1 SFT directory with examples.jsonl
   bool all_examples = false;  // evaluate every example, not only the checkpoint's held-out episodes
   int threads = 1;
 };

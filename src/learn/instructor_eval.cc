@@ -31,8 +31,8 @@ double RougeL(const std::string& candidate, const std::string& reference) {
 
 std::string ParaphraseTask(const std::string& task) {
   static const std::vector<std::pair<std::string, std::string>> kSwaps = {
-      {"pick up", "grab"}, {"pick", "grab"},   {"place", "put"},      {"put", "set"},   {"move", "shift"},
-      {"push", "shove"},   {"open", "pull open"}, {"close", "shut"},   {"cube", "block"}, {"bowl", "dish"},
+      {"pick up", "grab"},  {"pick", "grab"},      {"place", "put"},       {"put", "set"},    {"move", "shift"},
+      {"push", "shove"},    {"open", "pull open"}, {"close", "shut"},      {"cube", "block"}, {"bowl", "dish"},
       {"table", "surface"}, {"left", "left-hand"}, {"right", "right-hand"}};
   std::string out = " " + task + " ";
   for (auto& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -141,7 +141,8 @@ Result<nlohmann::json> EvaluateInstructor(const InstructorEvalOptions& o) {
   std::set<int64_t> held;
   if (train.contains("held_out_episodes") && train["held_out_episodes"].is_array())
     for (const auto& e : train["held_out_episodes"]) held.insert(e.get<int64_t>());
-  const bool same_sft = fs::weakly_canonical(sft) == fs::weakly_canonical(train.value("sft", std::string("/nonexistent")));
+  const bool same_sft =
+      fs::weakly_canonical(sft) == fs::weakly_canonical(train.value("sft", std::string("/nonexistent")));
   std::vector<EvalExample> eval;
   std::string line;
   size_t n = 0;

@@ -1,17 +1,15 @@
 #include "learn/instructor_server.h"
 
-#include <utility>  // Boost 1.74's asio headers use std::exchange without including it
+#include <spdlog/spdlog.h>
 
+#include <atomic>
 #include <boost/asio.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
-
-#include <atomic>
 #include <ctime>
 #include <optional>
 #include <thread>
-
-#include <spdlog/spdlog.h>
+#include <utility>  // Boost 1.74's asio headers use std::exchange without including it
 
 #include "common/base64.h"
 #include "video/frames.h"
@@ -75,7 +73,8 @@ HttpAnswer Chat(LearnedInstructor& instructor, const InstructorServerOptions& o,
     return Invalid("messages must be a non-empty list", "messages");
   const json* user = nullptr;
   for (const auto& m : j["messages"]) {
-    if (!m.is_object() || !m.contains("role") || !m["role"].is_string()) return Invalid("a message has no role", "messages");
+    if (!m.is_object() || !m.contains("role") || !m["role"].is_string())
+      return Invalid("a message has no role", "messages");
     if (m["role"] == "user") user = &m;
   }
   if (!user) return Invalid("no user message", "messages");
@@ -87,7 +86,8 @@ HttpAnswer Chat(LearnedInstructor& instructor, const InstructorServerOptions& o,
     task = content.get<std::string>();
   } else if (content.is_array()) {
     for (const auto& p : content) {
-      const std::string type = p.is_object() && p.contains("type") && p["type"].is_string() ? p["type"].get<std::string>() : "";
+      const std::string type =
+          p.is_object() && p.contains("type") && p["type"].is_string() ? p["type"].get<std::string>() : "";
       if (type == "text") {
         if (!p.contains("text") || !p["text"].is_string()) return Invalid("a text part has no text", "messages");
         if (!task.empty()) task += "\n";
@@ -117,17 +117,19 @@ HttpAnswer Chat(LearnedInstructor& instructor, const InstructorServerOptions& o,
     return Error(500, g.status().message(), "server_error");
   }
   static std::atomic<int64_t> counter{0};
-  json reply = {{"id", "chatcmpl-demian-" + std::to_string(++counter)},
-                {"object", "chat.completion"},
-                {"created", static_cast<int64_t>(std::time(nullptr))},
-                {"model", j.contains("model") && j["model"].is_string() ? j["model"].get<std::string>() : o.model},
-                {"choices", json::array({{{"index", 0},
-                                          {"message", {{"role", "assistant"}, {"content", g->text}}},
-                                          {"finish_reason", "stop"}}})},
-                {"usage", {{"prompt_tokens", g->prompt_tokens},
-                           {"completion_tokens", g->completion_tokens},
-                           {"total_tokens", g->prompt_tokens + g->completion_tokens}}},
-                {"demian", {{"infer_ms", g->ms}, {"step", instructor.step()}}}};
+  json reply = {
+      {"id", "chatcmpl-demian-" + std::to_string(++counter)},
+      {"object", "chat.completion"},
+      {"created", static_cast<int64_t>(std::time(nullptr))},
+      {"model", j.contains("model") && j["model"].is_string() ? j["model"].get<std::string>() : o.model},
+      {"choices",
+       json::array(
+           {{{"index", 0}, {"message", {{"role", "assistant"}, {"content", g->text}}}, {"finish_reason", "stop"}}})},
+      {"usage",
+       {{"prompt_tokens", g->prompt_tokens},
+        {"completion_tokens", g->completion_tokens},
+        {"total_tokens", g->prompt_tokens + g->completion_tokens}}},
+      {"demian", {{"infer_ms", g->ms}, {"step", instructor.step()}}}};
   return {200, reply.dump()};
 }
 
@@ -141,7 +143,9 @@ HttpAnswer HandleInstructorRequest(LearnedInstructor& instructor, const Instruct
   if (chat && method == "POST") return Chat(instructor, o, body);
   if (get_route && method == "GET") {
     if (path == "/v1/models")
-      return {200, json{{"object", "list"}, {"data", json::array({{{"id", o.model}, {"object", "model"}, {"owned_by", "demian"}}})}}.dump()};
+      return {200, json{{"object", "list"},
+                        {"data", json::array({{{"id", o.model}, {"object", "model"}, {"owned_by", "demian"}}})}}
+                       .dump()};
     return {200, json{{"status", "ok"}, {"step", instructor.step()}}.dump()};
   }
   if (chat || get_route) return Error(405, "method " + method + " not allowed on " + path, "invalid_request_error");
@@ -173,15 +177,15 @@ class Session : public std::enable_shared_from_this<Session> {
     parser_.emplace();
     parser_->body_limit(server_.options.max_body_bytes);
     stream_.expires_after(std::chrono::seconds(60));
-    http::async_read(stream_, buffer_, *parser_, [self = shared_from_this()](beast::error_code ec, size_t) {
-      self->OnRead(ec);
-    });
+    http::async_read(stream_, buffer_, *parser_,
+                     [self = shared_from_this()](beast::error_code ec, size_t) { self->OnRead(ec); });
   }
 
   void OnRead(beast::error_code ec) {
     if (ec == http::error::body_limit) {
-      HttpAnswer a = Error(413, "the request body is larger than " + std::to_string(server_.options.max_body_bytes) + " bytes",
-                           "invalid_request_error");
+      HttpAnswer a =
+          Error(413, "the request body is larger than " + std::to_string(server_.options.max_body_bytes) + " bytes",
+                "invalid_request_error");
       Send(a, /*keep_alive=*/false, 11);
       return;
     }
@@ -255,7 +259,8 @@ Result<std::unique_ptr<InstructorServer>> InstructorServer::Start(LearnedInstruc
   if (!ec) impl->acceptor->set_option(asio::socket_base::reuse_address(true), ec);
   if (!ec) impl->acceptor->bind(endpoint, ec);
   if (!ec) impl->acceptor->listen(asio::socket_base::max_listen_connections, ec);
-  if (ec) return Status::Io("cannot listen on " + options.host + ":" + std::to_string(options.port) + ": " + ec.message());
+  if (ec)
+    return Status::Io("cannot listen on " + options.host + ":" + std::to_string(options.port) + ": " + ec.message());
   impl->port = impl->acceptor->local_endpoint().port();
   Accept(*impl);
   Impl* raw = impl.get();

@@ -22,9 +22,8 @@
 
 #include <cstdint>
 #include <memory>
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "common/status.h"
 #include "learn/instructor.h"
@@ -33,7 +32,7 @@ namespace demian::learn {
 
 struct InstructorServerOptions {
   std::string host = "127.0.0.1";
-  uint16_t port = 8002;                 // 0 = a free port
+  uint16_t port = 8002;  // 0 = a free port
   size_t max_body_bytes = 16u << 20;
   std::string model = "demian-learned-instructor";  // the id /v1/models lists and replies echo
 };

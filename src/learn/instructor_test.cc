@@ -1,8 +1,10 @@
 // Tests of the learned instructor (learn/instructor.h, learn/instructor_server.h) on a toy SFT
 // directory written here: three tasks, one of them an abstain task, solid-colour frames. The
 // model is tiny (one layer, width 32) so training takes a few seconds.
-#include <gtest/gtest.h>
+#include "learn/instructor.h"
+
 #include <curl/curl.h>
+#include <gtest/gtest.h>
 #include <signal.h>
 
 #include <cmath>
@@ -10,7 +12,6 @@
 #include <fstream>
 
 #include "common/base64.h"
-#include "learn/instructor.h"
 #include "learn/instructor_server.h"
 #include "serve/openpi_client.h"
 #include "testing/fake_policy_server.h"
@@ -73,13 +74,15 @@ void WriteToySft(const fs::path& dir, int per_task) {
         content.push_back({{"type", "image_url"}, {"image_url", {{"url", name}}}});
       }
       content.push_back({{"type", "text"}, {"text", t.task}});
-      nlohmann::json m = {{"messages", {{{"role", "user"}, {"content", content}}, {{"role", "assistant"}, {"content", t.target}}}}};
+      nlohmann::json m = {
+          {"messages", {{{"role", "user"}, {"content", content}}, {{"role", "assistant"}, {"content", t.target}}}}};
       msgs << m.dump() << "\n";
       nlohmann::json captions = {{"physical_motion", t.target.empty() ? "The arm pushes." : t.target},
                                  {"scene_composition", "A " + t.task.substr(t.task.rfind(' ') + 1) + " on a table."}};
-      meta << nlohmann::json{{"episode", episode}, {"task", t.task}, {"reward_task", t.task},
-                             {"aspect", t.target.empty() ? "" : "physical_motion"}, {"abstain", t.target.empty()},
-                             {"best_aspects", {"physical_motion"}}, {"captions", captions}}
+      meta << nlohmann::json{{"episode", episode},          {"task", t.task},
+                             {"reward_task", t.task},       {"aspect", t.target.empty() ? "" : "physical_motion"},
+                             {"abstain", t.target.empty()}, {"best_aspects", {"physical_motion"}},
+                             {"captions", captions}}
                   .dump()
            << "\n";
       ++episode;
@@ -178,7 +181,8 @@ TEST(InstructorTest, CheckpointRoundTripsAndResumeEqualsAnUninterruptedRun) {
   auto a = LearnedInstructor::Load(o.out, {1});
   auto b = LearnedInstructor::Load(whole.out, {1});
   ASSERT_TRUE(a.ok() && b.ok());
-  for (const auto& t : ToyTasks()) EXPECT_EQ((*a)->Answer(t.task, Frames(t))->text, (*b)->Answer(t.task, Frames(t))->text);
+  for (const auto& t : ToyTasks())
+    EXPECT_EQ((*a)->Answer(t.task, Frames(t))->text, (*b)->Answer(t.task, Frames(t))->text);
   // Other data in the same directory is refused.
   auto other = o;
   other.model.width = 16;
@@ -204,7 +208,9 @@ void WriteToyDpo(const fs::path& dir, int per_task) {
         return nlohmann::json::array({{{"role", "assistant"}, {"content", {{{"type", "text"}, {"text", text}}}}}});
       };
       out << nlohmann::json{{"images", images},
-                            {"prompt", {{{"role", "user"}, {"content", {{{"type", "image"}}, {{"type", "text"}, {"text", t.task}}}}}}},
+                            {"prompt",
+                             {{{"role", "user"},
+                               {"content", {{{"type", "image"}}, {{"type", "text"}, {"text", t.task}}}}}}},
                             {"chosen", turn(t.target)},
                             {"rejected", turn(rejected)}}
                  .dump()
@@ -297,10 +303,11 @@ TEST(InstructorServerTest, AnswersChatCompletionsAndRejectsMalformedRequests) {
   std::string body;
   curl_easy_setopt(curl, CURLOPT_URL, url.c_str());
   curl_easy_setopt(curl, CURLOPT_POSTFIELDS, big.c_str());
-  curl_easy_setopt(curl, CURLOPT_WRITEFUNCTION, +[](char* p, size_t s, size_t n, void* u) {
-    static_cast<std::string*>(u)->append(p, s * n);
-    return s * n;
-  });
+  curl_easy_setopt(
+      curl, CURLOPT_WRITEFUNCTION, +[](char* p, size_t s, size_t n, void* u) {
+        static_cast<std::string*>(u)->append(p, s * n);
+        return s * n;
+      });
   curl_easy_setopt(curl, CURLOPT_WRITEDATA, &body);
   ASSERT_EQ(curl_easy_perform(curl), CURLE_OK);
   long code = 0;
@@ -333,12 +340,12 @@ TEST(InstructorServeTest, ServeSplicesTheLearnedCaption) {
   EXPECT_EQ(serve.Stop(SIGTERM), 0);
 
   // demian instruct --backend learned: the same answer on the command line; nothing on abstain.
-  auto r = testing::RunDemian({"instruct", "--backend", "learned", "--checkpoint", ToyCheckpoint(), "--task",
-                               ToyTasks()[0].task});
+  auto r = testing::RunDemian(
+      {"instruct", "--backend", "learned", "--checkpoint", ToyCheckpoint(), "--task", ToyTasks()[0].task});
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(r.out, ToyTasks()[0].target + "\n");
-  r = testing::RunDemian({"instruct", "--backend", "learned", "--checkpoint", ToyCheckpoint(), "--task",
-                          ToyTasks()[1].task});
+  r = testing::RunDemian(
+      {"instruct", "--backend", "learned", "--checkpoint", ToyCheckpoint(), "--task", ToyTasks()[1].task});
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(r.out, "");
   // --evaluate on every example of the training SFT directory (nothing was held out).

@@ -50,7 +50,8 @@ Status PrepareCheckpointDir(const fs::path& out, const nlohmann::json& meta) {
   if (fs::exists(out / "config.json", ec)) {
     DEMIAN_ASSIGN_OR_RETURN(auto old, ReadJson(out / "config.json"));
     if (CheckpointIdentity(old) != CheckpointIdentity(meta))
-      return Status::InvalidArgument(out.string() + " holds a checkpoint trained with other data or configuration; "
+      return Status::InvalidArgument(out.string() +
+                                     " holds a checkpoint trained with other data or configuration; "
                                      "use a new --out (or delete it)");
   }
   return WriteFileAtomic(out / "config.json", meta.dump(2) + "\n");

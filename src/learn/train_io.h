@@ -9,13 +9,13 @@
 // Thread-safety: free functions; one writer per checkpoint directory.
 #pragma once
 
+#include <torch/torch.h>
+
 #include <cstdint>
 #include <filesystem>
 #include <memory>
-#include <string>
-
 #include <nlohmann/json.hpp>
-#include <torch/torch.h>
+#include <string>
 
 #include "common/status.h"
 

@@ -4,16 +4,15 @@
 #include <poll.h>
 #include <signal.h>
 #include <spawn.h>
+#include <spdlog/spdlog.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <cstring>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
-#include <spdlog/spdlog.h>
 
 #include "common/paths.h"
 
@@ -52,10 +51,12 @@ void Reap(pid_t pid) {
 
 Result<std::unique_ptr<InstructionSource>> MakeLearnedSource(const InstructionSourceOptions& options) {
   if (options.checkpoint.empty())
-    return Status::InvalidArgument("--instructor learned needs --checkpoint (a demian train-instructor --out directory)");
+    return Status::InvalidArgument(
+        "--instructor learned needs --checkpoint (a demian train-instructor --out directory)");
   const std::string bin = LearnBinary();
-  std::vector<std::string> args = {bin, "instructor-server", "--checkpoint", options.checkpoint, "--listen",
-                                   "127.0.0.1:0", "--threads", std::to_string(options.learned_threads)};
+  std::vector<std::string> args = {
+      bin,        "instructor-server", "--checkpoint", options.checkpoint,
+      "--listen", "127.0.0.1:0",       "--threads",    std::to_string(options.learned_threads)};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -78,14 +79,17 @@ Result<std::unique_ptr<InstructionSource>> MakeLearnedSource(const InstructionSo
   const auto deadline = std::chrono::steady_clock::now() + options.learned_startup;
   bool eof = false;
   while (line.find('\n') == std::string::npos && !eof) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) break;
     pollfd p{fds[0], POLLIN, 0};
     if (poll(&p, 1, static_cast<int>(left.count())) <= 0) continue;
     char buf[512];
     const ssize_t n = read(fds[0], buf, sizeof buf);
-    if (n <= 0) eof = true;
-    else line.append(buf, static_cast<size_t>(n));
+    if (n <= 0)
+      eof = true;
+    else
+      line.append(buf, static_cast<size_t>(n));
   }
   close(fds[0]);  // later output goes nowhere (the server prints nothing else on stdout)
   auto j = nlohmann::json::parse(line.substr(0, line.find('\n')), nullptr, false);

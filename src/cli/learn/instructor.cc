@@ -1,15 +1,15 @@
 // `demian train-instructor`, `demian instructor-server` and `demian evaluate-instructor`: the learned
 // instructor (learn/instructor.h, learn/instructor_server.h).
-#include <CLI/CLI.hpp>
+#include "learn/instructor.h"
+
 #include <signal.h>
-
-#include <cstdio>
-
-#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+
 #include "cli/command.h"
-#include "learn/instructor.h"
 #include "learn/instructor_server.h"
 #include "learn/runtime.h"
 #include "serve/setup.h"
@@ -18,8 +18,9 @@ namespace demian::cli {
 namespace {
 
 int RunTrainInstructor(int argc, char** argv) {
-  CLI::App app{"Train the learned instructor (frames + task -> annotation or abstain) on demian sft's data;\n"
-               "rerun the same command to resume"};
+  CLI::App app{
+      "Train the learned instructor (frames + task -> annotation or abstain) on demian sft's data;\n"
+      "rerun the same command to resume"};
   learn::InstructorTrainOptions o;
   auto& m = o.model;
   app.add_option("--sft", o.sft, "demian sft --out directory (messages.jsonl, or dpo_trl.jsonl for --recipe dpo)")
@@ -39,7 +40,8 @@ int RunTrainInstructor(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--checkpoint-every", o.checkpoint_every, "steps between checkpoints")->capture_default_str();
   app.add_option("--log-every", o.log_every, "steps between progress lines")->capture_default_str();
-  app.add_option("--stop-at", o.stop_at, "stop (with a checkpoint) once this many steps are done")->capture_default_str();
+  app.add_option("--stop-at", o.stop_at, "stop (with a checkpoint) once this many steps are done")
+      ->capture_default_str();
   app.add_option("--holdout-every", o.holdout_every, "hold out every N-th episode for evaluate-instructor (0 = none)")
       ->capture_default_str();
   app.add_option("--image-size", m.image_size, "frames are shrunk to this many pixels a side")->capture_default_str();
@@ -57,17 +59,25 @@ int RunTrainInstructor(int argc, char** argv) {
   };
   auto s = learn::TrainInstructor(o);
   if (!s.ok()) return Fail("train-instructor", s.status());
-  nlohmann::json j = {{"out", o.out},           {"checkpoint", s->checkpoint}, {"steps", s->steps},
-                      {"resumed_from", s->resumed_from}, {"examples", s->examples}, {"held_out_episodes", s->held_out},
-                      {"vocab", s->vocab},      {"parameters", s->parameters}, {"first_loss", s->first_loss},
-                      {"last_loss", s->last_loss}, {"seconds", s->seconds}};
+  nlohmann::json j = {{"out", o.out},
+                      {"checkpoint", s->checkpoint},
+                      {"steps", s->steps},
+                      {"resumed_from", s->resumed_from},
+                      {"examples", s->examples},
+                      {"held_out_episodes", s->held_out},
+                      {"vocab", s->vocab},
+                      {"parameters", s->parameters},
+                      {"first_loss", s->first_loss},
+                      {"last_loss", s->last_loss},
+                      {"seconds", s->seconds}};
   std::puts(j.dump().c_str());
   return 0;
 }
 
 int RunInstructorServer(int argc, char** argv) {
-  CLI::App app{"Serve a learned-instructor checkpoint over OpenAI chat-completions (POST /v1/chat/completions,\n"
-               "GET /healthz, GET /v1/models); prints one JSON line with the port when listening"};
+  CLI::App app{
+      "Serve a learned-instructor checkpoint over OpenAI chat-completions (POST /v1/chat/completions,\n"
+      "GET /healthz, GET /v1/models); prints one JSON line with the port when listening"};
   std::string checkpoint, listen = "127.0.0.1:8002";
   learn::InstructorOptions io;
   learn::InstructorServerOptions so;
@@ -92,7 +102,7 @@ int RunInstructorServer(int argc, char** argv) {
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   auto server = learn::InstructorServer::Start(**ins, so);
   if (!server.ok()) return Fail("instructor-server", server.status());
-  nlohmann::json ready = {{"event", "listening"}, {"host", so.host}, {"port", (*server)->port()},
+  nlohmann::json ready = {{"event", "listening"},     {"host", so.host},        {"port", (*server)->port()},
                           {"checkpoint", checkpoint}, {"step", (*ins)->step()}, {"model", so.model}};
   std::printf("%s\n", ready.dump().c_str());
   std::fflush(stdout);
@@ -106,9 +116,10 @@ int RunInstructorServer(int argc, char** argv) {
 }
 
 int RunEvaluateInstructor(int argc, char** argv) {
-  CLI::App app{"Offline figures of a learned instructor on the held-out episodes of a softmax/top1 SFT directory\n"
-               "(aspect agreement with the per-task argmax, abstain precision/recall, exact match, ROUGE-L, latency;\n"
-               "the same on paraphrased task texts); JSON on stdout"};
+  CLI::App app{
+      "Offline figures of a learned instructor on the held-out episodes of a softmax/top1 SFT directory\n"
+      "(aspect agreement with the per-task argmax, abstain precision/recall, exact match, ROUGE-L, latency;\n"
+      "the same on paraphrased task texts); JSON on stdout"};
   learn::InstructorEvalOptions o;
   app.add_option("--checkpoint", o.checkpoint, "checkpoint directory (demian train-instructor --out)")->required();
   app.add_option("--sft", o.sft, "SFT directory with examples.jsonl (default: the one the checkpoint was trained on)");
