@@ -182,7 +182,7 @@ endif()
 demian_module(learn    OUTSIDE_CORE DEPS common sql dataset video serve)
 target_link_libraries(demian_learn PRIVATE torch)
 if(TARGET demian_learn_test)
-  target_link_libraries(demian_learn_test PRIVATE torch)
+  target_link_libraries(demian_learn_test PRIVATE torch demian_fake_policy_server)
 endif()
 
 # The source tree's absolute path is compiled into one file only (common/paths.cc, the
@@ -236,6 +236,7 @@ if(DEMIAN_BUILD_BENCH)
       target_link_libraries(${bn} PRIVATE demian_core demian_fake_policy_server benchmark::benchmark CLI11::CLI11)
     endforeach()
     target_link_libraries(learn_bench PRIVATE demian_learn)
+    target_link_libraries(instructor_bench PRIVATE demian_learn)
   endif()
 endif()
 
