@@ -17,6 +17,7 @@ std::vector<std::string> OrderedConditions(const std::vector<std::string>& prese
   };
   for (auto c : kTrainingConditions) add(c);
   add("instructor");
+  add("learned_instructor");
   add("random");
   for (const auto& c : present)
     if (c != "oracle" && std::find(order.begin(), order.end(), c) == order.end()) order.push_back(c);

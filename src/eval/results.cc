@@ -55,6 +55,8 @@ const std::map<std::string, std::string>& Aliases() {
       {"w_instructor", "instructor"},
       {"with_instructor", "instructor"},
       {"sft_instructor", "instructor"},
+      {"learned_instructor", "learned_instructor"},
+      {"w_learned_instructor", "learned_instructor"},
       {"random", "random"},
       {"random_aspect", "random"},
       {"random_per_episode_aspect", "random"},
@@ -81,6 +83,7 @@ std::string DisplayCondition(std::string_view c) {
   if (c == "arm_pose") return "Arm Pose";
   if (c == "reasoning") return "Reasoning";
   if (c == "instructor") return "w/ instructor";
+  if (c == "learned_instructor") return "w/ learned instructor";
   if (c == "random") return "Random aspect";
   if (c == "oracle") return "Per-task Best (oracle)";
   return std::string(c);
