@@ -36,6 +36,12 @@ struct Registrar {
 // Prints "demian <command>: <status message>" to stderr and returns the exit code for it.
 int Fail(const std::string& command, const Status& status);
 
+// For commands that serve until interrupted. BlockTerminationSignals blocks SIGINT and SIGTERM in
+// the calling thread; call it before any thread starts, so every thread inherits the mask and
+// WaitForTerminationSignal (which returns the signal that came) is their only receiver.
+void BlockTerminationSignals();
+int WaitForTerminationSignal();
+
 }  // namespace demian::cli
 
 #define DEMIAN_COMMAND(name, summary, fn) \

@@ -1,4 +1,7 @@
 // The `demian` binary: dispatches to the subcommand registered under argv[1].
+#include <pthread.h>
+#include <signal.h>
+
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
@@ -17,6 +20,28 @@ std::vector<Command>& Commands() {
 int Fail(const std::string& command, const Status& status) {
   std::fprintf(stderr, "demian %s: %s\n", command.c_str(), status.ToString().c_str());
   return ExitCodeFor(status);
+}
+
+namespace {
+sigset_t TerminationSignals() {
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  return signals;
+}
+}  // namespace
+
+void BlockTerminationSignals() {
+  sigset_t signals = TerminationSignals();
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+}
+
+int WaitForTerminationSignal() {
+  sigset_t signals = TerminationSignals();
+  int sig = 0;
+  sigwait(&signals, &sig);
+  return sig;
 }
 
 }  // namespace demian::cli

@@ -1,5 +1,4 @@
 // `demian serve`: the asynchronous instructor proxy in front of an openpi policy server.
-#include <signal.h>
 
 #include <cstdio>
 #include <string>
@@ -60,13 +59,7 @@ int RunServe(int argc, char** argv) {
   ProxyOptions& po = setup->proxy;
   if (setup->source) spdlog::info("instructor: {}", setup->source->Describe());
 
-  // Block the signals before any thread starts, so they all inherit the mask and sigwait below
-  // is the only receiver.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  cli::BlockTerminationSignals();  // before any thread starts
 
   auto proxy = Proxy::Start(po, std::move(setup->source));
   if (!proxy.ok()) return cli::Fail("serve", proxy.status());
@@ -76,8 +69,7 @@ int RunServe(int argc, char** argv) {
   std::fflush(stdout);
   spdlog::info("listening on {}:{} -> {} (mode {})", po.listen_host, (*proxy)->port(), s.upstream, s.mode);
 
-  int sig = 0;
-  sigwait(&signals, &sig);
+  const int sig = cli::WaitForTerminationSignal();
   spdlog::info("signal {}: shutting down", sig);
   (*proxy)->Stop();
   nlohmann::json summary = (*proxy)->Summary();

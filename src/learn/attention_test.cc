@@ -20,23 +20,14 @@ namespace {
 using demian::testing::RunDemian;
 using demian::testing::TempDir;
 
-// Three-episode shared sample -> kinematic annotations -> mix -> a 3-step tiny policy, once per
-// test process.
+// testing::MixedSampleDataset -> a 3-step tiny policy, once per test process.
 const std::string& TinyCheckpoint() {
   static std::unique_ptr<TempDir> dir;
   static std::string path;
   if (!dir) {
     dir = std::make_unique<TempDir>("attention");
-    std::string error;
-    const std::string sample = demian::testing::SampleDataset({"--episodes", "3", "--size", "32x32"}, "ds", &error);
-    EXPECT_FALSE(sample.empty()) << error;
-    const std::string store = *dir / "ann.duckdb", mixed = *dir / "mixed";
-    auto r = RunDemian({"annotate", sample, "--store", store, "--backend", "kinematic", "--strategy", "gripper"});
-    EXPECT_EQ(r.exit_code, 0) << r.err;
-    r = RunDemian({"mix", "--store", store, "--out", mixed, "--seed", "1"});
-    EXPECT_EQ(r.exit_code, 0) << r.err;
     TrainOptions o;
-    o.dataset = mixed;
+    o.dataset = demian::testing::MixedSampleDataset();
     o.out = *dir / "ckpt";
     o.steps = 3;
     o.batch = 4;

@@ -62,29 +62,11 @@ TEST(DemosTest, DownscaleAveragesBlocks) {
             (std::vector<std::string>{"observation/image", "observation/wrist_image", "observation/image_2"}));
 }
 
-// The shared sample (3 episodes, 32x32; testing::SampleDataset) -> annotate (kinematic) -> mix,
-// once per test process.
-const std::string& MixedDataset() {
-  static std::unique_ptr<TempDir> dir;
-  static std::string path;
-  if (!dir) {
-    dir = std::make_unique<TempDir>("learn");
-    std::string error;
-    const std::string sample = demian::testing::SampleDataset({"--episodes", "3", "--size", "32x32"}, "ds", &error);
-    EXPECT_FALSE(sample.empty()) << error;
-    const std::string store = *dir / "ann.duckdb", mixed = *dir / "mixed";
-    auto r = RunDemian({"annotate", sample, "--store", store, "--backend", "kinematic", "--strategy", "gripper"});
-    EXPECT_EQ(r.exit_code, 0) << r.err;
-    r = RunDemian({"mix", "--store", store, "--out", mixed, "--seed", "1"});
-    EXPECT_EQ(r.exit_code, 0) << r.err;
-    path = mixed;
-  }
-  return path;
-}
+using demian::testing::MixedSampleDataset;
 
 TrainOptions TinyOptions(const std::string& out) {
   TrainOptions o;
-  o.dataset = MixedDataset();
+  o.dataset = MixedSampleDataset();
   o.out = out;
   o.steps = 20;
   o.batch = 8;
@@ -106,7 +88,7 @@ TrainOptions TinyOptions(const std::string& out) {
 }
 
 TEST(DemosTest, LoadsTheMixedDatasetWithPromptsSplit) {
-  auto d = LoadDemos(MixedDataset(), DemoOptions{16, 0, 1});
+  auto d = LoadDemos(MixedSampleDataset(), DemoOptions{16, 0, 1});
   ASSERT_TRUE(d.ok()) << d.status().ToString();
   EXPECT_EQ(d->cameras.size(), 2u);
   EXPECT_EQ(d->state_dim, 4);
@@ -273,7 +255,7 @@ TEST(PolicyServerTest, SpeaksTheOpenpiProtocol) {
 
 TEST(PolicyCliTest, TrainsAndServesFromTheCommandLine) {
   TempDir out("cli");
-  auto r = RunDemian({"train", "--dataset", MixedDataset(), "--out", out / "ckpt", "--steps", "4", "--batch", "4",
+  auto r = RunDemian({"train", "--dataset", MixedSampleDataset(), "--out", out / "ckpt", "--steps", "4", "--batch", "4",
                       "--log-every", "2", "--threads", "1", "--image-size", "16", "--image-grid", "2", "--width", "32",
                       "--heads", "2", "--layers", "1", "--euler-steps", "2"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -283,7 +265,7 @@ TEST(PolicyCliTest, TrainsAndServesFromTheCommandLine) {
   ASSERT_TRUE(j.is_object()) << r.out;
   EXPECT_EQ(j["steps"], 4);
   EXPECT_NE(r.err.find(" fm "), std::string::npos) << "the progress line shows the loss components";
-  EXPECT_EQ(RunDemian({"train", "--dataset", MixedDataset(), "--out", out / "x", "--steps", "0"}).exit_code, 2);
+  EXPECT_EQ(RunDemian({"train", "--dataset", MixedSampleDataset(), "--out", out / "x", "--steps", "0"}).exit_code, 2);
   EXPECT_EQ(RunDemian({"policy", "--checkpoint", out / "missing"}).exit_code, 1);
 
   demian::testing::Background server({demian::testing::DemianBin(), "policy", "--checkpoint", out / "ckpt", "--listen",

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <memory>
 
 #include "testing/testing.h"
 
@@ -105,6 +106,24 @@ std::string SampleDataset(const std::vector<std::string>& options, const std::st
   ::flock(fd, LOCK_UN);
   ::close(fd);
   return result;
+}
+
+const std::string& MixedSampleDataset() {
+  static std::unique_ptr<TempDir> dir;
+  static std::string path;
+  if (!dir) {
+    dir = std::make_unique<TempDir>("mixed");
+    std::string error;
+    const std::string sample = SampleDataset({"--episodes", "3", "--size", "32x32"}, "ds", &error);
+    EXPECT_FALSE(sample.empty()) << error;
+    const std::string store = *dir / "ann.duckdb", mixed = *dir / "mixed";
+    auto r = RunDemian({"annotate", sample, "--store", store, "--backend", "kinematic", "--strategy", "gripper"});
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    r = RunDemian({"mix", "--store", store, "--out", mixed, "--seed", "1"});
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    path = mixed;
+  }
+  return path;
 }
 
 }  // namespace demian::testing

@@ -90,6 +90,12 @@ std::string FixturePath(const std::string& rel);
 std::string SampleDataset(const std::vector<std::string>& options, const std::string& name = "ds",
                           std::string* error = nullptr);
 
+// The shared sample of 3 episodes at 32x32 (SampleDataset) annotated with the kinematic backend
+// (--strategy gripper) and mixed (`demian mix --seed 1`): a small LeRobot dataset to train on.
+// Made once per test process under a TempDir; returns its path ("" with a failed expectation when
+// a step fails). Thread-compatible: call it from the test thread.
+const std::string& MixedSampleDataset();
+
 std::string ReadFile(const std::string& path);
 void WriteFile(const std::string& path, const std::string& content);
 

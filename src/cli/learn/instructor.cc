@@ -2,7 +2,6 @@
 // instructor (learn/instructor.h, learn/instructor_server.h).
 #include "learn/instructor.h"
 
-#include <signal.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
@@ -95,11 +94,7 @@ int RunInstructorServer(int argc, char** argv) {
   so.port = addr->second;
   auto ins = learn::LearnedInstructor::Load(checkpoint, io);
   if (!ins.ok()) return Fail("instructor-server", ins.status());
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  BlockTerminationSignals();
   auto server = learn::InstructorServer::Start(**ins, so);
   if (!server.ok()) return Fail("instructor-server", server.status());
   nlohmann::json ready = {{"event", "listening"},     {"host", so.host},        {"port", (*server)->port()},
@@ -108,8 +103,7 @@ int RunInstructorServer(int argc, char** argv) {
   std::fflush(stdout);
   spdlog::info("learned instructor {} (step {}) listening on {}:{}", checkpoint, (*ins)->step(), so.host,
                (*server)->port());
-  int sig = 0;
-  sigwait(&signals, &sig);
+  const int sig = WaitForTerminationSignal();
   spdlog::info("signal {}: shutting down after {} requests", sig, (*server)->requests());
   (*server)->Stop();
   return 0;

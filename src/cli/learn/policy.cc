@@ -1,7 +1,6 @@
 // `demian policy`: serve a `demian train` checkpoint over the openpi websocket protocol. See
 // learn/policy_server.h.
 #include <CLI/CLI.hpp>
-#include <signal.h>
 
 #include <cstdio>
 
@@ -12,6 +11,7 @@
 #include "learn/runtime.h"
 #include "learn/policy.h"
 #include "learn/policy_server.h"
+#include "serve/setup.h"
 
 namespace demian::cli {
 namespace {
@@ -27,24 +27,14 @@ int RunPolicy(int argc, char** argv) {
   DEMIAN_PARSE(app, argc, argv);
   learn::RelaunchWithPassiveOpenMp(argc, argv, "demian");  // see learn/runtime.h
   learn::PolicyServerOptions so;
-  auto colon = listen.rfind(':');
-  if (colon == std::string::npos) return Fail("policy", Status::InvalidArgument("--listen must be HOST:PORT"));
-  so.host = listen.substr(0, colon);
-  try {
-    int port = std::stoi(listen.substr(colon + 1));
-    if (port < 0 || port > 65535) throw std::out_of_range("port");
-    so.port = static_cast<uint16_t>(port);
-  } catch (const std::exception&) {
-    return Fail("policy", Status::InvalidArgument("--listen port in '" + listen + "' is not a port number"));
-  }
+  auto addr = serve::ParseListenAddress(listen);
+  if (!addr.ok()) return Fail("policy", addr.status());
+  so.host = addr->first;
+  so.port = addr->second;
   auto policy = learn::Policy::Load(checkpoint, po);
   if (!policy.ok()) return Fail("policy", policy.status());
 
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  BlockTerminationSignals();
   auto server = learn::PolicyServer::Start(**policy, so);
   if (!server.ok()) return Fail("policy", server.status());
   const auto& meta = (*policy)->meta();
@@ -56,8 +46,7 @@ int RunPolicy(int argc, char** argv) {
   std::fflush(stdout);
   spdlog::info("policy {} (step {}) listening on {}:{}", (*policy)->step_dir(), (*policy)->step(), so.host,
                (*server)->port());
-  int sig = 0;
-  sigwait(&signals, &sig);
+  const int sig = WaitForTerminationSignal();
   spdlog::info("signal {}: shutting down after {} requests", sig, (*server)->requests());
   (*server)->Stop();
   return 0;
