@@ -40,6 +40,9 @@ int RunEval(int argc, char** argv) {
                  "first layout seed (seeds FIRST .. FIRST+SEEDS-1; e.g. held-out seeds for a reward table)")
       ->check(CLI::Range(0, 1 << 30));
   app.add_option("--episodes", o.episodes, "episodes per seed (default: the suite's, 20)");
+  app.add_flag("--training-layouts", o.training_layouts,
+               "diagnostic: lay out seed S episode e of the k-th of K --tasks as episode e*K+k of\n"
+               "`demian sample --seed S --tasks (same list)` (the demonstrations' layouts, not the test layouts)");
   app.add_option("--condition", o.condition,
                  "baseline | fixed:ASPECT | random | instructor | fix | dynamic | dynamic-instructor (composite);\n"
                  "several comma-separated run in one go (e.g. baseline,fixed:physical_motion,...)")

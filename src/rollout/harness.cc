@@ -88,6 +88,7 @@ struct EpisodeSpec {
   int task_index = 0;       // atomic index (atomic tasks) or composite index
   bool composite = false;
   int seed = 0, episode = 0;
+  int sample_episode = -1;  // training_layouts: the `demian sample` episode whose layout this is
   int step_limit = 400;
   std::string id;           // file-safe
 };
@@ -115,6 +116,8 @@ struct EpisodeOutcome {
 sample::Layout LayoutFor(const sample::TaskSuite& suite, const EpisodeSpec& s) {
   std::vector<const sample::AtomicTask*> tasks;
   for (int p : s.phases) tasks.push_back(&suite.atomic[p]);
+  // `demian sample --seed SEED` lays out its episode i with MakeLayout(SEED, i, needs of its task).
+  if (s.sample_episode >= 0) return sample::MakeLayout(static_cast<uint64_t>(s.seed), s.sample_episode, sample::NeedsOf(tasks));
   sample::Rng mix(kEvalSalt ^ static_cast<uint64_t>(s.seed));
   return sample::MakeLayout(mix.Next() ^ Fnv1a(s.name), s.episode, sample::NeedsOf(tasks));
 }
@@ -613,7 +616,10 @@ Result<std::vector<EpisodeSpec>> MakeSpecs(const EvalOptions& o, const sample::T
   for (size_t ci = 0; ci < conditions.size(); ++ci) {
     const Condition& c = conditions[ci];
     DEMIAN_ASSIGN_OR_RETURN(std::vector<int> chosen, ChosenTasks(o, suite, c, conditions));
-    for (int k : chosen) {
+    if (o.training_layouts && c.composite)
+      return Status::InvalidArgument("--training-layouts applies to atomic tasks (demian sample records no composite)");
+    for (size_t position = 0; position < chosen.size(); ++position) {
+      const int k = chosen[position];
       for (int seed = o.first_seed; seed < o.first_seed + seeds; ++seed) {
         for (int e = 0; e < episodes; ++e) {
           EpisodeSpec s;
@@ -635,6 +641,8 @@ Result<std::vector<EpisodeSpec>> MakeSpecs(const EvalOptions& o, const sample::T
           if (o.step_limit > 0) s.step_limit = o.step_limit;
           s.seed = seed;
           s.episode = e;
+          // demian sample cycles through its --tasks: episode i does the (i mod K)-th of K.
+          if (o.training_layouts) s.sample_episode = e * static_cast<int>(chosen.size()) + static_cast<int>(position);
           s.id = fmt::format("{}_{}_s{}_e{:03d}", FileSafe(s.name), FileSafe(c.results_name), seed, e);
           specs.push_back(std::move(s));
         }

@@ -74,6 +74,12 @@ struct EvalOptions {
   std::vector<std::string> tasks;     // names or texts; empty = every task of the condition's kind
   int seeds = 0;                      // 0 = the suite's default (5)
   int first_seed = 0;                 // layout seeds first_seed .. first_seed + seeds - 1
+  // The training layouts instead of the evaluation stream: seed S, episode e of the k-th of the K
+  // selected atomic tasks gets the layout of episode e*K + k of `demian sample --seed S --tasks
+  // (the same tasks, in the same order)` (every atomic task when --tasks is empty, as in sample).
+  // A diagnostic (does the policy reproduce its own demonstrations?); test results use the
+  // evaluation stream.
+  bool training_layouts = false;
   int episodes = 0;                   // per seed; 0 = the suite's default (20)
   std::string condition = "baseline";  // one condition or a comma-separated list
   std::string label = "baseline";     // composite conditions: results condition LABEL-MODE

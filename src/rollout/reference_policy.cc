@@ -1,10 +1,12 @@
 #include "rollout/reference_policy.h"
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <optional>
 #include <vector>
 
+#include "dataset/dataset.h"
 #include "rollout/protocol.h"
 #include "sample/scene.h"
 #include "serve/openpi_codec.h"
@@ -113,7 +115,80 @@ class RandomSession : public PolicySession {
   int horizon_;
 };
 
+class ReplaySession : public PolicySession {
+ public:
+  ReplaySession(const sample::TaskSuite& suite, const std::vector<ReplayEpisode>& episodes, const ExpertOptions& o)
+      : suite_(suite), episodes_(episodes), options_(o) {}
+
+  Result<std::string> Answer(std::string_view request) override {
+    DEMIAN_ASSIGN_OR_RETURN(ObservationView obs, ParseObservation(request));
+    if (obs.state.size() < static_cast<size_t>(kStateDim))
+      return Status::InvalidArgument("the replay policy needs \"observation/state\" float32[4]");
+    if (episode_ == nullptr) {
+      const int task = MatchPrompt(suite_, obs.prompt);
+      double best = 1e9;
+      for (const auto& e : episodes_) {
+        if (e.task != task) continue;
+        double d = 0;
+        for (int k = 0; k < 3; ++k) d = std::max(d, std::abs(e.start[k] - obs.state[k]));
+        if (d < best) best = d, episode_ = &e;
+      }
+      if (episode_ == nullptr || best > 1e-3)
+        return Status::InvalidArgument(
+            "no demonstration of this prompt's task starts at the observed end-effector position (evaluate the "
+            "dataset's layouts: demian eval --training-layouts --first-seed SEED --tasks (those of demian sample))");
+    }
+    const auto& rows = episode_->actions;
+    std::vector<Action> actions(static_cast<size_t>(options_.horizon));
+    for (int i = 0; i < options_.horizon; ++i)
+      actions[i] = rows[static_cast<size_t>(std::min<int64_t>(t_ + i, static_cast<int64_t>(rows.size()) - 1))];
+    t_ += options_.replan_steps;
+    return EncodeActions(actions, t_ >= static_cast<int64_t>(rows.size()), obs.prompt);
+  }
+
+ private:
+  const sample::TaskSuite& suite_;
+  const std::vector<ReplayEpisode>& episodes_;
+  ExpertOptions options_;
+  const ReplayEpisode* episode_ = nullptr;
+  int64_t t_ = 0;
+};
+
 }  // namespace
+
+Result<std::vector<ReplayEpisode>> LoadReplayEpisodes(const sample::TaskSuite& suite, const std::string& path) {
+  DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(path));
+  std::vector<ReplayEpisode> out;
+  for (const auto& ep : ds->episodes()) {
+    if (ep.length <= 0) continue;
+    ReplayEpisode r;
+    r.index = ep.index;
+    r.task = suite.FindAtomic(ep.task);
+    if (r.task < 0)
+      return Status::InvalidArgument(path + ": episode " + std::to_string(ep.index) + " has task '" + ep.task +
+                                     "', which is not an atomic task of " + suite.path);
+    DEMIAN_ASSIGN_OR_RETURN(auto fd, ds->ReadFrames(ep.index));
+    if (fd.state_dim < kStateDim || fd.action_dim < kActionDim || fd.frames < 1)
+      return Status::InvalidArgument(path + ": episode " + std::to_string(ep.index) +
+                                     " lacks a 4-column observation.state or action");
+    for (int k = 0; k < 3; ++k) r.start[k] = fd.State(0, k);
+    for (int64_t f = 0; f < fd.frames; ++f) {
+      Action a;
+      for (int k = 0; k < 3; ++k) a.target[k] = fd.Action(f, k);
+      a.gripper = fd.Action(f, 3);
+      r.actions.push_back(a);
+    }
+    out.push_back(std::move(r));
+  }
+  if (out.empty()) return Status::InvalidArgument(path + ": no episode with frames");
+  return out;
+}
+
+std::unique_ptr<PolicySession> MakeReplaySession(const sample::TaskSuite& suite,
+                                                 const std::vector<ReplayEpisode>& episodes,
+                                                 const ExpertOptions& options) {
+  return std::make_unique<ReplaySession>(suite, episodes, options);
+}
 
 std::unique_ptr<PolicySession> MakeExpertSession(const sample::TaskSuite& suite, const ExpertOptions& options) {
   return std::make_unique<ExpertSession>(suite, options);

@@ -14,16 +14,30 @@
 // z 0.05..0.30 m) and a random gripper command, repeated over the chunk. It never descends to
 // the button, so it stays near 0% on every task.
 //
-// Both are sessions of serve::OpenpiServer (one per connection), which speaks openpi's protocol;
+// Replay policy (a diagnostic of the action path from `demian sample` to `demian eval`): serves
+// the recorded `action` rows of a demonstration dataset open loop. On an episode's first request
+// it picks the demonstration of the prompt's task (MatchPrompt) whose first `observation.state`
+// end-effector position is nearest the observed one (the home position is jittered per layout, so
+// it identifies the layout); it fails the request when none is within 1 mm, i.e. when the harness
+// did not lay out a demonstration's episode (demian eval --training-layouts does). It then
+// returns rows t .. t+horizon-1 of that demonstration (the last row repeated past its end),
+// advancing t by `replan_steps` per request, and sets "done" once the rows run out. On the
+// demonstration's own layout this reproduces the recorded episode, so it must succeed.
+//
+// All three are sessions of serve::OpenpiServer (one per connection), which speaks openpi's protocol;
 // ReferenceServerOptions gives it their metadata frame.
 //
 // Thread-safety: a session is used by one thread. Errors: InvalidArgument for an observation a
 // session cannot act on (the expert without the privileged key), sent as openpi errors.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
+
+#include "rollout/protocol.h"
 
 #include "sample/tasks.h"
 #include "serve/openpi_server.h"
@@ -39,6 +53,20 @@ struct ExpertOptions {
 };
 std::unique_ptr<PolicySession> MakeExpertSession(const sample::TaskSuite& suite, const ExpertOptions& options);
 std::unique_ptr<PolicySession> MakeRandomSession(uint64_t seed, int horizon);
+
+struct ReplayEpisode {
+  int64_t index = 0;               // dataset episode index
+  int task = -1;                   // atomic task of the suite
+  std::array<double, 3> start{};   // observation.state x, y, z of frame 0
+  std::vector<Action> actions;     // per frame
+};
+// Every episode of a LeRobot dataset written by `demian sample` (state and action of 4 columns).
+// Errors: those of dataset::Dataset::Open/ReadFrames; InvalidArgument for an episode whose task
+// the suite does not know or whose state/action has fewer than 4 columns.
+Result<std::vector<ReplayEpisode>> LoadReplayEpisodes(const sample::TaskSuite& suite, const std::string& dataset);
+// `episodes` must outlive the session.
+std::unique_ptr<PolicySession> MakeReplaySession(const sample::TaskSuite& suite,
+                                                 const std::vector<ReplayEpisode>& episodes, const ExpertOptions& options);
 
 // The atomic task whose text occurs earliest in `prompt` (ties: the longest text), or -1.
 int MatchPrompt(const sample::TaskSuite& suite, const std::string& prompt);
