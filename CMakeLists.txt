@@ -182,7 +182,8 @@ endif()
 demian_module(learn    OUTSIDE_CORE DEPS common sql dataset video serve)
 target_link_libraries(demian_learn PRIVATE torch)
 if(TARGET demian_learn_test)
-  target_link_libraries(demian_learn_test PRIVATE torch demian_fake_policy_server)
+  # demian_sample: the decoded-frames-vs-renders check (learn_test.cc).
+  target_link_libraries(demian_learn_test PRIVATE torch demian_fake_policy_server demian_sample)
 endif()
 
 # The source tree's absolute path is compiled into one file only (common/paths.cc, the

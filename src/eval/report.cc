@@ -581,6 +581,43 @@ Result<CompositeReport> BuildCompositeReport(const Results& results, const Suite
     for (const auto& t : b.tasks)
       for (const auto& c : b.configurations)
         if (!results.Find(arch, t, c)) report.warnings.push_back(where + "task " + t + " has no '" + c + "' row");
+    // Successes of metric m (index into phase_sr, or the full task) in a row with episode counts.
+    auto successes = [](const Record& r, size_t m, bool full) -> std::optional<std::pair<int64_t, int64_t>> {
+      if (!r.trials || *r.trials <= 0 || (!full && m >= r.phase_sr.size())) return std::nullopt;
+      const Ratio k = (full ? r.sr : r.phase_sr[m]) * Ratio(*r.trials, 1);
+      if (k.den() != 1) return std::nullopt;
+      return std::make_pair(k.num(), *r.trials);
+    };
+    for (size_t m = 0; m < b.metrics.size(); ++m) {
+      const bool full = m + 1 == b.metrics.size();
+      std::vector<std::optional<std::pair<int64_t, int64_t>>> counts;
+      for (const auto& c : b.configurations) {
+        std::optional<std::pair<int64_t, int64_t>> pooled = std::make_pair(int64_t{0}, int64_t{0});
+        bool any = false;
+        for (const auto& t : b.tasks) {
+          const Record* r = results.Find(arch, t, c);
+          if (!r || (!full && m >= r->phase_sr.size())) continue;
+          auto k = successes(*r, m, full);
+          any = true;
+          if (!k || !pooled) {
+            pooled.reset();
+            continue;
+          }
+          pooled->first += k->first;
+          pooled->second += k->second;
+        }
+        counts.push_back(any ? pooled : std::nullopt);
+      }
+      b.counts.push_back(counts);
+    }
+    for (const auto& t : b.tasks) {
+      std::vector<std::optional<std::pair<int64_t, int64_t>>> row;
+      for (const auto& c : b.configurations) {
+        const Record* r = results.Find(arch, t, c);
+        row.push_back(r ? successes(*r, 0, true) : std::nullopt);
+      }
+      b.full_counts_by_task.push_back(row);
+    }
     for (size_t m = 0; m < b.metrics.size(); ++m) {
       std::vector<std::optional<Ratio>> row;
       for (const auto& c : b.configurations) {
@@ -665,6 +702,36 @@ std::string CompositeToMarkdown(const CompositeReport& report) {
       out << "\n";
     }
     out << "\n";
+    bool any_counts = false;
+    for (const auto& row : b.counts)
+      for (const auto& v : row) any_counts |= v.has_value();
+    if (any_counts) {
+      auto cell = [](const std::optional<std::pair<int64_t, int64_t>>& v) {
+        if (!v) return std::string(" — |");
+        auto [lo, hi] = WilsonInterval(v->first, v->second);
+        char buf[96];
+        std::snprintf(buf, sizeof buf, " %lld/%lld [%.2f, %.2f] |", static_cast<long long>(v->first),
+                      static_cast<long long>(v->second), lo, hi);
+        return std::string(buf);
+      };
+      out << "Episodes and 95% Wilson intervals (successes/episodes [low, high]; the mean rows pool the tasks' "
+             "episodes):\n\n| Metric |";
+      for (const auto& c : b.configurations) out << " " << MdEscape(c) << " |";
+      out << "\n|---|";
+      for (size_t i = 0; i < b.configurations.size(); ++i) out << "---:|";
+      out << "\n";
+      for (size_t m = 0; m < b.metrics.size(); ++m) {
+        out << "| " << MetricLabel(b.metrics[m]) << " |";
+        for (const auto& v : b.counts[m]) out << cell(v);
+        out << "\n";
+      }
+      for (size_t t = 0; t < b.tasks.size(); ++t) {
+        out << "| " << MdEscape(b.tasks[t]) << " (full task) |";
+        for (const auto& v : b.full_counts_by_task[t]) out << cell(v);
+        out << "\n";
+      }
+      out << "\n";
+    }
   }
   if (!report.warnings.empty()) {
     out << "#### Warnings\n\n";
@@ -729,6 +796,12 @@ nlohmann::json CompositeToJson(const CompositeReport& report) {
         row[b.configurations[c]] = {{"value", v ? nlohmann::json(v->ToDouble()) : nlohmann::json(nullptr)},
                                     {"display", Display(v)},
                                     {"bold", static_cast<bool>(b.bold[m][c])}};
+        if (const auto& k = b.counts[m][c]) {
+          auto [lo, hi] = WilsonInterval(k->first, k->second);
+          row[b.configurations[c]]["successes"] = k->first;
+          row[b.configurations[c]]["trials"] = k->second;
+          row[b.configurations[c]]["wilson95"] = {lo, hi};
+        }
       }
       vals[b.metrics[m]] = row;
     }

@@ -115,6 +115,11 @@ struct CompositeBlock {
   std::vector<std::vector<bool>> bold;      // per-metric best (display ties)
   std::vector<std::string> tasks;
   std::vector<std::vector<std::optional<Ratio>>> full_by_task;  // [task][configuration]
+  // Successes and episodes, when every task's row of the configuration carries episode counts
+  // (per-episode results): counts[metric][configuration] pooled over the tasks,
+  // full_counts_by_task[task][configuration]. The Markdown prints their 95% Wilson intervals.
+  std::vector<std::vector<std::optional<std::pair<int64_t, int64_t>>>> counts;
+  std::vector<std::vector<std::optional<std::pair<int64_t, int64_t>>>> full_counts_by_task;
 };
 
 struct CompositeReport {

@@ -246,6 +246,35 @@ TEST(Report, CompositeFromEpisodes) {
   EXPECT_EQ(*b.values[2][0], Ratio(1, 4));
   EXPECT_EQ(*b.values[3][0], Ratio(1, 4));
   EXPECT_EQ(*b.values[3][1], Ratio(1, 1));
+  // Episode counts and their Wilson intervals, as in Table 1.
+  ASSERT_TRUE(b.counts[0][0].has_value());
+  EXPECT_EQ(*b.counts[0][0], std::make_pair(int64_t{3}, int64_t{4}));
+  EXPECT_EQ(*b.counts[3][1], std::make_pair(int64_t{4}, int64_t{4}));
+  EXPECT_EQ(*b.full_counts_by_task[0][0], std::make_pair(int64_t{1}, int64_t{4}));
+  const std::string md = CompositeToMarkdown(*report);
+  EXPECT_NE(md.find("Episodes and 95% Wilson intervals"), std::string::npos) << md;
+  EXPECT_NE(md.find("| Mean phase-1 SR | 3/4 [0.30, 0.95] | 4/4 [0.51, 1.00] |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| T1 (full task) | 1/4 [0.05, 0.70] | 4/4 [0.51, 1.00] |"), std::string::npos) << md;
+  auto j = CompositeToJson(*report);
+  EXPECT_EQ(j["blocks"][0]["values"]["full-task"]["baseline-fix"]["trials"], 4);
+}
+
+TEST(Report, CompositeAggregatesHaveNoIntervals) {
+  // Rows that give rates, not episodes: no counts, no interval table.
+  auto results = ParseResultsCsv("task,condition,sr,phase1\nT1,ours-fix,0.5,0.75\n", "c.csv");
+  ASSERT_TRUE(results.ok()) << results.status().ToString();
+  auto report = BuildCompositeReport(*results, BuiltIn("composite"));
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  EXPECT_FALSE(report->blocks[0].counts[0][0].has_value());
+  EXPECT_EQ(CompositeToMarkdown(*report).find("Wilson"), std::string::npos);
+}
+
+TEST(Report, SampleCompositeSuiteNamesTheSampleWorld) {
+  auto suite = LoadSuite("sample-composite");
+  ASSERT_TRUE(suite.ok()) << suite.status().ToString();
+  EXPECT_EQ(suite->kind, "composite");
+  EXPECT_EQ(suite->title.find("RoboCasa"), std::string::npos) << suite->title;
+  EXPECT_EQ(suite->configurations, LoadSuite("composite")->configurations);
 }
 
 TEST(Report, CompositeWithNoPhaseReachedHasAZeroPhaseOne) {

@@ -13,6 +13,10 @@
 #include "learn/policy_server.h"
 #include "learn/train.h"
 #include "learn/vocab.h"
+#include "sample/render.h"
+#include "sample/scene.h"
+#include "sample/sim.h"
+#include "sample/tasks.h"
 #include "serve/openpi_client.h"
 #include "serve/openpi_codec.h"
 #include "testing/testing.h"
@@ -101,6 +105,52 @@ TEST(DemosTest, LoadsTheMixedDatasetWithPromptsSplit) {
     annotated = annotated || !p.annotation.empty();
   }
   EXPECT_TRUE(annotated) << "the mix should give some segments an annotation";
+}
+
+// Training sees decoded video frames, the served policy sees the harness's renders: the two must
+// be the same picture (orientation, colour order, camera order), up to the codec's error.
+TEST(DemosTest, DecodedFramesMatchWhatTheHarnessRenders) {
+  std::string error;
+  const std::string ds = testing::SampleDataset({"--episodes", "3", "--size", "32x32"}, "ds", &error);
+  ASSERT_FALSE(ds.empty()) << error;
+  auto d = LoadDemos(ds, DemoOptions{32, 0, 1});
+  ASSERT_TRUE(d.ok()) << d.status().ToString();
+  auto suite = sample::LoadTaskSuite("sample");
+  ASSERT_TRUE(suite.ok());
+  auto sim = sample::Simulator::Create(32, 32);
+  ASSERT_TRUE(sim.ok());
+  auto renderer = sample::Renderer::Create(sim->model(), 32, 32);
+  if (!renderer.ok()) GTEST_SKIP() << "no OSMesa: " << renderer.status().ToString();
+  const char* names[] = {"front", "wrist"};
+  ASSERT_EQ(d->cameras.size(), 2u);
+  for (int e = 0; e < 3; ++e) {
+    // demian sample's episode e: task e of the suite, layout MakeLayout(seed 0, e).
+    const auto& task = suite->atomic[static_cast<size_t>(e)];
+    sim->Reset(sample::MakeLayout(0, e, sample::NeedsOf({&task})));
+    const int64_t frame = d->episode_start[static_cast<size_t>(e)];
+    for (int c = 0; c < 2; ++c) {
+      ASSERT_NE(d->cameras[static_cast<size_t>(c)].find(names[c]), std::string::npos) << d->cameras[static_cast<size_t>(c)];
+      auto im = renderer->Render(sim->data(), names[c]);
+      ASSERT_TRUE(im.ok()) << im.status().ToString();
+      const uint8_t* decoded = d->Pixels(frame, c);
+      double same = 0, flipped = 0, swapped = 0;
+      const int n = 32 * 32 * 3;
+      for (int i = 0; i < n; ++i) {
+        const int y = i / (32 * 3), x = (i / 3) % 32, ch = i % 3;
+        same += std::abs(decoded[i] - im->rgb[static_cast<size_t>(i)]);
+        flipped += std::abs(decoded[i] - im->rgb[static_cast<size_t>(((31 - y) * 32 + x) * 3 + ch)]);
+        swapped += std::abs(decoded[i] - im->rgb[static_cast<size_t>((y * 32 + x) * 3 + (2 - ch))]);
+      }
+      same /= n, flipped /= n, swapped /= n;
+      // Measured at 32x32 (H.264, yuv420p): 4-7 levels of 255; flipped or R<->B: about 40.
+      const std::string what = "episode " + std::to_string(e) + " " + names[c] + ": mean |decoded - rendered| " +
+                               std::to_string(same) + ", flipped " + std::to_string(flipped) + ", R<->B " +
+                               std::to_string(swapped);
+      EXPECT_LT(same, 10.0) << what;
+      EXPECT_LT(3 * same, flipped) << what;
+      EXPECT_LT(3 * same, swapped) << what;
+    }
+  }
 }
 
 TEST(TrainTest, LossFallsOnAFixedBatch) {

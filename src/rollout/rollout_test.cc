@@ -242,6 +242,53 @@ TEST(Eval, ExpertWithoutPrivilegedKeyFailsWithItsReason) {
   EXPECT_NE(lines[0]["error"].get<std::string>().find("--privileged"), std::string::npos) << lines[0].dump();
 }
 
+// The recorded actions of `demian sample`, replayed open loop through the openpi path on the
+// demonstrations' own layouts (--training-layouts), must reproduce the demonstrations: this is
+// what ties the dataset's action space, control rate and gripper scale to what the harness
+// executes, and the layouts of --training-layouts to those of demian sample.
+TEST(Eval, ReplayedDemonstrationsSucceedOnTheirOwnLayouts) {
+  std::string error;
+  const std::string ds = demian::testing::SampleDataset({"--episodes", "3", "--size", "32x32"}, "ds", &error);
+  ASSERT_FALSE(ds.empty()) << error;
+  auto episodes = LoadReplayEpisodes(Suite(), ds);
+  ASSERT_TRUE(episodes.ok()) << episodes.status().ToString();
+  ASSERT_EQ(episodes->size(), 3u);
+  const auto& replay = *episodes;
+  auto server = serve::OpenpiServer::Start(ReferenceServerOptions("demian-replay"), [&](int64_t) {
+    return MakeReplaySession(Suite(), replay, ExpertOptions{});
+  });
+  ASSERT_TRUE(server.ok()) << server.status().ToString();
+  TempDir dir("eval");
+  // demian sample's episodes 0, 1, 2 do the suite's first three tasks, so with these --tasks the
+  // k-th task's episode 0 of seed 0 is sample episode k.
+  EvalOptions o = Small((*server)->url(), dir);
+  o.tasks = {"pick_red_green", "open_drawer", "press_button"};
+  o.training_layouts = true;
+  o.retries = 0;
+  auto summary = RunEvaluation(o);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  for (const auto& l : ReadJsonl(summary->jsonl)) {
+    EXPECT_TRUE(l["success"].get<bool>()) << l.dump();
+    EXPECT_TRUE(l["error"].is_null()) << l.dump();
+  }
+  EXPECT_EQ(summary->episodes, 3);
+  // On the evaluation layouts no demonstration starts where the gripper is: the replay says so.
+  o.training_layouts = false;
+  o.tasks = {"press_button"};
+  o.out = dir / "test-layouts.csv";
+  summary = RunEvaluation(o);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  auto lines = ReadJsonl(summary->jsonl);
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_FALSE(lines[0]["success"].get<bool>());
+  EXPECT_NE(lines[0]["error"].get<std::string>().find("--training-layouts"), std::string::npos) << lines[0].dump();
+  // Composite tasks have no demonstrations to take layouts from.
+  o.training_layouts = true;
+  o.tasks.clear();
+  o.condition = "fix";
+  EXPECT_FALSE(RunEvaluation(o).ok());
+}
+
 TEST(Eval, RandomPolicyStaysNearZero) {
   TempDir dir("eval");
   auto server = serve::OpenpiServer::Start(ReferenceServerOptions("demian-random"),
