@@ -19,8 +19,9 @@ option(DEMIAN_BUILD_BENCH "Build benchmarks in bench/" ON)
 # Unity builds: each module's sources are compiled in batches of up to 8 files, so the headers
 # and templates they share (nlohmann::json, fmt, the std library) are compiled once per batch
 # instead of once per file: about half the CPU of a clean build (most of all under ASan + UBSan).
-# Names at file scope must therefore be unique within a module. Test sources stay one object
-# each (their file-local fixtures and helpers reuse names freely). OFF = one object per source.
+# Names at file scope must therefore be unique within a module. Test sources are batched too:
+# each keeps its file-local fixtures and helpers in a namespace named after the file
+# (`namespace { namespace lerobot_test {`), so they may reuse names. OFF = one object per source.
 option(DEMIAN_UNITY "Compile each module in batches of source files" ON)
 set(CMAKE_UNITY_BUILD ${DEMIAN_UNITY})
 set(CMAKE_UNITY_BUILD_BATCH_SIZE 8)
@@ -118,7 +119,6 @@ function(demian_module name)
   endif()
   if(DEMIAN_BUILD_TESTS AND tests)
     add_executable(demian_${name}_test ${tests})
-    set_target_properties(demian_${name}_test PROPERTIES UNITY_BUILD OFF)
     target_link_libraries(demian_${name}_test PRIVATE demian_${name} demian_testing GTest::gtest GTest::gmock GTest::gtest_main)
     gtest_discover_tests(demian_${name}_test
       DISCOVERY_MODE PRE_TEST
@@ -132,7 +132,6 @@ if(DEMIAN_BUILD_TESTS)
   file(GLOB testing_srcs CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/testing/*.cc)
   list(FILTER testing_srcs EXCLUDE REGEX "fake_policy_server\\.cc$")  # its own library, below
   add_library(demian_testing STATIC ${testing_srcs})
-  set_target_properties(demian_testing PROPERTIES UNITY_BUILD OFF)
   target_include_directories(demian_testing PUBLIC ${CMAKE_SOURCE_DIR}/src ${CMAKE_SOURCE_DIR}/tests)
   target_link_libraries(demian_testing PUBLIC GTest::gtest nlohmann_json::nlohmann_json Threads::Threads)
   # Defaults for the environment variables testing.h reads (DEMIAN_BIN, ...).

@@ -18,6 +18,7 @@
 
 namespace demian {
 namespace {
+namespace annotate_test {
 
 using testing::RunDemian;
 using testing::TempDir;
@@ -362,5 +363,6 @@ TEST(AnnotateOpenAi, KillDashNineThenRerunLosesNothing) {
   EXPECT_EQ(LastJsonLine(r.out)["skipped"].get<int64_t>(), after_kill.annotation_rows);
 }
 
+}  // namespace annotate_test
 }  // namespace
 }  // namespace demian

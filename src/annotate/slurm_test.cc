@@ -23,6 +23,7 @@
 
 namespace demian {
 namespace {
+namespace slurm_test {
 
 namespace fs = std::filesystem;
 using testing::RunDemian;
@@ -337,5 +338,6 @@ TEST(Deploy, KubernetesIndexedJobManifestShardsByCompletionIndex) {
   EXPECT_EQ(script.find("OPENAI_API_KEY="), std::string::npos) << "keys come from a Secret, not the manifest";
 }
 
+}  // namespace slurm_test
 }  // namespace
 }  // namespace demian

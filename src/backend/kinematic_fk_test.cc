@@ -16,6 +16,7 @@
 
 namespace demian::backend {
 namespace {
+namespace kinematic_fk_test {
 
 using dataset::Embodiment;
 using dataset::FrameData;
@@ -228,5 +229,6 @@ TEST(ArmPresets, PiperJointsAreDescribedByRoleNotNumber) {
   EXPECT_EQ(text.find("joint"), std::string::npos) << text;
 }
 
+}  // namespace kinematic_fk_test
 }  // namespace
 }  // namespace demian::backend

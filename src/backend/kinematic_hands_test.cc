@@ -13,6 +13,7 @@
 
 namespace demian::backend {
 namespace {
+namespace kinematic_hands_test {
 
 using dataset::Embodiment;
 using dataset::FrameData;
@@ -207,5 +208,6 @@ TEST(KinematicHands, BackendAnswersEveryAspectWithoutAGripper) {
   for (auto& [aspect, r] : reply.results) EXPECT_EQ(r.text.find("gripper"), std::string::npos) << aspect << ": " << r.text;
 }
 
+}  // namespace kinematic_hands_test
 }  // namespace
 }  // namespace demian::backend

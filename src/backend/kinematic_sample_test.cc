@@ -32,6 +32,7 @@
 
 namespace demian::backend {
 namespace {
+namespace kinematic_sample_test {
 
 using demian::testing::ReadFile;
 using demian::testing::RunDemian;
@@ -341,5 +342,6 @@ TEST(KinematicFixtures, JointOnlyRebotArmUsesJointWords) {
   std::cerr << "rebot: " << m->text << "\n";
 }
 
+}  // namespace kinematic_sample_test
 }  // namespace
 }  // namespace demian::backend

@@ -16,6 +16,7 @@
 
 namespace demian::backend {
 namespace {
+namespace kinematic_test {
 
 using dataset::EpisodeMeta;
 using dataset::Embodiment;
@@ -653,5 +654,6 @@ TEST(KinematicBackend, RejectsBadOptions) {
   EXPECT_FALSE(MakeKinematicBackend(o).ok());
 }
 
+}  // namespace kinematic_test
 }  // namespace
 }  // namespace demian::backend

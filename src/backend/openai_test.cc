@@ -23,6 +23,7 @@
 
 namespace demian::backend {
 namespace {
+namespace openai_test {
 
 using nlohmann::json;
 
@@ -492,5 +493,6 @@ TEST(StatusName, NamesEveryStatus) {
   EXPECT_STREQ(StatusName(AnnotationStatus::kUnavailable), "unavailable");
 }
 
+}  // namespace openai_test
 }  // namespace
 }  // namespace demian::backend

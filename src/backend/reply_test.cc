@@ -9,6 +9,7 @@
 
 namespace demian::backend {
 namespace {
+namespace reply_test {
 
 using nlohmann::json;
 
@@ -249,5 +250,6 @@ TEST(BuildChatBody, CorrectiveRoundAppendsAssistantAndUser) {
   EXPECT_EQ(body["messages"][3]["content"], fix);
 }
 
+}  // namespace reply_test
 }  // namespace
 }  // namespace demian::backend

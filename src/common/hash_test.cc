@@ -4,6 +4,7 @@
 
 namespace demian {
 namespace {
+namespace hash_test {
 
 TEST(Hash, Sha256KnownVectors) {
   EXPECT_EQ(Sha256Hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
@@ -20,5 +21,6 @@ TEST(Hash, Fnv) {
   EXPECT_EQ(Hex64(Fnv1a64("a")), "af63dc4c8601ec8c");
 }
 
+}  // namespace hash_test
 }  // namespace
 }  // namespace demian

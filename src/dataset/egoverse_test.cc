@@ -16,9 +16,10 @@
 
 namespace demian::dataset {
 namespace {
+namespace egoverse_test {
 
 namespace fs = std::filesystem;
-using namespace egoverse_test;
+using namespace egoverse_fixture;
 using demian::testing::RunDemian;
 using demian::testing::TempDir;
 using nlohmann::json;
@@ -485,5 +486,6 @@ TEST_F(EgoVerseTest, CliInspectSegmentAnnotateExport) {
   EXPECT_NE(all.find("the right hand is not tracked"), std::string::npos) << all;
 }
 
+}  // namespace egoverse_test
 }  // namespace
 }  // namespace demian::dataset

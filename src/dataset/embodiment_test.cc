@@ -9,6 +9,7 @@
 
 namespace demian::dataset {
 namespace {
+namespace embodiment_test {
 
 using demian::testing::TempDir;
 using demian::testing::WriteFile;
@@ -260,5 +261,6 @@ TEST(Embodiment, ShippedPresetsLoadAndMatchTheFixtureRobots) {
   EXPECT_EQ(e->name, "robomimic_panda");
 }
 
+}  // namespace embodiment_test
 }  // namespace
 }  // namespace demian::dataset

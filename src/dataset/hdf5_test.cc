@@ -11,6 +11,7 @@
 
 namespace demian::dataset {
 namespace {
+namespace hdf5_test {
 
 using demian::testing::TempDir;
 using demian::testing::WriteFile;
@@ -386,5 +387,6 @@ TEST(Hdf5, MalformedFilesGiveClearErrors) {
   EXPECT_EQ(OpenHdf5(dir / "missing.hdf5").status().code(), StatusCode::kNotFound);
 }
 
+}  // namespace hdf5_test
 }  // namespace
 }  // namespace demian::dataset

@@ -17,6 +17,7 @@
 
 namespace demian::dataset {
 namespace {
+namespace lerobot_features_test {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -267,5 +268,6 @@ TEST(LeRobotInTheWild, KeysOnAFormatWithoutColumnsAreAUsageError) {
   EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
 }
 
+}  // namespace lerobot_features_test
 }  // namespace
 }  // namespace demian::dataset

@@ -13,6 +13,7 @@
 
 namespace demian::dataset {
 namespace {
+namespace lerobot_inspect_test {
 
 namespace fs = std::filesystem;
 using ::demian::testing::RunDemian;
@@ -206,5 +207,6 @@ TEST_F(InspectBroken, TruncatedMp4DoesNotCrashInspect) {
   EXPECT_EQ(r.signal, 0);
 }
 
+}  // namespace lerobot_inspect_test
 }  // namespace
 }  // namespace demian::dataset

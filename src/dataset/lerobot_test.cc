@@ -14,6 +14,7 @@
 
 namespace demian::dataset {
 namespace {
+namespace lerobot_test {
 
 namespace fs = std::filesystem;
 using ::demian::testing::TempDir;
@@ -437,5 +438,6 @@ TEST(DatasetOpen, HostileInfoJsonIsCorruptNotACrash) {
   EXPECT_EQ(Dataset::Open(tmp / "ds").status().code(), StatusCode::kInvalidArgument);
 }
 
+}  // namespace lerobot_test
 }  // namespace
 }  // namespace demian::dataset

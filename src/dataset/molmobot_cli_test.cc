@@ -11,6 +11,7 @@
 
 namespace demian::dataset {
 namespace {
+namespace molmobot_cli_test {
 
 namespace fs = std::filesystem;
 using demian::testing::RunDemian;
@@ -149,5 +150,6 @@ TEST(MolmoBotCli, ErrorsNameTheFile) {
   EXPECT_EQ(RunDemian({"inspect", h5}).exit_code, 0);
 }
 
+}  // namespace molmobot_cli_test
 }  // namespace
 }  // namespace demian::dataset

@@ -21,6 +21,7 @@
 
 namespace demian::dataset {
 namespace {
+namespace molmobot_test {
 
 namespace fs = std::filesystem;
 using demian::testing::RunDemian;
@@ -764,5 +765,6 @@ TEST(MolmoBotParse, SceneAndPhases) {
   EXPECT_TRUE(molmobot::ParseObsScene(json::array()).objects.empty());
 }
 
+}  // namespace molmobot_test
 }  // namespace
 }  // namespace demian::dataset

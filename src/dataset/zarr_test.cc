@@ -14,9 +14,10 @@
 
 namespace demian::dataset::zarr {
 namespace {
+namespace zarr_test {
 
-using egoverse_test::ReadBytesFile;
-using egoverse_test::WriteBytesFile;
+using egoverse_fixture::ReadBytesFile;
+using egoverse_fixture::WriteBytesFile;
 using nlohmann::json;
 
 std::string Bytes(std::initializer_list<int> v) {
@@ -85,7 +86,7 @@ TEST(Zarr, TestWriterMatchesHandComputedLayout) {
   // The writer the EgoVerse tests use lays shards out exactly like the hand-computed bytes
   // (chunks back to back, 16-byte entries, CRC-32C last).
   std::string chunk0 = Bytes({0x28, 0xB5, 0x2F, 0xFD, 0x20, 0x02, 0x11, 0x00, 0x00, 0x01, 0x02});
-  EXPECT_EQ(egoverse_test::ShardBytes({chunk0, std::nullopt}), TinyShard());
+  EXPECT_EQ(egoverse_fixture::ShardBytes({chunk0, std::nullopt}), TinyShard());
 }
 
 TEST(Zarr, MissingShardReadsFill) {
@@ -118,7 +119,7 @@ TEST(Zarr, CorruptShardIndexIsAChecksumError) {
 TEST(Zarr, IndexEntryOutsideTheShard) {
   ArrayMeta meta = *ParseArrayMetadata(kTinyMeta, "tiny/zarr.json");
   std::string index = Bytes({5, 0, 0, 0, 0, 0, 0, 0, 11, 0, 0, 0, 0, 0, 0, 0}) + std::string(16, '\xFF');
-  egoverse_test::PutLe32(&index, Crc32c(index));
+  egoverse_fixture::PutLe32(&index, Crc32c(index));
   auto r = DecodeShardIndex(meta, index, 47, "tiny/c/0");  // 11 data bytes + 36 index bytes
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("lies outside the shard's data bytes"), std::string::npos) << r.status().message();
@@ -171,10 +172,10 @@ TEST(Zarr, UnsupportedMetadataIsNamed) {
 
 TEST(Zarr, VlenBytesLayoutAndErrors) {
   std::string ok;
-  egoverse_test::PutLe32(&ok, 2);
-  egoverse_test::PutLe32(&ok, 2);
+  egoverse_fixture::PutLe32(&ok, 2);
+  egoverse_fixture::PutLe32(&ok, 2);
   ok += "ab";
-  egoverse_test::PutLe32(&ok, 1);
+  egoverse_fixture::PutLe32(&ok, 1);
   ok += "c";
   auto items = DecodeVlenBytes(ok, 2, "x");
   ASSERT_TRUE(items.ok()) << items.status().ToString();
@@ -183,7 +184,7 @@ TEST(Zarr, VlenBytesLayoutAndErrors) {
   EXPECT_FALSE(DecodeVlenBytes(ok.substr(0, ok.size() - 1), 2, "x").ok());  // item cut short
   EXPECT_FALSE(DecodeVlenBytes(ok + "z", 2, "x").ok());                     // trailing byte
   std::string huge;
-  egoverse_test::PutLe32(&huge, 0xFFFFFFFFu);
+  egoverse_fixture::PutLe32(&huge, 0xFFFFFFFFu);
   EXPECT_FALSE(DecodeVlenBytes(huge, 0xFFFFFFFFll, "x").ok());  // no allocation from the count
 }
 
@@ -191,7 +192,7 @@ TEST(Zarr, ZstdBounds) {
   std::vector<Codec> codecs(2);
   codecs[0].name = "bytes";
   codecs[1].name = "zstd";
-  std::string frame = egoverse_test::ZstdCompress(std::string(1000, 'a'));
+  std::string frame = egoverse_fixture::ZstdCompress(std::string(1000, 'a'));
   auto full = DecodeBytesCodecs(codecs, frame, 1000, "x");
   ASSERT_TRUE(full.ok()) << full.status().ToString();
   EXPECT_EQ(full->size(), 1000u);
@@ -214,7 +215,7 @@ TEST(Zarr, UnshardedChunksAndV2Keys) {
   WriteBytesFile(dir + "/zarr.json", meta.dump());
   // Chunk (0, 0): rows 0-1 = {10, 11, 12, 13}, big-endian int32, then the CRC-32C.
   std::string c0 = Bytes({0, 0, 0, 10, 0, 0, 0, 11, 0, 0, 0, 12, 0, 0, 0, 13});
-  egoverse_test::PutLe32(&c0, Crc32c(c0));
+  egoverse_fixture::PutLe32(&c0, Crc32c(c0));
   WriteBytesFile(dir + "/0.0", c0);  // chunk (1, 0) missing: row 2 is fill
   auto a = Array::Open(dir);
   ASSERT_TRUE(a.ok()) << a.status().ToString();
@@ -223,7 +224,7 @@ TEST(Zarr, UnshardedChunksAndV2Keys) {
   EXPECT_EQ(*v, (std::vector<double>{10, 11, 12, 13, -1, -1}));
   // A chunk of the wrong size is named.
   std::string short_chunk = Bytes({0, 0, 0, 1});
-  egoverse_test::PutLe32(&short_chunk, Crc32c(short_chunk));
+  egoverse_fixture::PutLe32(&short_chunk, Crc32c(short_chunk));
   WriteBytesFile(dir + "/1.0", short_chunk);
   auto bad = (*a)->ReadDoubles(3);
   ASSERT_FALSE(bad.ok());
@@ -240,5 +241,6 @@ TEST(Zarr, NodeMetadata) {
   EXPECT_EQ(m->attributes["fps"], 30);
 }
 
+}  // namespace zarr_test
 }  // namespace
 }  // namespace demian::dataset::zarr

@@ -6,6 +6,7 @@
 
 namespace demian::eval {
 namespace {
+namespace attention_test {
 
 // Two prefix image tokens, the state, <bos> + two task words, two annotation words; one layer,
 // two heads. The second episode has no attention (the policy sent none).
@@ -68,5 +69,6 @@ TEST(Attention, FilesWithoutAttentionOrWithBadSizesAreRefused) {
   EXPECT_FALSE(LoadAttention(dir / "missing.json").ok());
 }
 
+}  // namespace attention_test
 }  // namespace
 }  // namespace demian::eval

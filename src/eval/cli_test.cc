@@ -9,6 +9,7 @@
 
 namespace demian::eval {
 namespace {
+namespace cli_test {
 
 using testing::RunDemian;
 
@@ -87,5 +88,6 @@ TEST(Cli, Frontier) {
   EXPECT_EQ(RunDemian({"frontier", Data("frontier_molmobot_like.csv"), "--charge-annotation", "1", "--store", "x"}).exit_code, 2);
 }
 
+}  // namespace cli_test
 }  // namespace
 }  // namespace demian::eval

@@ -9,6 +9,7 @@
 
 namespace demian::eval {
 namespace {
+namespace frontier_test {
 
 Curves MustParse(const std::string& csv) {
   auto c = ParseCurvesCsv(csv, "curves.csv");
@@ -129,5 +130,6 @@ TEST(Frontier, MeasuresAnnotationFlopsFromAStore) {
   EXPECT_EQ(AnnotationFlopsFromStore(dir / "none.duckdb", dir / "models.json").status().code(), StatusCode::kNotFound);
 }
 
+}  // namespace frontier_test
 }  // namespace
 }  // namespace demian::eval

@@ -4,6 +4,7 @@
 
 namespace demian::eval {
 namespace {
+namespace ratio_test {
 
 Ratio D(const char* s) {
   auto r = ParseDecimal(s, "test");
@@ -68,5 +69,6 @@ TEST(Ratio, HugeDenominatorsDegradeGracefully) {
   EXPECT_NEAR(sum.ToDouble(), expect, 1e-11);
 }
 
+}  // namespace ratio_test
 }  // namespace
 }  // namespace demian::eval

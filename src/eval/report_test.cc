@@ -10,6 +10,7 @@
 
 namespace demian::eval {
 namespace {
+namespace report_test {
 
 std::string Data(const std::string& f) { return testing::SourceDir() + "/tests/data/eval/" + f; }
 
@@ -303,5 +304,6 @@ TEST(Suite, BadSuitesAreRejected) {
   EXPECT_EQ(unknown.status().code(), StatusCode::kNotFound);
 }
 
+}  // namespace report_test
 }  // namespace
 }  // namespace demian::eval

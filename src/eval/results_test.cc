@@ -6,6 +6,7 @@
 
 namespace demian::eval {
 namespace {
+namespace results_test {
 
 Results MustParse(const std::string& text, const LoadOptions& o = {}) {
   auto r = ParseResultsCsv(text, "r.csv", o);
@@ -152,5 +153,6 @@ TEST(Results, LoadsFilesAndReportsMissing) {
   EXPECT_FALSE(LoadResults(dir / "big.csv", small).ok());
 }
 
+}  // namespace results_test
 }  // namespace
 }  // namespace demian::eval

@@ -8,6 +8,7 @@
 
 namespace demian::eval {
 namespace {
+namespace rewards_test {
 
 std::string Data(const std::string& f) { return testing::SourceDir() + "/tests/data/eval/" + f; }
 
@@ -114,5 +115,6 @@ TEST(Rewards, MissingConditionsAreWarnedNotGuessed) {
   EXPECT_FALSE(ComputeRewards(*none).ok());
 }
 
+}  // namespace rewards_test
 }  // namespace
 }  // namespace demian::eval

@@ -9,6 +9,7 @@
 
 namespace demian::eval {
 namespace {
+namespace svg_test {
 
 std::string Data(const std::string& f) { return testing::SourceDir() + "/tests/data/eval/" + f; }
 
@@ -150,5 +151,6 @@ TEST(Svg, FrontierPlot) {
   ParsesWithPython(dir / "f.svg");
 }
 
+}  // namespace svg_test
 }  // namespace
 }  // namespace demian::eval

@@ -17,6 +17,7 @@
 
 namespace demian {
 namespace {
+namespace export_test {
 
 namespace fs = std::filesystem;
 using testing::RunDemian;
@@ -129,5 +130,6 @@ TEST(ExportLeRobot, DeclareLanguageFeaturesKeepsOtherKeysAndRefusesBadFiles) {
   EXPECT_NE(exporter::LanguageEventsColumn({"action"}).find("AS language_events"), std::string::npos);
 }
 
+}  // namespace export_test
 }  // namespace
 }  // namespace demian

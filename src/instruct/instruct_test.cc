@@ -24,6 +24,7 @@
 
 namespace demian::instruct {
 namespace {
+namespace instruct_test {
 
 using testing::RunDemian;
 namespace fs = std::filesystem;
@@ -738,5 +739,6 @@ TEST_F(Pipeline, ServeFixedAspectThroughTheProxy) {
   EXPECT_TRUE(expected.count(j["prompts"].back().get<std::string>())) << j["prompts"].back();
 }
 
+}  // namespace instruct_test
 }  // namespace
 }  // namespace demian::instruct

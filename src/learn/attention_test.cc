@@ -16,6 +16,7 @@
 
 namespace demian::learn {
 namespace {
+namespace attention_test {
 
 using demian::testing::RunDemian;
 using demian::testing::TempDir;
@@ -143,5 +144,6 @@ TEST(AttentionTest, TravelsFromDemianPolicyToEvalAndReport) {
   EXPECT_EQ(server.Stop(15), 0);
 }
 
+}  // namespace attention_test
 }  // namespace
 }  // namespace demian::learn

@@ -20,6 +20,7 @@
 
 namespace demian::learn {
 namespace {
+namespace instructor_test {
 
 namespace fs = std::filesystem;
 using demian::testing::TempDir;
@@ -359,5 +360,6 @@ TEST(InstructorServeTest, ServeSplicesTheLearnedCaption) {
   EXPECT_TRUE(ev["paraphrased"].is_object());
 }
 
+}  // namespace instructor_test
 }  // namespace
 }  // namespace demian::learn

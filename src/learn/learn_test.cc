@@ -19,6 +19,7 @@
 
 namespace demian::learn {
 namespace {
+namespace learn_test {
 
 namespace fs = std::filesystem;
 using demian::testing::RunDemian;
@@ -313,5 +314,6 @@ TEST(PolicyCliTest, TrainsAndServesFromTheCommandLine) {
   EXPECT_EQ(server.Stop(15), 0);
 }
 
+}  // namespace learn_test
 }  // namespace
 }  // namespace demian::learn

@@ -9,6 +9,7 @@
 
 namespace demian::learn {
 namespace {
+namespace lm_loss_test {
 
 // log softmax(W h)[target] for E = 2, by hand.
 double LogProb(const double W[][2], int vocab, const double h[2], int target) {
@@ -97,5 +98,6 @@ TEST(VlaTest, PrefixIgnoresActionsAndTheHeadIsTied) {
   EXPECT_EQ(model->embedding_weight().size(0), 10);
 }
 
+}  // namespace lm_loss_test
 }  // namespace
 }  // namespace demian::learn

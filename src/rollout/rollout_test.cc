@@ -20,6 +20,7 @@
 
 namespace demian::rollout {
 namespace {
+namespace rollout_test {
 
 using demian::testing::TempDir;
 
@@ -428,11 +429,13 @@ TEST(Eval, StopFlagEndsTheRunWithWhatIsDone) {
   EXPECT_TRUE(csv.starts_with("task,condition,seed,episode,success,phases_reached,steps\n"));
 }
 
+}  // namespace rollout_test
 }  // namespace
 }  // namespace demian::rollout
 
 namespace demian::rollout {
 namespace {
+namespace rollout_test {
 
 // The command line as a person runs it: the reference policy tool, `demian eval` interrupted by
 // Ctrl-C (SIGINT) part-way, the finished episodes in both files, exit code 1.
@@ -463,5 +466,6 @@ TEST(EvalCli, CtrlCWritesTheFinishedEpisodes) {
   for (const auto& l : ReadJsonl(dir / "r.jsonl")) EXPECT_TRUE(l["success"].get<bool>()) << l.dump();
 }
 
+}  // namespace rollout_test
 }  // namespace
 }  // namespace demian::rollout

@@ -18,6 +18,7 @@
 
 namespace demian::sample {
 namespace {
+namespace sample_test {
 
 namespace fs = std::filesystem;
 using demian::testing::ReadFile;
@@ -353,5 +354,6 @@ TEST_F(SampleDataset, InspectAgreesWithTheIndependentReaders) {
   }
 }
 
+}  // namespace sample_test
 }  // namespace
 }  // namespace demian::sample

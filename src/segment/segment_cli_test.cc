@@ -9,6 +9,7 @@
 
 namespace demian::segment {
 namespace {
+namespace segment_cli_test {
 
 using demian::testing::RunDemian;
 using demian::testing::TempDir;
@@ -129,5 +130,6 @@ TEST(SegmentCli, BadInputExitCodes) {
   EXPECT_NE(r.err.find("no episode 7"), std::string::npos) << r.err;
 }
 
+}  // namespace segment_cli_test
 }  // namespace
 }  // namespace demian::segment

@@ -7,6 +7,7 @@
 
 namespace demian::segment {
 namespace {
+namespace segment_test {
 
 using dataset::Embodiment;
 using dataset::Episode;
@@ -265,5 +266,6 @@ TEST(Segment, ReadErrorsPropagate) {
   EXPECT_EQ(segs.status().code(), StatusCode::kNotFound);
 }
 
+}  // namespace segment_test
 }  // namespace
 }  // namespace demian::segment

@@ -4,6 +4,7 @@
 
 namespace demian::serve {
 namespace {
+namespace episode_test {
 
 using std::chrono::milliseconds;
 
@@ -234,5 +235,6 @@ TEST(Episode, PhaseTableErrors) {
   EXPECT_NE(missing.status().message().find("/nonexistent/phases.json"), std::string::npos);
 }
 
+}  // namespace episode_test
 }  // namespace
 }  // namespace demian::serve

@@ -10,6 +10,7 @@
 
 namespace demian::serve {
 namespace {
+namespace instructor_reply_test {
 
 std::string ChatBody(const std::string& content) {
   return nlohmann::json({{"choices", {{{"message", {{"role", "assistant"}, {"content", content}}}}}}}).dump();
@@ -83,5 +84,6 @@ TEST(InstructorReply, ParsesTheChatCompletionShapesTheAnnotatorParses) {
   }
 }
 
+}  // namespace instructor_reply_test
 }  // namespace
 }  // namespace demian::serve

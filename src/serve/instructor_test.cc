@@ -15,6 +15,7 @@
 
 namespace demian::serve {
 namespace {
+namespace instructor_test {
 
 namespace beast = boost::beast;
 namespace http = beast::http;
@@ -225,5 +226,6 @@ TEST(Instructor, OpenAiSourceReportsAnUnreachableEndpoint) {
   EXPECT_EQ(a.status().code(), StatusCode::kUnavailable);
 }
 
+}  // namespace instructor_test
 }  // namespace
 }  // namespace demian::serve

@@ -6,6 +6,7 @@
 
 namespace demian::serve {
 namespace {
+namespace openpi_codec_test {
 
 std::string Bytes(std::initializer_list<int> b) {
   std::string s;
@@ -224,5 +225,6 @@ TEST(OpenpiCodec, EncodesMapHeaders) {
   EXPECT_EQ(EncodeStr("ab"), Bytes({0xa2, 'a', 'b'}));
 }
 
+}  // namespace openpi_codec_test
 }  // namespace
 }  // namespace demian::serve

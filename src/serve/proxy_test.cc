@@ -22,6 +22,7 @@
 
 namespace demian::serve {
 namespace {
+namespace proxy_test {
 
 using std::chrono::milliseconds;
 
@@ -531,5 +532,6 @@ TEST(Proxy, ManyClientsKeepTheirOwnEpisodes) {
   EXPECT_EQ(proxy->Summary()["episodes"], kClients);
 }
 
+}  // namespace proxy_test
 }  // namespace
 }  // namespace demian::serve

@@ -11,6 +11,7 @@
 
 namespace demian::serve {
 namespace {
+namespace serve_cli_test {
 
 using testing::RunDemian;
 
@@ -64,5 +65,6 @@ TEST(ServeCli, ServesARobotClientAndPrintsTheSummaryOnSigterm) {
   EXPECT_EQ(metrics["injected_step"].get<int>() % 2, 0);
 }
 
+}  // namespace serve_cli_test
 }  // namespace
 }  // namespace demian::serve

@@ -6,6 +6,7 @@
 
 namespace demian::sql {
 namespace {
+namespace duck_test {
 
 TEST(Duck, ScalarsListsAndNulls) {
   auto con = Connection::Open(":memory:");
@@ -70,5 +71,6 @@ TEST(Duck, ReadsFixedSizeListParquet) {
   EXPECT_EQ(t->DoubleList(0, 0).second, 7u);
 }
 
+}  // namespace duck_test
 }  // namespace
 }  // namespace demian::sql

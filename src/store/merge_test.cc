@@ -10,6 +10,7 @@
 
 namespace demian::store {
 namespace {
+namespace merge_test {
 
 struct Shard {
   std::string dataset = "ds";
@@ -127,5 +128,6 @@ TEST(Merge, BadInputsAreErrorsNotCrashes) {
   EXPECT_FALSE(MergeStores(dir / "out.duckdb", {}).ok());
 }
 
+}  // namespace merge_test
 }  // namespace
 }  // namespace demian::store

@@ -6,6 +6,7 @@
 
 namespace demian::store {
 namespace {
+namespace store_test {
 
 SegmentRow Seg(const std::string& id, int64_t ep, int64_t from, int64_t to) {
   SegmentRow r;
@@ -139,5 +140,6 @@ TEST(Store, RejectsNonStoreFiles) {
   EXPECT_NE(nodir.status().message().find("no/such/dir"), std::string::npos);
 }
 
+}  // namespace store_test
 }  // namespace
 }  // namespace demian::store

@@ -11,6 +11,7 @@
 
 namespace demian::video {
 namespace {
+namespace encoder_test {
 
 using demian::testing::TempDir;
 
@@ -88,5 +89,6 @@ TEST(Mp4Writer, RejectsBadSizesAndMismatchedFrames) {
   EXPECT_TRUE(writer->Close().ok());
 }
 
+}  // namespace encoder_test
 }  // namespace
 }  // namespace demian::video

@@ -23,6 +23,7 @@
 
 namespace demian::video {
 namespace {
+namespace frames_test {
 
 using ::demian::testing::TempDir;
 // Not `Run`: inside a TEST body that name is ::testing::Test::Run.
@@ -577,5 +578,6 @@ TEST(FramesCommand, BadRequestsFailWithOneLine) {
   check({"frames", root, "--episode", "0", "--count", "3", "--index", "1", "--out", dir / "o"}, 2, "");
 }
 
+}  // namespace frames_test
 }  // namespace
 }  // namespace demian::video

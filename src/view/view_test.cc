@@ -21,6 +21,7 @@
 
 namespace demian::view {
 namespace {
+namespace view_test {
 
 namespace fs = std::filesystem;
 using testing::RunDemian;
@@ -603,5 +604,6 @@ TEST(ChromiumSvg, ReportAndFrontierPlotsRender) {
   }
 }
 
+}  // namespace view_test
 }  // namespace
 }  // namespace demian::view

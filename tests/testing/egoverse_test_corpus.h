@@ -20,7 +20,7 @@
 
 #include "testing/egoverse_test_writer.h"
 
-namespace demian::dataset::egoverse_test {
+namespace demian::dataset::egoverse_fixture {
 
 inline double Ease(int64_t i, int64_t i0, int64_t i1, double a, double b) {
   if (i <= i0) return a;
@@ -74,4 +74,4 @@ inline void WriteCorpus(const std::string& root) {
   WriteEpisode(root, EpisodeB());
 }
 
-}  // namespace demian::dataset::egoverse_test
+}  // namespace demian::dataset::egoverse_fixture

@@ -31,7 +31,7 @@
 
 #include "dataset/zarr.h"
 
-namespace demian::dataset::egoverse_test {
+namespace demian::dataset::egoverse_fixture {
 
 using nlohmann::json;
 
@@ -254,4 +254,4 @@ inline std::string Span(const std::string& text, int64_t start, int64_t end_incl
   return json{{"text", text}, {"start_idx", start}, {"end_idx", end_inclusive}}.dump();
 }
 
-}  // namespace demian::dataset::egoverse_test
+}  // namespace demian::dataset::egoverse_fixture
