@@ -23,6 +23,7 @@
 
 namespace demian::learn {
 namespace {
+namespace learn_test {
 
 namespace fs = std::filesystem;
 using demian::testing::RunDemian;
@@ -363,5 +364,6 @@ TEST(PolicyCliTest, TrainsAndServesFromTheCommandLine) {
   EXPECT_EQ(server.Stop(15), 0);
 }
 
+}  // namespace learn_test
 }  // namespace
 }  // namespace demian::learn
