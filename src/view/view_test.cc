@@ -50,6 +50,46 @@ std::string DumpDom(const std::string& url) {
   return r.out;
 }
 
+// The body of `dir`/index.html as its script left it, once per URL fragment of `hashes` (""
+// for none), all in one browser run: a harness page beside the view opens each in an iframe
+// (file:// pages may read each other only with --allow-file-access-from-files) and copies the
+// frame's body into a marked <div>. One string per fragment; empty when the run failed.
+std::vector<std::string> FramesDom(const fs::path& dir, const std::vector<std::string>& hashes) {
+  testing::WriteFile(dir / "frames.html", R"(<!DOCTYPE html><html><body><script>
+var hashes = )" + nlohmann::json(hashes).dump() + R"(, pending = hashes.length, boxes = [];
+hashes.forEach(function (h, i) {
+  var box = document.createElement('div');
+  box.id = 'frame-' + i;
+  boxes.push(document.body.appendChild(box));
+});
+hashes.forEach(function (h, i) {
+  var f = document.createElement('iframe');
+  f.addEventListener('load', function () {
+    boxes[i].innerHTML = f.contentDocument.body.innerHTML;
+    f.remove();
+    if (--pending === 0) document.body.setAttribute('data-done', '1');
+  });
+  f.src = 'index.html' + (h ? '#' + h : '');
+  document.body.appendChild(f);
+});
+</script></body></html>
+)");
+  auto r = Chromium("file://" + fs::absolute(dir / "frames.html").string(), {"--allow-file-access-from-files", "--dump-dom"});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  if (r.exit_code != 0 || r.out.find("data-done=\"1\"") == std::string::npos) {
+    ADD_FAILURE() << "not every frame loaded:\n" << r.out.substr(0, 2000);
+    return {};
+  }
+  std::vector<std::string> out;
+  for (size_t i = 0; i < hashes.size(); ++i) {
+    size_t begin = r.out.find("<div id=\"frame-" + std::to_string(i) + "\">");
+    size_t end = r.out.find("<div id=\"frame-" + std::to_string(i + 1) + "\">");
+    if (begin == std::string::npos) return {};
+    out.push_back(r.out.substr(begin, end == std::string::npos ? std::string::npos : end - begin));
+  }
+  return out;
+}
+
 // A screenshot of `url` as a decoded image (empty on failure).
 Image Screenshot(const std::string& url, int width, int height) {
   testing::TempDir dir("shot");
@@ -507,10 +547,15 @@ TEST_F(ViewStore, ChromiumRendersAndFilters) {
       {"aspect=physical_motion&status=failed&task=" + task_param, expect("physical_motion", "failed", task)},
       {"aspect=reasoning&status=failed", {}},
   };
-  for (const auto& c : cases) {
-    std::string d = DumpDom(url + "#" + c.hash);
-    EXPECT_EQ(VisibleCards(d), c.want) << c.hash;
-    EXPECT_EQ(Tags(d, "article", "seg").size(), all.size()) << c.hash;
+  // Every filter, and an aspect's rows (last), in one browser run.
+  std::vector<std::string> hashes;
+  for (const auto& c : cases) hashes.push_back(c.hash);
+  hashes.push_back("aspect=reasoning");
+  std::vector<std::string> frames = FramesDom(out / "v", hashes);
+  ASSERT_EQ(frames.size(), hashes.size());
+  for (size_t i = 0; i < cases.size(); ++i) {
+    EXPECT_EQ(VisibleCards(frames[i]), cases[i].want) << cases[i].hash;
+    EXPECT_EQ(Tags(frames[i], "article", "seg").size(), all.size()) << cases[i].hash;
   }
   // The controls: a harness page beside the view drives it in an iframe (file:// pages may read
   // each other only with --allow-file-access-from-files) and reports what the page did.
@@ -542,9 +587,8 @@ document.getElementById('f').addEventListener('load', function () {
   }
 
   // With an aspect chosen, only that aspect's rows stay visible.
-  std::string d = DumpDom(url + "#aspect=reasoning");
   size_t rows_visible = 0;
-  for (const auto& t : Tags(d, "section", "asp"))
+  for (const auto& t : Tags(frames.back(), "section", "asp"))
     if (Attr(t, "data-visible") == "1") {
       ++rows_visible;
       EXPECT_EQ(Attr(t, "data-aspect"), "reasoning");
@@ -583,15 +627,39 @@ TEST(ChromiumSvg, ReportAndFrontierPlotsRender) {
     if (e.path().extension() == ".svg") svgs.push_back(e.path().string());
   std::sort(svgs.begin(), svgs.end());
   ASSERT_EQ(svgs.size(), 5u) << "heatmap_VLA, heatmap_WAM, averages, frontier, composite";
+  // All plots in one browser run: a page stacks them at their own sizes (so a clipped or empty
+  // part would show), one screenshot, cut into one region per plot.
+  struct Plot {
+    std::string path;
+    int width, height, top;
+  };
+  std::vector<Plot> plots;
+  int width = 0, height = 0;
+  std::string page = "<!DOCTYPE html><html><body style=\"margin:0;background:#fff\">";
   for (const auto& svg : svgs) {
-    SCOPED_TRACE(svg);
-    // The window is the plot's own size, so a clipped or empty part would show.
     std::string text = testing::ReadFile(svg);
     std::smatch m;
-    ASSERT_TRUE(std::regex_search(text, m, std::regex("<svg[^>]*\\swidth=\"([0-9.]+)\"[^>]*\\sheight=\"([0-9.]+)\"")));
-    int w = static_cast<int>(std::ceil(std::stod(m[1].str()))), h = static_cast<int>(std::ceil(std::stod(m[2].str())));
-    Image img = Screenshot("file://" + svg, w, h);
-    ASSERT_FALSE(img.empty());
+    ASSERT_TRUE(std::regex_search(text, m, std::regex("<svg[^>]*\\swidth=\"([0-9.]+)\"[^>]*\\sheight=\"([0-9.]+)\"")))
+        << svg;
+    Plot p{svg, static_cast<int>(std::ceil(std::stod(m[1].str()))), static_cast<int>(std::ceil(std::stod(m[2].str()))),
+           height};
+    page += "<img style=\"display:block\" src=\"file://" + svg + "\" width=\"" + std::to_string(p.width) +
+            "\" height=\"" + std::to_string(p.height) + "\">";
+    height += p.height;
+    width = std::max(width, p.width);
+    plots.push_back(p);
+  }
+  testing::WriteFile(dir / "plots.html", page + "</body></html>\n");
+  Image shot = Screenshot("file://" + fs::absolute(dir / "plots.html").string(), width, height);
+  ASSERT_FALSE(shot.empty());
+  ASSERT_EQ(shot.width, width);
+  ASSERT_EQ(shot.height, height);
+  for (const auto& p : plots) {
+    SCOPED_TRACE(p.path);
+    Image img;
+    img.width = p.width;
+    img.height = p.height;
+    for (int y = p.top; y < p.top + p.height; ++y) img.rgb.insert(img.rgb.end(), shot.pixel(0, y), shot.pixel(p.width, y));
     PixelStats s = Stats(img);
     EXPECT_GT(s.non_white, 0.005) << "blank plot";
     EXPECT_GT(s.colours, 8u) << "a plot draws its data in several colours";
