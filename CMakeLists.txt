@@ -93,6 +93,23 @@ endif()
 # Builds src/NAME/*.cc (except *_test.cc) into the static library demian_NAME, and
 # src/NAME/*_test.cc into the test binary demian_NAME_test, registered with CTest. Every module
 # is part of demian::core except an OUTSIDE_CORE one, which only its own binary links.
+# demian_gtest_suites(TARGET PREFIX): one CTest test per GoogleTest suite of TARGET, named
+# PREFIX:Suite and listed when ctest runs (cmake/gtest_suites.cmake), like gtest_discover_tests'
+# PRE_TEST mode but a suite at a time: the tests of a suite share one process, so a suite's
+# SetUpTestSuite fixture (a sample dataset annotated into a store, say) is built once rather than
+# once per test, and a sanitizer process start (0.3 s; 2 s with LibTorch) is paid once per suite.
+# The instruct Pipeline suite: 134 s as 8 processes, 41 s as one.
+function(demian_gtest_suites target prefix)
+  set(script "${CMAKE_CURRENT_BINARY_DIR}/${target}_suites.cmake")
+  file(GENERATE OUTPUT "${script}" CONTENT
+"set(TEST_EXECUTABLE \"$<TARGET_FILE:${target}>\")
+set(TEST_PREFIX \"${prefix}\")
+set(WORKDIR \"${CMAKE_BINARY_DIR}\")
+include(\"${CMAKE_SOURCE_DIR}/cmake/gtest_suites.cmake\")
+")
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES "${script}")
+endfunction()
+
 set(DEMIAN_MODULES "" CACHE INTERNAL "")
 function(demian_module name)
   cmake_parse_arguments(M "OUTSIDE_CORE" "" "DEPS;LIBS" ${ARGN})
@@ -120,10 +137,7 @@ function(demian_module name)
   if(DEMIAN_BUILD_TESTS AND tests)
     add_executable(demian_${name}_test ${tests})
     target_link_libraries(demian_${name}_test PRIVATE demian_${name} demian_testing GTest::gtest GTest::gmock GTest::gtest_main)
-    gtest_discover_tests(demian_${name}_test
-      DISCOVERY_MODE PRE_TEST
-      WORKING_DIRECTORY ${CMAKE_BINARY_DIR}
-      DISCOVERY_TIMEOUT 60)
+    demian_gtest_suites(demian_${name}_test ${name})
   endif()
 endfunction()
 
