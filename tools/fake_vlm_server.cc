@@ -16,7 +16,9 @@
 // GET /stats returns counters as JSON: requests, ok, max_in_flight, in_flight, violations,
 // violation_messages (last 50), faults, corrections (requests carrying an assistant turn),
 // no_thinking (requests with chat_template_kwargs.enable_thinking=false), with_auth, aspects,
-// instructor (requests answered in instructor mode: --instructor-answer, no response_format).
+// instructor (requests answered in instructor mode: --instructor-answer, no response_format),
+// and with --report-cached prompt_tokens / cached_tokens summed over the requests answered (their
+// ratio is the prefix-cacheable share of a run).
 //
 // Faults, selected for every request with --fault SPEC, or per request by a marker
 // "[[fault:SPEC]]" anywhere in the first user message's text (e.g. in the context block), or
@@ -38,8 +40,11 @@
 //   big            a 5 MiB body
 //   echoauth       401 whose body quotes the Authorization header back
 // --delay-ms adds latency to every reply; --report-cached adds
-// usage.prompt_tokens_details.cached_tokens (the frames' tokens when the same system + frames +
-// context prefix was seen before, else 0). prompt_tokens is estimated as 66 per image + text characters / 4.
+// usage.prompt_tokens_details.cached_tokens the way a prefix-caching server (vLLM, SGLang) counts
+// them: the tokens of the longest prefix of [system message, user parts except the last] that an
+// earlier request started with (at part granularity; the last part, the instruction, is never
+// cached). Tokens are estimated per part: 66 per image, characters / 4 per text (the system
+// message included), and prompt_tokens is their sum.
 //
 // --port 0 picks a free port; the port is printed on stdout as the first line. Binds 127.0.0.1
 // unless --host says otherwise.
@@ -64,6 +69,7 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <string_view>
 #include <thread>
 #include <unordered_set>
 #include <vector>
@@ -117,11 +123,12 @@ struct Stats {
   std::mutex mu;
   int64_t requests = 0, chat_requests = 0, ok = 0, violations = 0, faults = 0, corrections = 0;
   int64_t no_thinking = 0, with_auth = 0, instructor = 0;
+  int64_t prompt_tokens = 0, cached_tokens = 0;  // summed over answered requests with --report-cached
   int in_flight = 0, max_in_flight = 0;
   std::deque<std::string> violation_messages;
   std::map<std::string, int64_t> aspects;
   std::map<size_t, int> identity_counts;  // fault *N bookkeeping
-  std::unordered_set<size_t> prefixes;     // for cached_tokens
+  std::unordered_set<size_t> prefixes;     // for cached_tokens: chained hashes of part prefixes
 
   void Violation(const std::string& m) {
     violations++;
@@ -134,7 +141,8 @@ struct Stats {
             {"max_in_flight", max_in_flight}, {"in_flight", in_flight}, {"violations", violations},
             {"violation_messages", violation_messages}, {"faults", faults},
             {"corrections", corrections}, {"no_thinking", no_thinking}, {"with_auth", with_auth},
-            {"aspects", aspects}, {"instructor", instructor}};
+            {"aspects", aspects}, {"instructor", instructor},
+            {"prompt_tokens", prompt_tokens}, {"cached_tokens", cached_tokens}};
   }
 };
 
@@ -250,9 +258,26 @@ class Server {
     }
     const json& parts = (*user)["content"];
     std::string text;  // all text of the first user message
-    std::string prefix_key;
     std::string last_text;  // the last part's text (the instructor's task)
     int images = 0;
+    // Prefix-cache bookkeeping: (chained hash, tokens so far) after each cacheable part.
+    std::vector<std::pair<size_t, int64_t>> prefix_points;
+    size_t chain = 0;
+    int64_t prefix_tokens = 0;
+    auto extend = [&](char kind, std::string_view bytes, int64_t tokens) {
+      size_t h = std::hash<std::string_view>{}(bytes);
+      chain = chain * 1000003u ^ (h + static_cast<size_t>(kind) + 0x9e3779b97f4a7c15ull + (chain << 6) + (chain >> 2));
+      prefix_tokens += tokens;
+      prefix_points.emplace_back(chain, prefix_tokens);
+    };
+    int64_t system_tokens = 0;
+    if (messages.size() > 0 && messages[0].is_object() && messages[0].value("role", "") == "system" &&
+        messages[0].contains("content") && messages[0]["content"].is_string()) {
+      const std::string& sys = messages[0]["content"].get_ref<const std::string&>();
+      system_tokens = static_cast<int64_t>(sys.size() / 4);
+      extend('s', sys, system_tokens);
+    }
+    int64_t text_tokens = 0;
     for (size_t i = 0; i < parts.size(); ++i) {
       const json& p = parts[i];
       std::string type = p.is_object() ? p.value("type", "") : "";
@@ -262,7 +287,8 @@ class Server {
         const std::string& t = p["text"].get_ref<const std::string&>();
         text += t;
         text += '\n';
-        if (!last) prefix_key += t;
+        text_tokens += static_cast<int64_t>(t.size() / 4);
+        if (!last) extend('t', t, static_cast<int64_t>(t.size() / 4));
         if (last) last_text = t;
         if (last) {
           for (const auto& f : fields) {
@@ -286,15 +312,11 @@ class Server {
             static_cast<unsigned char>((*bytes)[bytes->size() - 1]) != 0xD9) {
           return Violation("image " + std::to_string(images) + " lacks JPEG SOI/EOI markers");
         }
-        prefix_key += url;
+        extend('i', url, 66);
         images++;
       } else {
         return Violation("part " + std::to_string(i) + " has type '" + type + "'");
       }
-    }
-    if (messages.size() > 0 && messages[0].is_object() && messages[0].value("role", "") == "system" &&
-        messages[0].contains("content") && messages[0]["content"].is_string()) {
-      prefix_key = messages[0]["content"].get<std::string>() + prefix_key;
     }
 
     // Which fault applies: header, then marker, then the server-wide one.
@@ -366,15 +388,21 @@ class Server {
     } else if (kind == "fence") {
       content_text = "```json\n" + content_text + "\n```";
     }
-    int64_t prompt_tokens = 66 * images + static_cast<int64_t>(text.size() / 4);
+    int64_t prompt_tokens = system_tokens + 66 * images + text_tokens;
     json usage = {{"prompt_tokens", prompt_tokens},
                   {"completion_tokens", static_cast<int64_t>(content_text.size() / 4 + 1)}};
     usage["total_tokens"] = usage["prompt_tokens"].get<int64_t>() + usage["completion_tokens"].get<int64_t>();
     if (cfg_.report_cached) {
-      size_t key = std::hash<std::string>{}(prefix_key);
-      bool seen = !stats_.prefixes.insert(key).second;
-      if (stats_.prefixes.size() > 100000) stats_.prefixes.clear();
-      usage["prompt_tokens_details"] = {{"cached_tokens", seen ? 66 * images : 0}};
+      int64_t cached = 0;
+      for (const auto& [key, tokens] : prefix_points) {
+        if (!stats_.prefixes.count(key)) break;
+        cached = tokens;
+      }
+      if (stats_.prefixes.size() > 1000000) stats_.prefixes.clear();
+      for (const auto& point : prefix_points) stats_.prefixes.insert(point.first);
+      usage["prompt_tokens_details"] = {{"cached_tokens", cached}};
+      stats_.prompt_tokens += prompt_tokens;
+      stats_.cached_tokens += cached;
     }
     json message = {{"role", "assistant"}};
     if (kind == "parts") {

@@ -19,6 +19,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "backend/openai_request.h"
 #include "testing/testing.h"
 
 namespace demian::backend {
@@ -155,12 +156,16 @@ TEST(OpenAi, CachedTokensWhenReportedAndNoThinkingFlag) {
   auto b = Make(o);
   std::vector<AnnotationRequest> reqs;
   for (const auto& a : AllAspects()) reqs.push_back(f.Request({a}, "Task: stack."));
+  std::vector<int64_t> instruction_tokens;
+  for (const auto& r : reqs) instruction_tokens.push_back(static_cast<int64_t>(InstructionText(r, r.aspects).size() / 4));
   auto replies = RunAll(*b, std::move(reqs));
   ASSERT_TRUE(replies[0].tokens_cached.has_value());
   EXPECT_EQ(*replies[0].tokens_cached, 0);  // first sight of the prefix
   for (size_t i = 1; i < replies.size(); ++i) {
     ASSERT_TRUE(replies[i].tokens_cached.has_value());
-    EXPECT_EQ(*replies[i].tokens_cached, 2 * 66) << "the image prefix is shared across aspects";
+    EXPECT_GT(*replies[i].tokens_cached, 2 * 66) << "the system text, the frames and the context are shared";
+    // Everything but the aspect instruction (the last part) is a prefix the server has seen.
+    EXPECT_EQ(replies[i].tokens_in - *replies[i].tokens_cached, instruction_tokens[i]) << "call " << i;
   }
   json st = server.Stats();
   EXPECT_EQ(st["no_thinking"], 4);
