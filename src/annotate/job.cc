@@ -1,5 +1,6 @@
 #include "annotate/job.h"
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -7,6 +8,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <thread>
 
@@ -17,6 +19,7 @@
 #include "annotate/grounding.h"
 #include "annotate/progress.h"
 #include "annotate/prompts.h"
+#include "common/cpu_stages.h"
 #include "common/hash.h"
 #include "common/log.h"
 #include "dataset/embodiment.h"
@@ -99,6 +102,7 @@ class Writer {
         queue_.clear();
       }
       const auto c0 = std::chrono::steady_clock::now();
+      ScopedCpu cpu(CpuStage::kStore);
       Status s = store_->PutAnnotations(batch);
       spdlog::debug("writer: committed {} rows in {:.1f} ms", batch.size(),
                     std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count());
@@ -171,7 +175,8 @@ const std::string& Lookup(const std::map<std::string, std::string>& m, const std
 }
 
 // One episode's pending work: (segment, aspects still to do) in dataset order.
-using EpisodeItems = std::vector<std::pair<segment::Segment, std::vector<std::string>>>;
+// Segments point into the job's `mine` (alive for the whole job): a plan holds no copies.
+using EpisodeItems = std::vector<std::pair<const segment::Segment*, std::vector<std::string>>>;
 using Plan = std::vector<std::pair<int64_t, EpisodeItems>>;
 
 Status CheckOptions(const JobOptions& o) {
@@ -217,7 +222,7 @@ Plan MakePlan(const std::vector<segment::Segment>& mine, const std::vector<std::
     if (todo.empty()) continue;
     sum.planned += static_cast<int64_t>(todo.size());
     if (plan.empty() || plan.back().first != s.episode) plan.push_back({s.episode, {}});
-    plan.back().second.push_back({s, todo});
+    plan.back().second.push_back({&s, std::move(todo)});
   }
   return plan;
 }
@@ -244,7 +249,7 @@ class Recorder {
       backend::AnnotationReply reply;
       reply.attempts = 0;
       for (const auto& a : aspects) reply.results[a] = {backend::AnnotationStatus::kFailed, "", why.ToString()};
-      Record(seg, aspects, reply, nullptr);
+      Record(*seg, aspects, reply, nullptr);
     }
   }
 
@@ -333,7 +338,10 @@ Status EncodeFrames(const dataset::Dataset& ds, int64_t episode_index, const std
   video::SampleOptions so;
   so.width = o.frame_width;
   so.height = o.frame_height;
+  std::optional<ScopedCpu> decode_cpu(std::in_place, CpuStage::kDecode);
   DEMIAN_ASSIGN_OR_RETURN(auto images, video::SampleEpisode(src, wanted, so));
+  decode_cpu.reset();
+  ScopedCpu encode_cpu(CpuStage::kEncode);
   for (const auto& seg_images : images) {
     auto jpegs = std::make_shared<std::vector<std::string>>();
     for (const auto& img : seg_images) {
@@ -349,6 +357,7 @@ Status EncodeFrames(const dataset::Dataset& ds, int64_t episode_index, const std
 Status LoadEpisode(const dataset::Dataset& ds, int64_t episode_index, const EpisodeItems& items,
                    const std::string& camera, const JobOptions& o, const backend::Backend& be,
                    std::vector<std::string> labels, EpisodeWork& work) {
+  std::optional<ScopedCpu> dataset_cpu(std::in_place, CpuStage::kDataset);
   auto frames = ds.ReadFrames(episode_index);
   if (!frames.ok()) {
     spdlog::warn("episode {}: {}", episode_index, frames.status().ToString());
@@ -359,7 +368,8 @@ Status LoadEpisode(const dataset::Dataset& ds, int64_t episode_index, const Epis
   if (meta.ok()) work.meta = std::move(meta).value();
   else spdlog::warn("episode {}: metadata: {}", episode_index, meta.status().ToString());
   work.episode_labels = std::move(labels);
-  for (const auto& it : items) work.segments.push_back(it.first);
+  for (const auto& it : items) work.segments.push_back(*it.first);
+  dataset_cpu.reset();
   if (be.needs_frames()) {
     Status s = EncodeFrames(ds, episode_index, camera, o, work);
     if (!s.ok()) {
@@ -400,6 +410,7 @@ void SubmitEpisode(const std::shared_ptr<EpisodeWork>& work, const EpisodeItems&
       req.episode_labels = work->episode_labels;
       work->outstanding++;
       be.Submit(std::move(req), [work, &recorder, &seg, call_aspects](backend::AnnotationReply reply) {
+        ScopedCpu cpu(CpuStage::kRecord);
         recorder.Record(seg, call_aspects, reply, work.get());
       });
     }
@@ -413,6 +424,7 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   DEMIAN_RETURN_IF_ERROR(CheckOptions(o));
 
   // --- open the dataset, the prompts and the store ---
+  std::optional<ScopedCpu> dataset_cpu(std::in_place, CpuStage::kDataset);
   DEMIAN_ASSIGN_OR_RETURN(auto ds, dataset::Dataset::Open(o.dataset, o.open));
   const auto& info = ds->info();
   DEMIAN_ASSIGN_OR_RETURN(auto embodiment, dataset::ResolveEmbodiment(info, o.embodiment));
@@ -421,7 +433,10 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   DEMIAN_ASSIGN_OR_RETURN(auto prompts, LoadPrompts(prompt_set, o.aspects, o.max_sentences));
   DEMIAN_ASSIGN_OR_RETURN(const std::string camera, ChooseCamera(o, info, be));
   DEMIAN_ASSIGN_OR_RETURN(auto all_segments, segment::SegmentDataset(*ds, o.strategy, embodiment));
+  dataset_cpu.reset();
+  std::optional<ScopedCpu> store_cpu(std::in_place, CpuStage::kStore);
   DEMIAN_ASSIGN_OR_RETURN(auto store, store::Store::Open(o.store));
+  store_cpu.reset();
   auto models = LoadModelTable();
   const ModelInfo* model_info = models.ok() ? models->Find(be.model()) : nullptr;
 
@@ -434,23 +449,34 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   // Labels of every segment per episode (the whole episode, not just this shard), for context.
   std::map<int64_t, std::vector<std::string>> labels_by_episode;
   for (const auto& s : all_segments) labels_by_episode[s.episode].push_back(s.label);
-  std::vector<segment::Segment> mine;
-  for (const auto& s : all_segments)
-    if (InShard(s.id, o.shard_index, o.shard_count)) mine.push_back(s);
+  // This shard's segments, moved out of the full list (not copied: a corpus can hold millions).
+  std::vector<segment::Segment> mine = std::move(all_segments);
+  if (o.shard_count > 1)
+    mine.erase(std::remove_if(mine.begin(), mine.end(),
+                              [&](const segment::Segment& s) { return !InShard(s.id, o.shard_index, o.shard_count); }),
+               mine.end());
   if (o.limit_segments >= 0 && static_cast<int64_t>(mine.size()) > o.limit_segments)
     mine.resize(static_cast<size_t>(o.limit_segments));
   sum.segments_shard = static_cast<int64_t>(mine.size());
   {
+    // In batches: a row copies its segment, and a corpus-sized copy would double the job's
+    // peak memory. Segment rows are upserts, so a run killed between batches loses nothing.
+    constexpr size_t kSegmentBatch = 8192;
+    ScopedCpu cpu(CpuStage::kStore);
     std::vector<store::SegmentRow> rows;
-    rows.reserve(mine.size());
-    for (const auto& s : mine) rows.push_back({s, ds->id(), info.root});
-    DEMIAN_RETURN_IF_ERROR(store.PutSegments(rows));
+    for (size_t b = 0; b < mine.size(); b += kSegmentBatch) {
+      rows.clear();
+      for (size_t i = b; i < std::min(mine.size(), b + kSegmentBatch); ++i) rows.push_back({mine[i], ds->id(), info.root});
+      DEMIAN_RETURN_IF_ERROR(store.PutSegments(rows));
+    }
   }
 
   // --- what is left to do ---
   std::vector<std::pair<std::string, std::string>> hashes;
   for (const auto& a : o.aspects) hashes.push_back({a, prompts.aspect_hash[a]});
+  store_cpu.emplace(CpuStage::kStore);
   DEMIAN_ASSIGN_OR_RETURN(auto done, store.DoneKeys(be.name(), be.model(), hashes, !o.retry_failed));
+  store_cpu.reset();
   Plan plan = MakePlan(mine, o.aspects, done, sum);
   tally.progress.total = sum.planned;
   spdlog::info("{}: {} segments ({} in this shard), {} annotations to do, {} already in {}", info.root,
@@ -484,6 +510,8 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   Status ws = writer.Stop();
   progress.Finish(tally.progress);
   sum.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  sum.cpu_seconds = ProcessCpuSeconds();
+  sum.cpu_stage_seconds = CpuStageSeconds();
   if (model_info) {
     auto e = EstimateCalls(*model_info, 1, sum.tokens_in, sum.tokens_out);
     sum.flops = e.flops;
@@ -504,6 +532,16 @@ std::string SummaryJson(const JobSummary& s) {
       {"grounding", {{"checked", s.grounding_checked}, {"consistent", s.grounding_consistent},
                      {"contradicted", s.grounding_contradicted}}},
       {"prompts", s.prompts}};
+  // CPU seconds of the process and per stage (common/cpu_stages.h); "other" is the rest
+  // (start-up, DuckDB's worker threads, the kinematic backend's arithmetic, waiting threads).
+  nlohmann::json cpu = {{"total", s.cpu_seconds}};
+  double staged = 0;
+  for (int i = 0; i < kCpuStageCount; ++i) {
+    cpu[CpuStageName(static_cast<CpuStage>(i))] = s.cpu_stage_seconds[static_cast<size_t>(i)];
+    staged += s.cpu_stage_seconds[static_cast<size_t>(i)];
+  }
+  cpu["other"] = std::max(0.0, s.cpu_seconds - staged);
+  j["cpu_seconds"] = std::move(cpu);
   return j.dump();
 }
 

@@ -18,12 +18,14 @@
 // process; the error says so).
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
 
 #include "backend/backend.h"
 #include "dataset/dataset.h"
+#include "common/cpu_stages.h"
 #include "common/status.h"
 #include "segment/segment.h"
 
@@ -62,6 +64,8 @@ struct JobSummary {
   int64_t grounding_checked = 0, grounding_consistent = 0, grounding_contradicted = 0;
   double flops = 0, dollars = 0;
   double wall_seconds = 0;
+  double cpu_seconds = 0;  // user + sys of the whole process when the job ended
+  std::array<double, kCpuStageCount> cpu_stage_seconds{};  // per CpuStage (common/cpu_stages.h)
   std::string prompts;  // the prompt set used
 };
 

@@ -15,11 +15,13 @@
 #include <deque>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <thread>
 
 #include "backend/openai_request.h"
 #include "backend/reply.h"
+#include "common/cpu_stages.h"
 #include "common/log.h"
 
 namespace demian::backend {
@@ -135,6 +137,7 @@ struct OpenAiBackend::Impl {
   // --- I/O thread ---------------------------------------------------------------------------
 
   void Loop() {
+    ScopedCpu cpu(CpuStage::kHttp);  // the stages nested below are charged to themselves
     for (;;) {
       {
         std::lock_guard<std::mutex> lock(mu);
@@ -234,7 +237,10 @@ struct OpenAiBackend::Impl {
       job->started = true;
       job->first_send = now;
     }
-    if (job->body.empty()) job->body = BuildChatBody(job->prompt, chat, job->corrections);
+    if (job->body.empty()) {
+      ScopedCpu cpu(CpuStage::kRequest);
+      job->body = BuildChatBody(job->prompt, chat, job->corrections);
+    }
     job->endpoint = PickEndpoint(now);
     Endpoint& ep = endpoints[job->endpoint];
     job->response.clear();
@@ -355,8 +361,10 @@ struct OpenAiBackend::Impl {
       Finish(std::move(job), "HTTP " + std::to_string(status) + " from " + ep.url + ": " + Redact(Excerpt(body), api_key));
       return;
     }
+    std::optional<ScopedCpu> validate_cpu(std::in_place, CpuStage::kValidate);
     Result<Completion> completion = ParseCompletion(body);
     if (!completion.ok()) {
+      validate_cpu.reset();
       Retry(std::move(job), "bad reply from " + ep.url + ": " + Redact(completion.status().message(), api_key), 0);
       return;
     }
@@ -366,6 +374,7 @@ struct OpenAiBackend::Impl {
     if (u.cached_tokens) job->tokens_cached = job->tokens_cached.value_or(0) + *u.cached_tokens;
 
     ContentCheck check = ValidateContent(completion->content, job->prompt.aspects, job->prompt.max_sentences);
+    validate_cpu.reset();
     if (check.empty) {
       std::string why = "empty reply from " + ep.url;
       if (completion->finish_reason == "length") {
@@ -476,7 +485,10 @@ std::string OpenAiBackend::model() const { return impl_->opt.model; }
 
 void OpenAiBackend::Submit(AnnotationRequest request, std::function<void(AnnotationReply)> done) {
   auto job = std::make_unique<Job>();
-  job->prompt = MakeChatPrompt(request, impl_->DataUrls(request.frames_jpeg));
+  {
+    ScopedCpu cpu(CpuStage::kRequest);
+    job->prompt = MakeChatPrompt(request, impl_->DataUrls(request.frames_jpeg));
+  }
   job->done = std::move(done);
   if (job->prompt.aspects.empty()) {  // nothing to ask: answer at once with an empty reply
     AnnotationReply reply;

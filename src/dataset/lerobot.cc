@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <set>
@@ -233,16 +235,28 @@ class LeRobotDataset final : public Dataset {
   std::string state_key_, action_key_;  // the columns read as state/action (lerobot_features.h)
   mutable std::atomic<bool> fallback_logged_{false};
   std::optional<sql::Connection> base_con_;  // set by Load; Another() is thread-safe
-  mutable std::mutex file_mu_;                // guards file_cache_
+  // The parquet schema of a data file, described once per file (not once per episode).
+  Result<Schema> FileSchema(sql::Connection* con, const std::string& file) const;
+  // The positions (in episodes_) of the episodes stored in the data file of the episode at
+  // `pos`, by ascending episode index (caller holds file_mu_).
+  const std::vector<size_t>& FileMembersLocked(size_t pos) const;
+
+  mutable std::mutex file_mu_;                // guards file_cache_, schemas_, members_
   mutable std::shared_ptr<const FileFrames> file_cache_;
+  mutable std::map<std::string, Schema> schemas_;
+  mutable std::map<std::pair<int64_t, int64_t>, std::vector<size_t>> members_;  // (chunk, file) -> positions
 };
 
 // Cached file columns are bounded: a v3 file holds ~100 MB of parquet by default, which can be
-// far more once decoded, so larger files are read episode by episode instead.
-constexpr int64_t kMaxCachedFileBytes = 64ll << 20;
+// far more once decoded, so a file is read in runs of consecutive episodes of at most this many
+// decoded bytes (estimated as 8 bytes per value), one query per run instead of one per episode.
+// Small enough that a run's table stays a few tens of MB (peak RSS independent of the corpus),
+// large enough that a query covers hundreds of episodes.
+constexpr int64_t kMaxCachedFileBytes = 16ll << 20;
 
 struct LeRobotDataset::FileFrames {
   std::string file;
+  int64_t first_episode = 0, last_episode = -1;  // the episode_index range read (v3: a run of the file's episodes)
   HasColumns has;
   sql::Table table;
   std::map<int64_t, std::pair<size_t, size_t>> rows;  // episode_index -> [first row, count)
@@ -658,31 +672,82 @@ std::string FrameColumns(const Schema& schema, const std::string& state_key, con
 
 }  // namespace
 
-Result<std::shared_ptr<const LeRobotDataset::FileFrames>> LeRobotDataset::FileColumns(size_t pos,
-                                                                                      const std::string& file) const {
+Result<Schema> LeRobotDataset::FileSchema(sql::Connection* con, const std::string& file) const {
   {
     std::lock_guard<std::mutex> lock(file_mu_);
-    if (file_cache_ && file_cache_->file == file) return file_cache_;
+    if (auto it = schemas_.find(file); it != schemas_.end()) return it->second;
   }
-  // Size of the decoded columns: the frames of every episode in this file.
-  int64_t frames = 0;
+  Schema schema;
+  if (con) {
+    DEMIAN_ASSIGN_OR_RETURN(schema, DescribeParquet(*con, file));
+  } else {
+    DEMIAN_ASSIGN_OR_RETURN(auto own, Connect());
+    DEMIAN_ASSIGN_OR_RETURN(schema, DescribeParquet(own, file));
+  }
+  std::lock_guard<std::mutex> lock(file_mu_);
+  schemas_.emplace(file, schema);
+  return schema;
+}
+
+const std::vector<size_t>& LeRobotDataset::FileMembersLocked(size_t pos) const {
   const EpisodeFiles& mine = files_[pos];
-  for (size_t i = 0; i < episodes_.size(); ++i)
-    if (!v3() ? i == pos : (files_[i].data_chunk == mine.data_chunk && files_[i].data_file == mine.data_file))
-      frames += episodes_[i].length;
-  const int64_t per_frame = 8 * (4 + std::max(0, info_.state_dim) + std::max(0, info_.action_dim));
-  if (frames * per_frame > kMaxCachedFileBytes) return std::shared_ptr<const FileFrames>();
+  if (!v3()) {
+    auto& single = members_[{-1, static_cast<int64_t>(pos)}];
+    if (single.empty()) single.push_back(pos);
+    return single;
+  }
+  if (members_.empty()) {  // one pass over the episodes groups them all by data file
+    for (size_t i = 0; i < episodes_.size(); ++i) members_[{files_[i].data_chunk, files_[i].data_file}].push_back(i);
+    for (auto& [key, v] : members_)
+      std::sort(v.begin(), v.end(), [&](size_t a, size_t b) { return episodes_[a].index < episodes_[b].index; });
+  }
+  return members_[{mine.data_chunk, mine.data_file}];
+}
+
+Result<std::shared_ptr<const LeRobotDataset::FileFrames>> LeRobotDataset::FileColumns(size_t pos,
+                                                                                      const std::string& file) const {
+  const int64_t episode_index = episodes_[pos].index;
+  // The run of this file's episodes to read: from this one on (readers go in episode order),
+  // as many as fit in kMaxCachedFileBytes once decoded (at least this one).
+  int64_t first = episode_index, last = episode_index;
+  bool whole_file = false;
+  {
+    std::lock_guard<std::mutex> lock(file_mu_);
+    if (file_cache_ && file_cache_->file == file && episode_index >= file_cache_->first_episode &&
+        episode_index <= file_cache_->last_episode)
+      return file_cache_;
+    const std::vector<size_t>& members = FileMembersLocked(pos);
+    const int64_t per_frame = 8 * (4 + std::max(0, info_.state_dim) + std::max(0, info_.action_dim));
+    auto at = std::lower_bound(members.begin(), members.end(), episode_index,
+                               [&](size_t p, int64_t e) { return episodes_[p].index < e; });
+    int64_t bytes = 0;
+    for (auto it = at; it != members.end(); ++it) {
+      const int64_t b = std::max<int64_t>(1, episodes_[*it].length) * per_frame;
+      if (it != at && bytes + b > kMaxCachedFileBytes) break;
+      bytes += b;
+      last = episodes_[*it].index;
+    }
+    whole_file = at == members.begin() && (members.empty() || last == episodes_[members.back()].index);
+    file_cache_.reset();  // the run read before is done with: do not hold two runs at once
+  }
 
   DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
-  DEMIAN_ASSIGN_OR_RETURN(Schema schema, DescribeParquet(con, file));
+  DEMIAN_ASSIGN_OR_RETURN(Schema schema, FileSchema(&con, file));
   std::string sql = FrameColumns(schema, state_key_, action_key_) + " FROM " + ReadParquet(file);
   std::string order = schema.OrderColumn();
-  if (schema.Has("episode_index")) sql += " ORDER BY episode_index" + (order.empty() ? "" : ", " + sql::QuoteIdent(order));
-  else if (!order.empty()) sql += " ORDER BY " + sql::QuoteIdent(order);
+  if (schema.Has("episode_index")) {
+    if (!whole_file)
+      sql += " WHERE episode_index BETWEEN " + std::to_string(first) + " AND " + std::to_string(last);
+    sql += " ORDER BY episode_index" + (order.empty() ? "" : ", " + sql::QuoteIdent(order));
+  } else if (!order.empty()) {
+    sql += " ORDER BY " + sql::QuoteIdent(order);
+  }
   auto t = con.Query(sql);
   if (!t.ok()) return Annotate(t.status(), StatusCode::kCorrupt, file);
   auto ff = std::make_shared<FileFrames>();
   ff->file = file;
+  ff->first_episode = whole_file ? std::numeric_limits<int64_t>::min() : first;
+  ff->last_episode = whole_file ? std::numeric_limits<int64_t>::max() : last;
   ff->has = {schema.Has(state_key_), schema.Has(action_key_), schema.Has("task_index")};
   ff->table = std::move(t).value();
   const size_t n = ff->table.rows();
@@ -715,7 +780,7 @@ Result<FrameData> LeRobotDataset::ReadFrames(int64_t episode_index) const {
     return ToFrames(cached->table, begin, rows, cached->has, file, episode_index);
   }
   DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
-  DEMIAN_ASSIGN_OR_RETURN(Schema schema, DescribeParquet(con, file));
+  DEMIAN_ASSIGN_OR_RETURN(Schema schema, FileSchema(&con, file));
   auto t = con.Query(FrameColumns(schema, state_key_, action_key_) + FramesFrom(file, schema, episode_index));
   if (!t.ok()) return Annotate(t.status(), StatusCode::kCorrupt, file);
   return ToFrames(*t, 0, static_cast<int64_t>(t->rows()),
@@ -806,10 +871,10 @@ Result<VideoSource> LeRobotDataset::Video(int64_t episode_index, const std::stri
 Result<std::vector<LabelSpan>> LeRobotDataset::Labels(int64_t episode_index) const {
   DEMIAN_ASSIGN_OR_RETURN(size_t pos, Position(episode_index));
   DEMIAN_ASSIGN_OR_RETURN(std::string file, ResolvePath(data_template_, "data_path", pos));
-  DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
-  DEMIAN_ASSIGN_OR_RETURN(Schema schema, DescribeParquet(con, file));
+  DEMIAN_ASSIGN_OR_RETURN(Schema schema, FileSchema(nullptr, file));
   std::vector<LabelSpan> spans;
-  if (!schema.Has("language_persistent")) return spans;
+  if (!schema.Has("language_persistent")) return spans;  // no DuckDB work per episode then
+  DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
 
   std::string where = schema.Has("episode_index") ? " WHERE episode_index = " + std::to_string(episode_index) : "";
   auto atoms = con.Query(

@@ -1,12 +1,54 @@
 #include "sample/render.h"
 
 #include <GL/osmesa.h>
+#include <dlfcn.h>
 
 #include <cstring>
+#include <mutex>
+#include <string>
 #include <utility>
 #include <vector>
 
 namespace demian::sample {
+namespace {
+
+// OSMesa is loaded on first use, not linked: it pulls in LLVM (llvmpipe), whose relocations and
+// static initialisers cost every demian process ~0.07 s of CPU and ~40 MB of RSS at start-up,
+// while only `demian sample` renders. MuJoCo finds the GL entry points through
+// OSMesaGetProcAddress once the library is loaded (RTLD_GLOBAL).
+struct OsMesa {
+  decltype(&OSMesaCreateContextExt) create_context_ext = nullptr;
+  decltype(&OSMesaMakeCurrent) make_current = nullptr;
+  decltype(&OSMesaDestroyContext) destroy_context = nullptr;
+  std::string error;
+};
+
+const OsMesa& LoadOsMesa() {
+  static OsMesa api;
+  static std::once_flag once;
+  std::call_once(once, [] {
+    void* lib = nullptr;
+    for (const char* name : {"libOSMesa.so.8", "libOSMesa.so"}) {
+      lib = dlopen(name, RTLD_NOW | RTLD_GLOBAL);
+      if (lib) break;
+    }
+    if (!lib) {
+      const char* e = dlerror();
+      api.error = "cannot load libOSMesa.so.8: " + std::string(e ? e : "unknown error");
+      return;
+    }
+    api.create_context_ext = reinterpret_cast<decltype(&OSMesaCreateContextExt)>(dlsym(lib, "OSMesaCreateContextExt"));
+    api.make_current = reinterpret_cast<decltype(&OSMesaMakeCurrent)>(dlsym(lib, "OSMesaMakeCurrent"));
+    api.destroy_context = reinterpret_cast<decltype(&OSMesaDestroyContext)>(dlsym(lib, "OSMesaDestroyContext"));
+    if (!api.create_context_ext || !api.make_current || !api.destroy_context) {
+      api.create_context_ext = nullptr;
+      api.error = "libOSMesa lacks OSMesaCreateContextExt/OSMesaMakeCurrent/OSMesaDestroyContext";
+    }
+  });
+  return api;
+}
+
+}  // namespace
 
 struct Renderer::State {
   const mjModel* model = nullptr;
@@ -24,7 +66,7 @@ struct Renderer::State {
       mjr_freeContext(&render_context);
       mjv_freeScene(&scene);
     }
-    if (context != nullptr) OSMesaDestroyContext(context);
+    if (context != nullptr) LoadOsMesa().destroy_context(context);
   }
 };
 
@@ -45,12 +87,14 @@ Result<Renderer> Renderer::Create(const mjModel* model, int width, int height) {
   s->model = model;
   s->width = width;
   s->height = height;
-  s->context = OSMesaCreateContextExt(OSMESA_RGBA, 24, 8, 0, nullptr);
+  const OsMesa& osmesa = LoadOsMesa();
+  if (!osmesa.create_context_ext) return Status::Unavailable("OSMesa: " + osmesa.error);
+  s->context = osmesa.create_context_ext(OSMESA_RGBA, 24, 8, 0, nullptr);
   if (s->context == nullptr) return Status::Unavailable("OSMesa: cannot create an RGBA context with a 24-bit depth buffer");
   // OSMesa renders into the default framebuffer of this buffer; MuJoCo then draws into its own
   // offscreen framebuffer object, which needs the context current first.
   s->buffer.resize(static_cast<size_t>(model->vis.global.offwidth) * model->vis.global.offheight * 4);
-  if (!OSMesaMakeCurrent(s->context, s->buffer.data(), GL_UNSIGNED_BYTE, model->vis.global.offwidth,
+  if (!osmesa.make_current(s->context, s->buffer.data(), GL_UNSIGNED_BYTE, model->vis.global.offwidth,
                          model->vis.global.offheight)) {
     return Status::Unavailable("OSMesa: cannot make the context current");
   }

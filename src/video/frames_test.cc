@@ -160,8 +160,12 @@ TEST(VideoReader, FixtureFramesEqualFfmpegAcrossKeyframeAndBFrames) {
     Diff d = Compare((*frames)[k], refs[indices[k]]);
     EXPECT_EQ(d.max, 0) << "frame " << indices[k] << " mean diff " << d.mean;
   }
-  // One pass: frames 0..249 from the first keyframe, 250..415 from the second.
-  EXPECT_EQ((*reader)->stats().frames_decoded, 416);
+  // One pass over frames 0..249 from the first keyframe and 250..415 from the second, in which
+  // the pictures no other picture references and that are not near a wanted frame are skipped
+  // (the exact comparison above shows the wanted ones are unaffected).
+  EXPECT_EQ((*reader)->stats().packets, 416);
+  EXPECT_LT((*reader)->stats().frames_decoded, 416);
+  EXPECT_GE((*reader)->stats().frames_decoded, static_cast<int64_t>(indices.size()) - 1);
   EXPECT_EQ((*reader)->stats().seeks, 1);
 }
 

@@ -30,6 +30,9 @@ constexpr int64_t kMaxPixels = int64_t{1} << 28;
 // (a seek costs a decoder flush and refilling the reorder delay).
 constexpr double kMinSeekGainFrames = 4;
 
+// Frames either side of a wanted frame that are always decoded (see State::wanted_pts).
+constexpr double kKeepFrames = 1.5;
+
 struct FrameDeleter {
   void operator()(AVFrame* f) const { av_frame_free(&f); }
 };
@@ -79,6 +82,11 @@ struct VideoReader::State {
   int64_t last_read_error = 0;
   FramePtr previous;         // the last frame decoded (a candidate for the next target)
   FramePtr current;
+  // Presentation times of the frames the current Frames() call wants, ascending. A packet more
+  // than kKeepFrames frames from all of them is decoded with skip_frame = AVDISCARD_NONREF: a
+  // picture no other picture references is not needed to reconstruct the wanted ones (H.264
+  // B-frames outside the pyramid: ~45% of the frames of a default libx264 stream).
+  std::vector<int64_t> wanted_pts;
 
   ~State() {
     sws_freeContext(sws);
@@ -156,10 +164,22 @@ struct VideoReader::State {
       }
       if (packet->dts != AV_NOPTS_VALUE) last_packet_dts = packet->dts;
       ++stats.packets;
+      codec->skip_frame = Needed(packet->pts) ? AVDISCARD_DEFAULT : AVDISCARD_NONREF;
       ret = avcodec_send_packet(codec, packet);
       av_packet_unref(packet);
       if (ret < 0 && ret != AVERROR(EAGAIN)) ++stats.decode_errors;
     }
+  }
+
+  // Whether the picture of a packet presented at `pts` may be one of (or next to) the wanted
+  // frames: within kKeepFrames frames of a wanted time, so the nearest-frame pick in Serve sees
+  // the same neighbours as without skipping. Unknown times are always decoded.
+  bool Needed(int64_t pts) const {
+    if (pts == AV_NOPTS_VALUE || wanted_pts.empty()) return true;
+    const double margin = kKeepFrames * ticks_per_frame;
+    auto it = std::lower_bound(wanted_pts.begin(), wanted_pts.end(), pts);
+    if (it != wanted_pts.end() && static_cast<double>(*it - pts) <= margin) return true;
+    return it != wanted_pts.begin() && static_cast<double>(pts - *(it - 1)) <= margin;
   }
 
   // True when a keyframe after the current read position and at or before `target_pts` would
@@ -248,6 +268,9 @@ struct VideoReader::State {
   // Converts the frame presented nearest each wanted time; `wanted` = (index, pts) ascending.
   Status Serve(const std::vector<std::pair<int64_t, int64_t>>& wanted, std::map<int64_t, Image>& result) {
     const double half = ticks_per_frame / 2;
+    wanted_pts.clear();
+    for (const auto& w : wanted) wanted_pts.push_back(w.second);
+    std::sort(wanted_pts.begin(), wanted_pts.end());
     for (const auto& [index, target] : wanted) {
       const double t = static_cast<double>(target);
       bool seek = !positioned;

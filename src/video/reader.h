@@ -81,7 +81,7 @@ struct StreamInfo {
 
 struct ReaderStats {
   int64_t packets = 0;         // packets sent to the decoder
-  int64_t frames_decoded = 0;  // frames the decoder produced
+  int64_t frames_decoded = 0;  // frames the decoder produced (unwanted non-reference pictures are skipped)
   int64_t frames_returned = 0; // frames converted to RGB and handed out
   int64_t seeks = 0;
   int64_t decode_errors = 0;   // packets the decoder rejected (skipped, as ffmpeg does)
