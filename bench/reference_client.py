@@ -13,7 +13,7 @@ Prints one JSON line: calls, ok, wall_s, cpu_s (user+sys of this process, from o
 
 Usage: /usr/bin/python3 bench/reference_client.py DATASET --endpoint http://127.0.0.1:PORT/v1
          [--camera KEY] [--frames 10] [--concurrency 64] [--prompts prompts/robot]
-Needs python3-av and python3-pil (Debian); not a bootstrap dependency (bench/README note).
+Needs python3-av and python3-pil (Debian); bench-only, not bootstrap packages (docs/performance.md).
 """
 import argparse, base64, concurrent.futures as cf, http.client, io, json, os, re, threading, time
 from urllib.parse import urlparse
