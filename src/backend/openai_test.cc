@@ -24,6 +24,7 @@
 
 namespace demian::backend {
 namespace {
+namespace openai_test {
 
 using nlohmann::json;
 
@@ -497,5 +498,6 @@ TEST(StatusName, NamesEveryStatus) {
   EXPECT_STREQ(StatusName(AnnotationStatus::kUnavailable), "unavailable");
 }
 
+}  // namespace openai_test
 }  // namespace
 }  // namespace demian::backend
