@@ -196,6 +196,8 @@ endif()
 # demian binary does not link them: `demian train` / `demian policy` exec demian-learn.
 demian_module(learn    OUTSIDE_CORE DEPS common sql dataset video serve)
 target_link_libraries(demian_learn PRIVATE torch)
+# One batch for the whole module: <torch/torch.h> alone takes ~22 s to compile under ASan + UBSan.
+set_target_properties(demian_learn PROPERTIES UNITY_BUILD_BATCH_SIZE 0)
 if(TARGET demian_learn_test)
   # demian_sample: the decoded-frames-vs-renders check (learn_test.cc).
   target_link_libraries(demian_learn_test PRIVATE torch demian_fake_policy_server demian_sample)
