@@ -23,60 +23,27 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "common/paths.h"
+#include "measured_run.h"
 #include "sql/duck.h"
 
 namespace {
 
 namespace fs = std::filesystem;
+using demian::bench::MeasuredRun;
+using demian::bench::RunMeasured;
 using nlohmann::json;
-
-struct Proc {
-  int exit_code = -1;
-  double wall = 0, cpu = 0;
-  std::string out;
-};
-
-// Runs argv to completion with stdout captured in `out_file`; CPU from wait4.
-Proc Run(const std::vector<std::string>& argv, const fs::path& out_file) {
-  Proc r;
-  auto t0 = std::chrono::steady_clock::now();
-  pid_t pid = fork();
-  if (pid == 0) {
-    FILE* f = std::fopen(out_file.c_str(), "w");
-    if (f) dup2(fileno(f), 1);
-    FILE* null = std::fopen("/dev/null", "w");
-    if (null) dup2(fileno(null), 2);
-    std::vector<char*> c;
-    for (const auto& a : argv) c.push_back(const_cast<char*>(a.c_str()));
-    c.push_back(nullptr);
-    execv(c[0], c.data());
-    _exit(127);
-  }
-  int status = 0;
-  rusage ru{};
-  wait4(pid, &status, 0, &ru);
-  r.wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  r.cpu = ru.ru_utime.tv_sec + ru.ru_utime.tv_usec * 1e-6 + ru.ru_stime.tv_sec + ru.ru_stime.tv_usec * 1e-6;
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream in(out_file);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  r.out = ss.str();
-  return r;
-}
 
 json LastJson(const std::string& out) {
   json j;
@@ -103,7 +70,8 @@ struct Server {
       dup2(out[1], 1);
       close(out[0]);
       close(out[1]);
-      execl(path.c_str(), path.c_str(), "--port", "0", "--threads", "2", "--report-cached", static_cast<char*>(nullptr));
+      execl(path.c_str(), path.c_str(), "--port", "0", "--threads", "2", "--report-cached",
+            static_cast<char*>(nullptr));
       _exit(127);
     }
     close(out[1]);
@@ -130,7 +98,8 @@ bool MakeCopies(const fs::path& fixture, const fs::path& out, int copies) {
   fs::create_directories(out / "data/chunk-000");
   fs::create_directories(out / cam_dir);
   for (const char* f : {"tasks.jsonl", "modality.json", "stats.json"})
-    if (fs::exists(fixture / "meta" / f)) fs::copy_file(fixture / "meta" / f, out / "meta" / f, fs::copy_options::overwrite_existing);
+    if (fs::exists(fixture / "meta" / f))
+      fs::copy_file(fixture / "meta" / f, out / "meta" / f, fs::copy_options::overwrite_existing);
   const int n = static_cast<int>(eps.size()) * copies;
   info["total_episodes"] = n;
   info["total_videos"] = n;
@@ -149,9 +118,10 @@ bool MakeCopies(const fs::path& fixture, const fs::path& out, int copies) {
     const std::string from = name;
     std::snprintf(name, sizeof name, "episode_%06d", k);
     const std::string to = name;
-    auto s = con->Execute("COPY (SELECT * REPLACE (" + std::to_string(k) + "::BIGINT AS episode_index) FROM read_parquet(" +
-                          demian::sql::Quote((fixture / "data/chunk-000" / (from + ".parquet")).string()) + ")) TO " +
-                          demian::sql::Quote((out / "data/chunk-000" / (to + ".parquet")).string()) + " (FORMAT parquet)");
+    auto s =
+        con->Execute("COPY (SELECT * REPLACE (" + std::to_string(k) + "::BIGINT AS episode_index) FROM read_parquet(" +
+                     demian::sql::Quote((fixture / "data/chunk-000" / (from + ".parquet")).string()) + ")) TO " +
+                     demian::sql::Quote((out / "data/chunk-000" / (to + ".parquet")).string()) + " (FORMAT parquet)");
     if (!s.ok()) {
       std::cerr << s.ToString() << "\n";
       return false;
@@ -211,9 +181,9 @@ int main(int argc, char** argv) {
     fs::path store = w / (label + ".duckdb");
     fs::remove(store);
     fs::remove(store.string() + ".wal");
-    return Run({demian, "annotate", ds, "--store", store.string(), "--backend", "openai", "--endpoint",
-                server.endpoint(), "--model", "bench", "--concurrency", std::to_string(concurrency), "-q"},
-               w / (label + ".out"));
+    return RunMeasured({demian, "annotate", ds, "--store", store.string(), "--backend", "openai", "--endpoint",
+                        server.endpoint(), "--model", "bench", "--concurrency", std::to_string(concurrency), "-q"},
+                       w / (label + ".out"), /*quiet=*/true);
   };
 
   // --- part 1 ---
@@ -223,7 +193,7 @@ int main(int argc, char** argv) {
       std::cerr << "client_cpu_bench: could not start " << server_path << "\n";
       return 1;
     }
-    Proc p = annotate(copy.string(), server, "part1");
+    MeasuredRun p = annotate(copy.string(), server, "part1");
     json s = LastJson(p.out);
     if (p.exit_code != 0 || !s.is_object() || !s.contains("cpu_seconds")) {
       std::cerr << "client_cpu_bench: demian annotate failed (exit " << p.exit_code << ")\n" << p.out << "\n";
@@ -250,7 +220,7 @@ int main(int argc, char** argv) {
   }
 
   // --- part 2 ---
-  Proc probe = Run({"/usr/bin/python3", "-c", "import av, PIL"}, w / "probe.out");
+  MeasuredRun probe = RunMeasured({"/usr/bin/python3", "-c", "import av, PIL"}, w / "probe.out", /*quiet=*/true);
   if (probe.exit_code != 0) {
     std::cout << "part 2: skipped (/usr/bin/python3 lacks av or PIL: apt-get install python3-av python3-pil)\n";
   } else {
@@ -259,7 +229,7 @@ int main(int argc, char** argv) {
     std::vector<double> d_cpu, r_cpu;
     int d_calls = 0, r_calls = 0, r_ok = 0;
     for (int i = 0; i < repeat; ++i) {
-      Proc d = annotate(fixture, server, "part2");
+      MeasuredRun d = annotate(fixture, server, "part2");
       json ds = LastJson(d.out);
       if (d.exit_code != 0 || !ds.is_object()) {
         std::cerr << "client_cpu_bench: demian annotate on the fixture failed\n";
@@ -267,9 +237,9 @@ int main(int argc, char** argv) {
       }
       d_calls = ds.value("calls", 0);
       d_cpu.push_back(d.cpu);
-      Proc r = Run({"/usr/bin/python3", reference, fixture, "--endpoint", server.endpoint(), "--concurrency",
-                    std::to_string(concurrency)},
-                   w / "reference.out");
+      MeasuredRun r = RunMeasured({"/usr/bin/python3", reference, fixture, "--endpoint", server.endpoint(),
+                                   "--concurrency", std::to_string(concurrency)},
+                                  w / "reference.out", /*quiet=*/true);
       json rs = LastJson(r.out);
       if (r.exit_code != 0 || !rs.is_object()) {
         std::cerr << "client_cpu_bench: the reference client failed\n" << r.out << "\n";
@@ -285,8 +255,9 @@ int main(int argc, char** argv) {
     std::printf("  reference  %d calls (%d ok)  %.3f s CPU  %.1f ms/call\n", r_calls, r_ok, r,
                 r / std::max(1, r_calls) * 1e3);
     std::printf("  demian / reference = %.2f (target <= %.2f)\n", d / r, 1 / 1.2);
-    json line = {{"demian_cpu_s", d}, {"reference_cpu_s", r}, {"ratio", d / r}, {"demian_calls", d_calls},
-                 {"reference_calls", r_calls}, {"demian_runs", d_cpu}, {"reference_runs", r_cpu}};
+    json line = {{"demian_cpu_s", d},       {"reference_cpu_s", r},       {"ratio", d / r},
+                 {"demian_calls", d_calls}, {"reference_calls", r_calls}, {"demian_runs", d_cpu},
+                 {"reference_runs", r_cpu}};
     std::cout << "json: " << line.dump() << std::endl;
   }
   if (temp) fs::remove_all(w);

@@ -21,22 +21,24 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
-#include <nlohmann/json.hpp>
-
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "measured_run.h"
 #include "sql/duck.h"
 
 namespace {
 
 namespace fs = std::filesystem;
+using demian::bench::MeasuredRun;
+using demian::bench::RunMeasured;
 using nlohmann::json;
 
 const char* kTasks[] = {"pick up the red cube", "push the button", "open the drawer", "stack the blocks"};
@@ -58,10 +60,12 @@ bool WriteDataset(const fs::path& root, int64_t episodes, int64_t frames, int64_
                {"video_path", nullptr},
                {"features",
                 {{"observation.state",
-                  {{"dtype", "float32"}, {"shape", {6}},
+                  {{"dtype", "float32"},
+                   {"shape", {6}},
                    {"names", {"shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper"}}}},
                  {"action",
-                  {{"dtype", "float32"}, {"shape", {6}},
+                  {{"dtype", "float32"},
+                   {"shape", {6}},
                    {"names", {"shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper"}}}},
                  {"timestamp", {{"dtype", "float32"}, {"shape", {1}}, {"names", nullptr}}},
                  {"frame_index", {{"dtype", "int64"}, {"shape", {1}}, {"names", nullptr}}},
@@ -73,21 +77,34 @@ bool WriteDataset(const fs::path& root, int64_t episodes, int64_t frames, int64_
   if (!con.ok()) return false;
   auto q = [](const fs::path& p) { return demian::sql::Quote(p.string()); };
   std::string tasks = "SELECT * FROM (VALUES ";
-  for (int i = 0; i < 4; ++i) tasks += std::string(i ? ", " : "") + "(" + std::to_string(i) + "::BIGINT, '" + kTasks[i] + "')";
+  for (int i = 0; i < 4; ++i)
+    tasks += std::string(i ? ", " : "") + "(" + std::to_string(i) + "::BIGINT, '" + kTasks[i] + "')";
   tasks += ") t(task_index, task)";
   std::string fr = std::to_string(frames);
   // Episode e, frame i: a reach (joints sweep), the gripper closes half way, a lift.
   for (int64_t f = 0; f < files; ++f) {
     int64_t e0 = f * per_file, e1 = std::min(episodes, e0 + per_file);
     std::string s = "COPY (SELECT [ (0.3 * sin(e * 0.7) + 0.5 * i / " + fr + ")::FLOAT, (-0.4 + 0.6 * i / " + fr +
-                    ")::FLOAT, (0.8 - 0.5 * i / " + fr + ")::FLOAT, (0.1 * cos(i * 0.2))::FLOAT, (0.05 * e % 3)::FLOAT, "
-                    "(CASE WHEN i < " + fr + " / 2 THEN 90 ELSE 10 END)::FLOAT] AS \"observation.state\", "
-                    "[ (0.5 / " + fr + ")::FLOAT, (0.6 / " + fr + ")::FLOAT, (-0.5 / " + fr + ")::FLOAT, 0::FLOAT, 0::FLOAT, "
-                    "(CASE WHEN i < " + fr + " / 2 THEN 90 ELSE 10 END)::FLOAT] AS action, "
-                    "(i / 30.0)::FLOAT AS timestamp, i AS frame_index, e AS episode_index, e * " + fr + " + i AS \"index\", "
-                    "e % 4 AS task_index FROM range(" + std::to_string(e0) + ", " + std::to_string(e1) +
-                    ") a(e), range(" + fr + ") b(i) ORDER BY e, i) TO " + q(root / "data/chunk-000" /
-                    ("file-" + std::string(3 - std::min<size_t>(3, std::to_string(f).size()), '0') + std::to_string(f) + ".parquet")) +
+                    ")::FLOAT, (0.8 - 0.5 * i / " + fr +
+                    ")::FLOAT, (0.1 * cos(i * 0.2))::FLOAT, (0.05 * e % 3)::FLOAT, "
+                    "(CASE WHEN i < " +
+                    fr +
+                    " / 2 THEN 90 ELSE 10 END)::FLOAT] AS \"observation.state\", "
+                    "[ (0.5 / " +
+                    fr + ")::FLOAT, (0.6 / " + fr + ")::FLOAT, (-0.5 / " + fr +
+                    ")::FLOAT, 0::FLOAT, 0::FLOAT, "
+                    "(CASE WHEN i < " +
+                    fr +
+                    " / 2 THEN 90 ELSE 10 END)::FLOAT] AS action, "
+                    "(i / 30.0)::FLOAT AS timestamp, i AS frame_index, e AS episode_index, e * " +
+                    fr +
+                    " + i AS \"index\", "
+                    "e % 4 AS task_index FROM range(" +
+                    std::to_string(e0) + ", " + std::to_string(e1) + ") a(e), range(" + fr +
+                    ") b(i) ORDER BY e, i) TO " +
+                    q(root / "data/chunk-000" /
+                      ("file-" + std::string(3 - std::min<size_t>(3, std::to_string(f).size()), '0') +
+                       std::to_string(f) + ".parquet")) +
                     " (FORMAT parquet)";
     if (auto st = con->Execute(s); !st.ok()) {
       std::cerr << st.ToString() << "\n";
@@ -96,50 +113,16 @@ bool WriteDataset(const fs::path& root, int64_t episodes, int64_t frames, int64_
   }
   std::string eps = "COPY (SELECT e AS episode_index, [CASE e % 4 WHEN 0 THEN '" + std::string(kTasks[0]) +
                     "' WHEN 1 THEN '" + kTasks[1] + "' WHEN 2 THEN '" + kTasks[2] + "' ELSE '" + kTasks[3] +
-                    "' END] AS tasks, " + fr + "::BIGINT AS length, e * " + fr + " AS dataset_from_index, (e + 1) * " + fr +
-                    " AS dataset_to_index, 0::BIGINT AS \"data/chunk_index\", (e // " + std::to_string(per_file) +
+                    "' END] AS tasks, " + fr + "::BIGINT AS length, e * " + fr + " AS dataset_from_index, (e + 1) * " +
+                    fr + " AS dataset_to_index, 0::BIGINT AS \"data/chunk_index\", (e // " + std::to_string(per_file) +
                     ")::BIGINT AS \"data/file_index\" FROM range(" + std::to_string(episodes) + ") a(e)) TO " +
-                    q(root / "meta/episodes/chunk-000/file-000.parquet") + " (FORMAT parquet); COPY (" + tasks + ") TO " +
-                    q(root / "meta/tasks.parquet") + " (FORMAT parquet)";
+                    q(root / "meta/episodes/chunk-000/file-000.parquet") + " (FORMAT parquet); COPY (" + tasks +
+                    ") TO " + q(root / "meta/tasks.parquet") + " (FORMAT parquet)";
   if (auto st = con->Execute(eps); !st.ok()) {
     std::cerr << st.ToString() << "\n";
     return false;
   }
   return true;
-}
-
-struct RunResult {
-  int exit_code = -1;
-  double wall = 0, cpu = 0;
-  long max_rss_kb = 0;
-  std::string out;
-};
-
-RunResult Run(const std::vector<std::string>& argv, const fs::path& out_file) {
-  RunResult r;
-  auto t0 = std::chrono::steady_clock::now();
-  pid_t pid = fork();
-  if (pid == 0) {
-    FILE* f = std::fopen(out_file.c_str(), "w");
-    if (f) dup2(fileno(f), 1);
-    std::vector<char*> c;
-    for (const auto& a : argv) c.push_back(const_cast<char*>(a.c_str()));
-    c.push_back(nullptr);
-    execv(c[0], c.data());
-    _exit(127);
-  }
-  int status = 0;
-  rusage ru{};
-  wait4(pid, &status, 0, &ru);
-  r.wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  r.cpu = ru.ru_utime.tv_sec + ru.ru_utime.tv_usec * 1e-6 + ru.ru_stime.tv_sec + ru.ru_stime.tv_usec * 1e-6;
-  r.max_rss_kb = ru.ru_maxrss;
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream in(out_file);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  r.out = ss.str();
-  return r;
 }
 
 }  // namespace
@@ -169,8 +152,8 @@ int main(int argc, char** argv) {
   std::stringstream ss(levels);
   for (std::string t; std::getline(ss, t, ',');) sizes.push_back(std::atoll(t.c_str()));
 
-  std::printf("%-10s %12s %10s %10s %14s %12s %10s\n", "segments", "annotations", "wall s", "CPU s",
-              "annotations/s", "CPU us/ann", "peak RSS");
+  std::printf("%-10s %12s %10s %10s %14s %12s %10s\n", "segments", "annotations", "wall s", "CPU s", "annotations/s",
+              "CPU us/ann", "peak RSS");
   int rc = 0;
   for (int64_t n : sizes) {
     fs::path ds = fs::path(work) / ("ds-" + std::to_string(n));
@@ -181,9 +164,9 @@ int main(int argc, char** argv) {
     fs::path store = fs::path(work) / ("store-" + std::to_string(n) + ".duckdb");
     fs::remove(store);
     fs::remove(store.string() + ".wal");
-    auto r = Run({demian, "annotate", ds.string(), "--store", store.string(), "--backend", "kinematic", "--strategy",
-                  "episode", "-q"},
-                 fs::path(work) / "summary.json");
+    auto r = RunMeasured({demian, "annotate", ds.string(), "--store", store.string(), "--backend", "kinematic",
+                          "--strategy", "episode", "-q"},
+                         fs::path(work) / "summary.json");
     if (r.exit_code != 0) {
       std::cerr << "kinematic_bench: demian exited with " << r.exit_code << "\n" << r.out << "\n";
       rc = 1;
@@ -199,9 +182,15 @@ int main(int argc, char** argv) {
     std::printf("%-10lld %12lld %10.2f %10.2f %14.0f %12.1f %7.1f MB\n", static_cast<long long>(n),
                 static_cast<long long>(ok), r.wall, r.cpu, ok / r.wall, r.cpu / std::max<int64_t>(ok, 1) * 1e6,
                 r.max_rss_kb / 1024.0);
-    json line = {{"segments", n}, {"annotations", ok}, {"wall_s", r.wall}, {"cpu_s", r.cpu},
-                 {"annotations_per_s", ok / r.wall}, {"cpu_us_per_annotation", r.cpu / std::max<int64_t>(ok, 1) * 1e6},
-                 {"peak_rss_mb", r.max_rss_kb / 1024.0}, {"frames_per_episode", frames}, {"ok", ok_only}};
+    json line = {{"segments", n},
+                 {"annotations", ok},
+                 {"wall_s", r.wall},
+                 {"cpu_s", r.cpu},
+                 {"annotations_per_s", ok / r.wall},
+                 {"cpu_us_per_annotation", r.cpu / std::max<int64_t>(ok, 1) * 1e6},
+                 {"peak_rss_mb", r.max_rss_kb / 1024.0},
+                 {"frames_per_episode", frames},
+                 {"ok", ok_only}};
     std::cout << "json: " << line.dump() << std::endl;
     fs::remove(store);
     fs::remove(store.string() + ".wal");

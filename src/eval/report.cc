@@ -677,12 +677,16 @@ std::string CompositeToMarkdown(const CompositeReport& report) {
   std::ostringstream out;
   if (!report.suite.title.empty()) out << "### " << report.suite.title << "\n\n";
   for (const auto& b : report.blocks) {
+    // A table's header: the first column's name, then one right-aligned column per configuration.
+    auto header = [&](const std::string& first) {
+      out << "| " << first << " |";
+      for (const auto& c : b.configurations) out << " " << MdEscape(c) << " |";
+      out << "\n|---|";
+      for (size_t i = 0; i < b.configurations.size(); ++i) out << "---:|";
+      out << "\n";
+    };
     if (!b.architecture.empty()) out << "**" << MdEscape(b.architecture) << "**\n\n";
-    out << "| Metric |";
-    for (const auto& c : b.configurations) out << " " << MdEscape(c) << " |";
-    out << "\n|---|";
-    for (size_t i = 0; i < b.configurations.size(); ++i) out << "---:|";
-    out << "\n";
+    header("Metric");
     for (size_t m = 0; m < b.metrics.size(); ++m) {
       out << "| " << MetricLabel(b.metrics[m]) << " |";
       for (size_t c = 0; c < b.configurations.size(); ++c) {
@@ -691,11 +695,8 @@ std::string CompositeToMarkdown(const CompositeReport& report) {
       }
       out << "\n";
     }
-    out << "\nFull-task success per task (" << b.tasks.size() << " tasks):\n\n| Task |";
-    for (const auto& c : b.configurations) out << " " << MdEscape(c) << " |";
-    out << "\n|---|";
-    for (size_t i = 0; i < b.configurations.size(); ++i) out << "---:|";
-    out << "\n";
+    out << "\nFull-task success per task (" << b.tasks.size() << " tasks):\n\n";
+    header("Task");
     for (size_t t = 0; t < b.tasks.size(); ++t) {
       out << "| " << MdEscape(b.tasks[t]) << " |";
       for (const auto& v : b.full_by_task[t]) out << " " << Display(v) << " |";
@@ -715,11 +716,8 @@ std::string CompositeToMarkdown(const CompositeReport& report) {
         return std::string(buf);
       };
       out << "Episodes and 95% Wilson intervals (successes/episodes [low, high]; the mean rows pool the tasks' "
-             "episodes):\n\n| Metric |";
-      for (const auto& c : b.configurations) out << " " << MdEscape(c) << " |";
-      out << "\n|---|";
-      for (size_t i = 0; i < b.configurations.size(); ++i) out << "---:|";
-      out << "\n";
+             "episodes):\n\n";
+      header("Metric");
       for (size_t m = 0; m < b.metrics.size(); ++m) {
         out << "| " << MetricLabel(b.metrics[m]) << " |";
         for (const auto& v : b.counts[m]) out << cell(v);
