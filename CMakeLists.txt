@@ -25,6 +25,12 @@ option(DEMIAN_BUILD_BENCH "Build benchmarks in bench/" ON)
 option(DEMIAN_UNITY "Compile each module in batches of source files" ON)
 set(CMAKE_UNITY_BUILD ${DEMIAN_UNITY})
 set(CMAKE_UNITY_BUILD_BATCH_SIZE 8)
+# GCC treats a source included into a batch as a header and warns when a class declared in a
+# real header (an Impl) holds a type from the source's anonymous namespace; each source is still
+# compiled exactly once, so the warning does not apply to batched sources.
+if(DEMIAN_UNITY AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  add_compile_options(-Wno-subobject-linkage)
+endif()
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 # lld links the ~40 executables (tests, tools, benchmarks, each with the whole core library and
