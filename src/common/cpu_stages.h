@@ -1,6 +1,6 @@
 // cpu_stages.h — where a process's CPU goes, per stage of the annotate pipeline (thread CPU
 // time, CLOCK_THREAD_CPUTIME_ID), so a benchmark can report decode, encode, request building,
-// HTTP, validation and store separately (bench/run-client-cpu reads them from the summary).
+// HTTP, validation and store separately (bench/client_cpu_bench reads them from the summary).
 //
 // A ScopedCpu charges the CPU its thread spends inside it to its stage, exclusively: a nested
 // scope pauses the enclosing one (the openai I/O thread runs under kHttp and its request

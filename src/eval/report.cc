@@ -143,6 +143,23 @@ std::string DisplaySigned(const std::optional<Ratio>& v) { return v ? FormatSign
 
 std::string ArchLabel(const std::string& a) { return a.empty() ? "(all)" : a; }
 
+// A cell of successes over episodes: " k/n [low, high] |" with the 95% Wilson interval.
+std::string CountsCell(int64_t successes, int64_t trials) {
+  auto [lo, hi] = WilsonInterval(successes, trials);
+  char buf[96];
+  std::snprintf(buf, sizeof buf, " %lld/%lld [%.2f, %.2f] |", static_cast<long long>(successes),
+                static_cast<long long>(trials), lo, hi);
+  return buf;
+}
+
+// The same counts in a JSON cell: successes, trials, wilson95.
+void AddCounts(nlohmann::json& cell, int64_t successes, int64_t trials) {
+  auto [lo, hi] = WilsonInterval(successes, trials);
+  cell["successes"] = successes;
+  cell["trials"] = trials;
+  cell["wilson95"] = {lo, hi};
+}
+
 }  // namespace
 
 std::pair<double, double> WilsonInterval(int64_t successes, int64_t trials, double z) {
@@ -414,11 +431,7 @@ std::string ReportToMarkdown(const Report& report) {
             out << " — |";
             continue;
           }
-          auto [lo, hi] = WilsonInterval(*cell.successes, *cell.trials);
-          char buf[96];
-          std::snprintf(buf, sizeof buf, " %lld/%lld [%.2f, %.2f] |", static_cast<long long>(*cell.successes),
-                        static_cast<long long>(*cell.trials), lo, hi);
-          out << buf;
+          out << CountsCell(*cell.successes, *cell.trials);
         }
         out << "\n";
       }
@@ -516,12 +529,7 @@ nlohmann::json ReportToJson(const Report& report) {
     cj["underline"] = cell.underline;
     cj["bold"] = cell.bold;
     cj["delta_vs_baseline"] = cell.delta ? nlohmann::json(cell.delta->ToDouble()) : nlohmann::json(nullptr);
-    if (cell.trials) {
-      auto [lo, hi] = WilsonInterval(*cell.successes, *cell.trials);
-      cj["successes"] = *cell.successes;
-      cj["trials"] = *cell.trials;
-      cj["wilson95"] = {lo, hi};
-    }
+    if (cell.trials) AddCounts(cj, *cell.successes, *cell.trials);
     return cj;
   };
   nlohmann::json blocks = nlohmann::json::array();
@@ -708,12 +716,7 @@ std::string CompositeToMarkdown(const CompositeReport& report) {
       for (const auto& v : row) any_counts |= v.has_value();
     if (any_counts) {
       auto cell = [](const std::optional<std::pair<int64_t, int64_t>>& v) {
-        if (!v) return std::string(" — |");
-        auto [lo, hi] = WilsonInterval(v->first, v->second);
-        char buf[96];
-        std::snprintf(buf, sizeof buf, " %lld/%lld [%.2f, %.2f] |", static_cast<long long>(v->first),
-                      static_cast<long long>(v->second), lo, hi);
-        return std::string(buf);
+        return v ? CountsCell(v->first, v->second) : std::string(" — |");
       };
       out << "Episodes and 95% Wilson intervals (successes/episodes [low, high]; the mean rows pool the tasks' "
              "episodes):\n\n";
@@ -794,12 +797,7 @@ nlohmann::json CompositeToJson(const CompositeReport& report) {
         row[b.configurations[c]] = {{"value", v ? nlohmann::json(v->ToDouble()) : nlohmann::json(nullptr)},
                                     {"display", Display(v)},
                                     {"bold", static_cast<bool>(b.bold[m][c])}};
-        if (const auto& k = b.counts[m][c]) {
-          auto [lo, hi] = WilsonInterval(k->first, k->second);
-          row[b.configurations[c]]["successes"] = k->first;
-          row[b.configurations[c]]["trials"] = k->second;
-          row[b.configurations[c]]["wilson95"] = {lo, hi};
-        }
+        if (const auto& k = b.counts[m][c]) AddCounts(row[b.configurations[c]], k->first, k->second);
       }
       vals[b.metrics[m]] = row;
     }
