@@ -175,9 +175,25 @@ const std::string& Lookup(const std::map<std::string, std::string>& m, const std
 }
 
 // One episode's pending work: (segment, aspects still to do) in dataset order.
-// Segments point into the job's `mine` (alive for the whole job): a plan holds no copies.
+// Segments point into the block's segments (alive while the block is submitted): a plan holds
+// no copies.
 using EpisodeItems = std::vector<std::pair<const segment::Segment*, std::vector<std::string>>>;
-using Plan = std::vector<std::pair<int64_t, EpisodeItems>>;
+// Per episode with pending work: its position in Dataset::episodes() and its items.
+using Plan = std::vector<std::pair<size_t, EpisodeItems>>;
+
+// A block of consecutive episodes: this shard's segments of them (within --limit), in dataset
+// order, and for each episode holding one of them its position in Dataset::episodes() and the
+// labels of all its segments (every shard's: the context names the neighbours).
+struct Block {
+  std::vector<segment::Segment> segments;
+  std::map<int64_t, std::pair<size_t, std::vector<std::string>>> episodes;  // episode index -> (pos, labels)
+};
+
+// Blocks hold about this many segments of this shard (a block ends after the episode that
+// reaches it): large enough that the per-block store work (segment rows, one done-key scan)
+// stays a small share of a run, small enough that a block's segments, plan and labels are a
+// few MB whatever the corpus.
+constexpr size_t kBlockSegments = 8192;
 
 Status CheckOptions(const JobOptions& o) {
   if (o.aspects.empty()) return Status::InvalidArgument("--aspects is empty");
@@ -209,11 +225,13 @@ Result<std::string> ChooseCamera(const JobOptions& o, const dataset::Info& info,
   return Status::NotFound(info.root + ": no camera '" + camera + "' (see demian inspect)");
 }
 
-// Pending aspects per segment, grouped by episode in dataset order; counts planned/skipped.
-Plan MakePlan(const std::vector<segment::Segment>& mine, const std::vector<std::string>& aspects,
+// Pending aspects per segment of a block, grouped by episode in dataset order; counts
+// planned/skipped.
+Plan MakePlan(const Block& block, const std::vector<std::string>& aspects,
               const std::set<std::pair<std::string, std::string>>& done, JobSummary& sum) {
   Plan plan;
-  for (const auto& s : mine) {
+  int64_t episode = -1;
+  for (const auto& s : block.segments) {
     std::vector<std::string> todo;
     for (const auto& a : aspects) {
       if (done.count({s.id, a})) sum.skipped++;
@@ -221,7 +239,10 @@ Plan MakePlan(const std::vector<segment::Segment>& mine, const std::vector<std::
     }
     if (todo.empty()) continue;
     sum.planned += static_cast<int64_t>(todo.size());
-    if (plan.empty() || plan.back().first != s.episode) plan.push_back({s.episode, {}});
+    if (plan.empty() || episode != s.episode) {
+      plan.push_back({block.episodes.at(s.episode).first, {}});
+      episode = s.episode;
+    }
     plan.back().second.push_back({&s, std::move(todo)});
   }
   return plan;
@@ -432,10 +453,12 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
       o.prompts.empty() ? (info.format == dataset::Format::kEgoVerse ? "egocentric" : "robot") : o.prompts;
   DEMIAN_ASSIGN_OR_RETURN(auto prompts, LoadPrompts(prompt_set, o.aspects, o.max_sentences));
   DEMIAN_ASSIGN_OR_RETURN(const std::string camera, ChooseCamera(o, info, be));
-  DEMIAN_ASSIGN_OR_RETURN(auto all_segments, segment::SegmentDataset(*ds, o.strategy, embodiment));
   dataset_cpu.reset();
   std::optional<ScopedCpu> store_cpu(std::in_place, CpuStage::kStore);
   DEMIAN_ASSIGN_OR_RETURN(auto store, store::Store::Open(o.store));
+  // The planner's own connection: segment rows and done keys go through it while the writer
+  // thread commits annotations through `store`.
+  DEMIAN_ASSIGN_OR_RETURN(auto planner_store, store.Connect());
   store_cpu.reset();
   auto models = LoadModelTable();
   const ModelInfo* model_info = models.ok() ? models->Find(be.model()) : nullptr;
@@ -443,72 +466,99 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   Tally tally;
   JobSummary& sum = tally.s;
   sum.prompts = prompts.name;
-  sum.segments_total = static_cast<int64_t>(all_segments.size());
-
-  // --- this shard's segments, recorded in the store ---
-  // Labels of every segment per episode (the whole episode, not just this shard), for context.
-  std::map<int64_t, std::vector<std::string>> labels_by_episode;
-  for (const auto& s : all_segments) labels_by_episode[s.episode].push_back(s.label);
-  // This shard's segments, moved out of the full list (not copied: a corpus can hold millions).
-  std::vector<segment::Segment> mine = std::move(all_segments);
-  if (o.shard_count > 1)
-    mine.erase(std::remove_if(mine.begin(), mine.end(),
-                              [&](const segment::Segment& s) { return !InShard(s.id, o.shard_index, o.shard_count); }),
-               mine.end());
-  if (o.limit_segments >= 0 && static_cast<int64_t>(mine.size()) > o.limit_segments)
-    mine.resize(static_cast<size_t>(o.limit_segments));
-  sum.segments_shard = static_cast<int64_t>(mine.size());
-  {
-    // In batches: a row copies its segment, and a corpus-sized copy would double the job's
-    // peak memory. Segment rows are upserts, so a run killed between batches loses nothing.
-    constexpr size_t kSegmentBatch = 8192;
-    ScopedCpu cpu(CpuStage::kStore);
-    std::vector<store::SegmentRow> rows;
-    for (size_t b = 0; b < mine.size(); b += kSegmentBatch) {
-      rows.clear();
-      for (size_t i = b; i < std::min(mine.size(), b + kSegmentBatch); ++i) rows.push_back({mine[i], ds->id(), info.root});
-      DEMIAN_RETURN_IF_ERROR(store.PutSegments(rows));
-    }
-  }
-
-  // --- what is left to do ---
   std::vector<std::pair<std::string, std::string>> hashes;
   for (const auto& a : o.aspects) hashes.push_back({a, prompts.aspect_hash[a]});
-  store_cpu.emplace(CpuStage::kStore);
-  DEMIAN_ASSIGN_OR_RETURN(auto done, store.DoneKeys(be.name(), be.model(), hashes, !o.retry_failed));
-  store_cpu.reset();
-  Plan plan = MakePlan(mine, o.aspects, done, sum);
-  tally.progress.total = sum.planned;
-  spdlog::info("{}: {} segments ({} in this shard), {} annotations to do, {} already in {}", info.root,
-               sum.segments_total, sum.segments_shard, sum.planned, sum.skipped, o.store);
+  const auto& episodes = ds->episodes();
+  spdlog::info("{}: {} episodes; segmenting, planning and annotating them in blocks of ~{} segments into {}",
+               info.root, episodes.size(), kBlockSegments, o.store);
 
-  // --- episode by episode: load, submit; replies go to the writer ---
-  Progress progress(o.progress && sum.planned > 0);
+  // --- block by block: segment, record the segments, skip what is done, load, submit ---
+  // Replies go to the writer as they come. Nothing here is kept across blocks but the counters,
+  // so the job's memory does not grow with the corpus (job.h).
+  Progress progress(o.progress);
   Writer writer(&store);
   Recorder recorder(be, prompts, embodiment, model_info, tally, progress, writer);
   Slots slots(std::max(1, o.max_episodes_in_flight));
-  for (auto& [episode_index, items] : plan) {
-    int64_t ep_pos = ds->Find(episode_index);
-    if (ep_pos < 0) {
-      recorder.FailAll(items, Status::NotFound("episode " + std::to_string(episode_index) + " vanished"));
-      continue;
+  auto progress_planned = [&](size_t episodes_seen) {
+    std::lock_guard<std::mutex> lock(tally.mu);
+    tally.progress.total = sum.planned;
+    tally.progress.episodes_seen = static_cast<int64_t>(episodes_seen);
+    tally.progress.episodes_total = static_cast<int64_t>(episodes.size());
+  };
+  auto run_blocks = [&]() -> Status {
+    size_t next = 0;  // position in episodes of the next episode to segment
+    while (next < episodes.size()) {
+      Block block;
+      {
+        std::optional<ScopedCpu> cpu(std::in_place, CpuStage::kDataset);
+        for (; next < episodes.size() && block.segments.size() < kBlockSegments; ++next) {
+          const dataset::Episode& ep = episodes[next];
+          DEMIAN_ASSIGN_OR_RETURN(auto segs, segment::SegmentEpisode(*ds, ep, o.strategy, embodiment));
+          sum.segments_total += static_cast<int64_t>(segs.size());
+          bool any = false;
+          for (auto& seg : segs) {
+            if (o.limit_segments >= 0 && sum.segments_shard >= o.limit_segments) break;
+            if (!InShard(seg.id, o.shard_index, o.shard_count)) continue;
+            sum.segments_shard++;
+            block.segments.push_back(seg);
+            any = true;
+          }
+          if (!any) continue;
+          std::vector<std::string> labels;
+          labels.reserve(segs.size());
+          for (const auto& seg : segs) labels.push_back(seg.label);
+          block.episodes[ep.index] = {next, std::move(labels)};
+        }
+      }
+      if (block.segments.empty()) continue;  // only other shards' segments, or past --limit
+      Plan plan;
+      {
+        ScopedCpu cpu(CpuStage::kStore);
+        std::vector<store::SegmentRow> rows;
+        rows.reserve(block.segments.size());
+        std::vector<std::string> ids;
+        ids.reserve(block.segments.size());
+        for (const auto& seg : block.segments) {
+          rows.push_back({seg, ds->id(), info.root});
+          ids.push_back(seg.id);
+        }
+        DEMIAN_RETURN_IF_ERROR(planner_store.PutSegments(rows));
+        rows = {};
+        DEMIAN_ASSIGN_OR_RETURN(auto done,
+                                planner_store.DoneKeys(be.name(), be.model(), hashes, !o.retry_failed, ids));
+        ids = {};
+        std::lock_guard<std::mutex> lock(tally.mu);
+        plan = MakePlan(block, o.aspects, done, sum);
+      }
+      progress_planned(next);
+      spdlog::debug("block ending at episode {}/{}: {} segments, {} annotations planned so far", next,
+                    episodes.size(), block.segments.size(), sum.planned);
+      for (auto& [pos, items] : plan) {
+        const dataset::Episode& ep = episodes[pos];
+        slots.Acquire();
+        auto work = std::make_shared<EpisodeWork>();
+        work->slots = &slots;  // released when the last reply drops its reference
+        Status loaded = LoadEpisode(*ds, ep.index, items, camera, o, be, block.episodes.at(ep.index).second, *work);
+        if (!loaded.ok()) {
+          recorder.FailAll(items, loaded);
+          continue;
+        }
+        SubmitEpisode(work, items, ep, info.fps, o, prompts, embodiment, be, recorder);
+      }
     }
-    slots.Acquire();
-    auto work = std::make_shared<EpisodeWork>();
-    work->slots = &slots;  // released when the last reply drops its reference
-    Status loaded = LoadEpisode(*ds, episode_index, items, camera, o, be, labels_by_episode[episode_index], *work);
-    if (!loaded.ok()) {
-      recorder.FailAll(items, loaded);
-      continue;
-    }
-    SubmitEpisode(work, items, ds->episodes()[static_cast<size_t>(ep_pos)], info.fps, o, prompts, embodiment, be,
-                  recorder);
-  }
+    return Status::Ok();
+  };
+  Status planned = run_blocks();
+  progress_planned(episodes.size());
+  // Whatever happened, every submitted call is answered and every reply committed before the
+  // objects the callbacks point at go away.
   be.Drain();
 
   // --- the summary ---
   Status ws = writer.Stop();
-  progress.Finish(tally.progress);
+  if (sum.planned > 0) progress.Finish(tally.progress);
+  spdlog::info("{}: {} segments ({} in this shard), {} annotations done this run, {} already in {}", info.root,
+               sum.segments_total, sum.segments_shard, sum.planned, sum.skipped, o.store);
   sum.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   sum.cpu_seconds = ProcessCpuSeconds();
   sum.cpu_stage_seconds = CpuStageSeconds();
@@ -517,6 +567,7 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
     sum.flops = e.flops;
     sum.dollars = e.dollars;
   }
+  if (!planned.ok()) return planned;
   if (!ws.ok()) return ws;
   return sum;
 }

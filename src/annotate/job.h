@@ -1,18 +1,25 @@
 // job.h — the annotation job: dataset -> segments -> requests -> backend -> store.
 //
-// RunAnnotateJob opens the dataset, segments every episode, keeps this shard's segments
-// (a deterministic hash partition of segment ids), skips (segment, aspect) pairs the store
-// already holds for this backend/model/prompt, and submits the rest to the backend episode by
-// episode: per episode it reads the numeric columns once and, if the backend looks at pixels,
-// samples every segment's frames in one forward decoding pass. Completed annotations go to a
+// RunAnnotateJob opens the dataset and works through its episodes in blocks of consecutive
+// episodes holding ~8K segments of this shard: it segments the block's episodes, keeps this
+// shard's segments (a deterministic hash partition of segment ids; with --limit N the first N of
+// them in dataset order), writes their segment rows, skips (segment, aspect) pairs the store
+// already holds for this backend/model/prompt (asking the store about the block's segments
+// only), and submits the rest to the backend episode by episode: per episode it reads the
+// numeric columns once and, if the backend looks at pixels, samples every segment's frames in
+// one forward decoding pass; then the next block. The progress total grows as blocks are
+// planned (shown with a '+' until the last one); the summary's counts cover the whole run.
+// A segmentation error stops the run at that episode, after the blocks before it were
+// annotated and committed. Completed annotations go to a
 // single writer thread that commits in groups (one transaction per group): it waits until 20 ms
 // have passed since the first queued reply (or 4096 rows are queued), then commits everything
 // queued. A SIGKILL loses at most the annotations not yet committed: the `concurrency` HTTP
 // requests, the replies of the last 20 ms and the group being committed; never a committed row.
 // A rerun redoes exactly those.
 //
-// Memory: at most `max_episodes_in_flight` episodes' columns and frames are alive at once, so
-// peak RSS does not grow with the corpus.
+// Memory: one block's segments, plan and labels, and at most `max_episodes_in_flight` episodes'
+// columns and frames, are alive at once; what still grows with the corpus is the dataset's
+// episode list (Dataset::episodes()) and the store's DuckDB primary-key index (docs/performance.md).
 //
 // Thread-safety: one job per store at a time (DuckDB locks the store file against a second
 // process; the error says so).
@@ -54,8 +61,8 @@ struct JobOptions {
 };
 
 struct JobSummary {
-  int64_t segments_total = 0;  // in the dataset
-  int64_t segments_shard = 0;  // in this shard
+  int64_t segments_total = 0;  // in the dataset (every episode is segmented, --limit or not)
+  int64_t segments_shard = 0;  // in this shard (at most --limit)
   int64_t planned = 0;         // annotations to do this run
   int64_t skipped = 0;         // already in the store
   int64_t ok = 0, failed = 0, unavailable = 0, abstained = 0;

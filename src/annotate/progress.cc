@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 
 namespace demian::annotate {
@@ -30,23 +31,30 @@ void Progress::Finish(const ProgressCounters& c) {
 void Progress::Print(const ProgressCounters& c, bool final_line) {
   double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   double rate = elapsed > 0 ? static_cast<double>(c.done) / elapsed : 0;
-  double eta = rate > 0 ? static_cast<double>(c.total - c.done) / rate : 0;
+  // A total still growing (the job plans block by block) is extrapolated from the share of
+  // episodes planned for the bar and the ETA, and printed as "planned so far+".
+  const bool growing = c.episodes_total > 0 && c.episodes_seen < c.episodes_total;
+  double total = static_cast<double>(c.total);
+  if (growing && c.episodes_seen > 0)
+    total = total * static_cast<double>(c.episodes_total) / static_cast<double>(c.episodes_seen);
+  double eta = rate > 0 ? std::max(0.0, total - static_cast<double>(c.done)) / rate : 0;
   char line[256];
-  double frac = c.total > 0 ? static_cast<double>(c.done) / static_cast<double>(c.total) : 1.0;
+  double frac = total > 0 ? std::min(1.0, static_cast<double>(c.done) / total) : 1.0;
+  const char* more = growing ? "+" : "";
   if (tty_) {
     const int width = 24;
     int filled = static_cast<int>(frac * width);
     std::string bar(static_cast<size_t>(filled), '#');
     bar.resize(width, '.');
-    std::snprintf(line, sizeof line, "\r%s [%s] %lld/%lld %.1f/s ETA %.0fs tok %lld/%lld $%.4f fail %lld\033[K",
-                  what_.c_str(), bar.c_str(), static_cast<long long>(c.done), static_cast<long long>(c.total), rate,
-                  eta, static_cast<long long>(c.tokens_in), static_cast<long long>(c.tokens_out), c.dollars,
+    std::snprintf(line, sizeof line, "\r%s [%s] %lld/%lld%s %.1f/s ETA %.0fs tok %lld/%lld $%.4f fail %lld\033[K",
+                  what_.c_str(), bar.c_str(), static_cast<long long>(c.done), static_cast<long long>(c.total), more,
+                  rate, eta, static_cast<long long>(c.tokens_in), static_cast<long long>(c.tokens_out), c.dollars,
                   static_cast<long long>(c.failed));
     std::fputs(line, stderr);
     if (final_line) std::fputs("\n", stderr);
   } else {
-    std::snprintf(line, sizeof line, "%s: %lld/%lld (%.0f%%) %.1f/s ETA %.0fs tokens %lld in %lld out $%.4f failed %lld\n",
-                  what_.c_str(), static_cast<long long>(c.done), static_cast<long long>(c.total), frac * 100, rate,
+    std::snprintf(line, sizeof line, "%s: %lld/%lld%s (%.0f%%) %.1f/s ETA %.0fs tokens %lld in %lld out $%.4f failed %lld\n",
+                  what_.c_str(), static_cast<long long>(c.done), static_cast<long long>(c.total), more, frac * 100, rate,
                   eta, static_cast<long long>(c.tokens_in), static_cast<long long>(c.tokens_out), c.dollars,
                   static_cast<long long>(c.failed));
     std::fputs(line, stderr);

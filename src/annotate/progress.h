@@ -14,7 +14,11 @@ namespace demian::annotate {
 
 struct ProgressCounters {
   int64_t done = 0;   // annotations completed this run (any status)
-  int64_t total = 0;  // annotations planned this run
+  int64_t total = 0;  // annotations planned this run so far (grows as the job plans block by block)
+  // Episodes planned so far / in the dataset. While episodes_seen < episodes_total the total is
+  // still growing: it is shown with a '+' and the bar and ETA go by the share of episodes
+  // planned. 0/0 = the total is final.
+  int64_t episodes_seen = 0, episodes_total = 0;
   int64_t failed = 0;
   int64_t tokens_in = 0, tokens_out = 0;
   double dollars = 0;

@@ -457,6 +457,8 @@ Status LeRobotDataset::LoadEpisodesV3(sql::Connection& con) {
   auto t = con.Query(select);
   if (!t.ok()) return Annotate(t.status(), StatusCode::kCorrupt, dir.string());
 
+  episodes_.reserve(t->rows());  // a corpus-sized vector: no doubling reallocations
+  files_.reserve(t->rows());
   for (size_t r = 0; r < t->rows(); ++r) {
     if (t->IsNull(0, r) || t->IsNull(1, r))
       return Status::Corrupt(dir.string() + ": an episode row has a NULL episode_index or length");

@@ -223,6 +223,32 @@ Result<Table> Materialise(duckdb_result* res) {
       cols[i].offsets.push_back(0);
     readers.push_back(*reader);
   }
+  // Sized once from the result's row count (a materialised result knows it), so a large result
+  // is not copied through a chain of doubling reallocations: at the peak the process holds
+  // DuckDB's result and one exactly sized copy, not DuckDB's result and up to three times it.
+  // List elements are reserved from the first chunk's elements per row (exact for fixed-size
+  // state/action vectors; a longer tail grows as usual).
+  const size_t expected_rows = static_cast<size_t>(duckdb_row_count(res));
+  for (idx_t c = 0; c < ncols; ++c) {
+    Column& col = cols[c];
+    col.valid.reserve(expected_rows);
+    switch (readers[c].kind) {
+      case ColumnKind::kInt64:
+      case ColumnKind::kBool:
+        col.ints.reserve(expected_rows);
+        break;
+      case ColumnKind::kDouble:
+        col.doubles.reserve(expected_rows);
+        break;
+      case ColumnKind::kString:
+        col.strings.reserve(expected_rows);
+        break;
+      case ColumnKind::kDoubleList:
+      case ColumnKind::kStringList:
+        col.offsets.reserve(expected_rows + 1);
+        break;
+    }
+  }
   size_t rows = 0;
   while (true) {
     duckdb_data_chunk chunk = duckdb_fetch_chunk(*res);
@@ -234,6 +260,14 @@ Result<Table> Materialise(duckdb_result* res) {
       uint64_t* validity = duckdb_vector_get_validity(vec);
       Column& col = cols[c];
       const ColumnReader& rd = readers[c];
+      if (rows == 0 && n > 0 && (rd.kind == ColumnKind::kDoubleList || rd.kind == ColumnKind::kStringList)) {
+        const double per_row = rd.is_array ? static_cast<double>(rd.array_size)
+                                            : static_cast<double>(duckdb_list_vector_get_size(vec)) /
+                                                  static_cast<double>(n);
+        const auto elements = static_cast<size_t>(per_row * static_cast<double>(expected_rows));
+        if (rd.kind == ColumnKind::kDoubleList) col.doubles.reserve(elements);
+        else col.strings.reserve(elements);
+      }
       for (idx_t r = 0; r < n; ++r) {
         bool ok = RowValid(validity, r);
         col.valid.push_back(ok ? 1 : 0);

@@ -199,14 +199,33 @@ Status Store::PutAnnotationsWith(const char* verb, const std::vector<AnnotationR
 
 Result<std::set<std::pair<std::string, std::string>>> Store::DoneKeys(
     const std::string& backend, const std::string& model,
-    const std::vector<std::pair<std::string, std::string>>& aspect_prompt_hashes, bool include_failed) const {
-  DEMIAN_ASSIGN_OR_RETURN(auto stmt, con_.Prepare("SELECT segment_id, aspect, prompt_hash, status FROM annotations "
-                                                  "WHERE backend = $1 AND model = $2"));
+    const std::vector<std::pair<std::string, std::string>>& aspect_prompt_hashes, bool include_failed,
+    const std::vector<std::string>& segment_ids) const {
+  std::set<std::pair<std::string, std::string>> done;
+  if (segment_ids.empty()) return done;
+  // The block's ids go into a per-connection TEMP table (never written to the store file) and
+  // the annotations are joined with it: one scan of the backend/model's rows per block, and
+  // only the block's rows come back.
+  DEMIAN_RETURN_IF_ERROR(con_.Execute("CREATE TEMP TABLE IF NOT EXISTS done_probe(segment_id VARCHAR); "
+                                      "DELETE FROM done_probe"));
+  {
+    DEMIAN_ASSIGN_OR_RETURN(auto app, con_.QueryAppender("INSERT INTO done_probe SELECT col1 FROM appended_data",
+                                                         {sql::AppendType::kVarchar}));
+    for (const auto& id : segment_ids) {
+      DEMIAN_RETURN_IF_ERROR(app.AppendString(id));
+      DEMIAN_RETURN_IF_ERROR(app.EndRow());
+    }
+    DEMIAN_RETURN_IF_ERROR(app.Flush());
+  }
+  DEMIAN_ASSIGN_OR_RETURN(auto stmt, con_.Prepare("SELECT a.segment_id, a.aspect, a.prompt_hash, a.status "
+                                                  "FROM annotations a SEMI JOIN done_probe p "
+                                                  "ON a.segment_id = p.segment_id "
+                                                  "WHERE a.backend = $1 AND a.model = $2"));
   DEMIAN_RETURN_IF_ERROR(stmt.BindString(1, backend));
   DEMIAN_RETURN_IF_ERROR(stmt.BindString(2, model));
   DEMIAN_ASSIGN_OR_RETURN(auto t, stmt.ExecuteQuery());
+  DEMIAN_RETURN_IF_ERROR(con_.Execute("DELETE FROM done_probe"));
   std::set<std::pair<std::string, std::string>> wanted(aspect_prompt_hashes.begin(), aspect_prompt_hashes.end());
-  std::set<std::pair<std::string, std::string>> done;
   for (size_t r = 0; r < t.rows(); ++r) {
     const std::string& aspect = t.String(1, r);
     if (!wanted.count({aspect, t.String(2, r)})) continue;
@@ -215,6 +234,12 @@ Result<std::set<std::pair<std::string, std::string>>> Store::DoneKeys(
     done.insert({t.String(0, r), aspect});
   }
   return done;
+}
+
+Result<Store> Store::Connect() const {
+  if (read_only_) return Status::InvalidArgument(path_ + ": a read-only store has no second writing connection");
+  DEMIAN_ASSIGN_OR_RETURN(auto con, con_.Another());
+  return Store(std::move(con), path_);
 }
 
 Result<std::vector<SegmentRow>> Store::Segments() const {

@@ -128,13 +128,16 @@ class Store {
   Status PutSegments(const std::vector<SegmentRow>& rows);
   Status PutAnnotations(const std::vector<AnnotationRow>& rows);
 
-  // (segment_id, aspect) pairs already present for this backend/model whose prompt hash is
-  // `prompt_hash_of(aspect)`, with a status counted as done: ok/abstained/unavailable always,
-  // failed only when `include_failed`.
+  // The (segment_id, aspect) pairs, among the segments `segment_ids`, already present for this
+  // backend/model whose prompt hash is the one `aspect_prompt_hashes` gives for the aspect,
+  // with a status counted as done: ok/abstained/unavailable always, failed only when
+  // `include_failed`. Only those segments' rows are read and returned (the ids go into a TEMP
+  // table joined with annotations), so the result and its memory are bounded by the caller's
+  // block of segments, not by the store: the job runner asks block by block.
   Result<std::set<std::pair<std::string, std::string>>> DoneKeys(
       const std::string& backend, const std::string& model,
-      const std::vector<std::pair<std::string, std::string>>& aspect_prompt_hashes,
-      bool include_failed) const;
+      const std::vector<std::pair<std::string, std::string>>& aspect_prompt_hashes, bool include_failed,
+      const std::vector<std::string>& segment_ids) const;
 
   // Ordered by dataset_id, episode_index, from_frame, segment_id.
   Result<std::vector<SegmentRow>> Segments() const;
@@ -146,6 +149,12 @@ class Store {
 
   // Copies every segment and annotation of the store file at `other` into this one (upsert).
   Status MergeFrom(const std::string& other);
+
+  // A second connection to the same open store, for another thread: each Store object is used
+  // by one thread at a time, and DuckDB serialises their transactions (the job runner's writer
+  // thread commits annotations on one while the planner writes segment rows and reads done keys
+  // on the other). Fails on a read-only store.
+  Result<Store> Connect() const;
 
   sql::Connection& connection() { return con_; }
   const std::string& path() const { return path_; }

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <set>
+
 #include "testing/testing.h"
 
 namespace demian::store {
@@ -90,20 +92,50 @@ TEST(Store, DoneKeysRespectsPromptHashAndFailures) {
                                   Ann("b", "arm_pose", "unavailable")})
                   .ok());
   std::vector<std::pair<std::string, std::string>> hashes = {{"arm_pose", "h-arm_pose"}, {"reasoning", "h-reasoning"}};
-  auto with_failed = st->DoneKeys("openai", "m", hashes, true);
-  ASSERT_TRUE(with_failed.ok());
+  const std::vector<std::string> ids = {"a", "b"};
+  auto with_failed = st->DoneKeys("openai", "m", hashes, true, ids);
+  ASSERT_TRUE(with_failed.ok()) << with_failed.status().ToString();
   EXPECT_EQ(with_failed->size(), 3u);
-  auto without = st->DoneKeys("openai", "m", hashes, false);
+  auto without = st->DoneKeys("openai", "m", hashes, false, ids);
   ASSERT_TRUE(without.ok());
   EXPECT_EQ(without->size(), 2u);
   EXPECT_FALSE(without->count({"a", "reasoning"}));
   // A changed prompt (different hash) means nothing is done yet.
-  auto changed = st->DoneKeys("openai", "m", {{"arm_pose", "other"}}, true);
+  auto changed = st->DoneKeys("openai", "m", {{"arm_pose", "other"}}, true, ids);
   ASSERT_TRUE(changed.ok());
   EXPECT_TRUE(changed->empty());
-  auto other_model = st->DoneKeys("openai", "m2", hashes, true);
+  auto other_model = st->DoneKeys("openai", "m2", hashes, true, ids);
   ASSERT_TRUE(other_model.ok());
   EXPECT_TRUE(other_model->empty());
+}
+
+// The job runner asks block by block: only the given segments' keys come back, asking twice
+// (a later block) sees no leftovers of the earlier question, and rows committed between two
+// questions (the writer thread, on another connection) are seen by the next one.
+TEST(Store, DoneKeysAreRestrictedToTheGivenSegments) {
+  testing::TempDir dir("store");
+  auto st = Store::Open(dir / "s.duckdb");
+  ASSERT_TRUE(st.ok());
+  ASSERT_TRUE(st->PutAnnotations({Ann("a", "arm_pose", "ok", "x."), Ann("b", "arm_pose", "ok", "y."),
+                                  Ann("c", "arm_pose", "abstained")})
+                  .ok());
+  auto planner = st->Connect();
+  ASSERT_TRUE(planner.ok()) << planner.status().ToString();
+  const std::vector<std::pair<std::string, std::string>> hashes = {{"arm_pose", "h-arm_pose"}};
+  auto first = planner->DoneKeys("openai", "m", hashes, false, {"b", "z"});
+  ASSERT_TRUE(first.ok()) << first.status().ToString();
+  EXPECT_EQ(*first, (std::set<std::pair<std::string, std::string>>{{"b", "arm_pose"}}));
+  ASSERT_TRUE(st->PutAnnotations({Ann("z", "arm_pose", "ok", "z.")}).ok());
+  auto second = planner->DoneKeys("openai", "m", hashes, false, {"c", "z"});
+  ASSERT_TRUE(second.ok());
+  EXPECT_EQ(*second, (std::set<std::pair<std::string, std::string>>{{"c", "arm_pose"}, {"z", "arm_pose"}}));
+  auto none = planner->DoneKeys("openai", "m", hashes, false, {});
+  ASSERT_TRUE(none.ok());
+  EXPECT_TRUE(none->empty());
+  // The probe table is the connection's own: nothing of it reaches the store file.
+  auto tables = st->connection().Query("SELECT count(*) FROM duckdb_tables() WHERE NOT temporary");
+  ASSERT_TRUE(tables.ok());
+  EXPECT_EQ(tables->Int(0, 0), 3);  // meta, segments, annotations
 }
 
 TEST(Store, MergeCombinesShards) {
