@@ -124,6 +124,51 @@ TEST(Annotate, ShardsMergedEqualSingleRun) {
   for (const auto& [k, v] : shard0.ann) EXPECT_FALSE(shard1.ann.count(k)) << k.first;
 }
 
+// The job plans block by block (--block-segments); tiny blocks must give exactly what one
+// block gives: the same rows, the same summary counts, with --shard and --limit, and a resume
+// that skips everything.
+TEST(Annotate, SmallBlocksGiveTheSameStoreAndSummary) {
+  const std::string& ds = SampleDataset();
+  ASSERT_FALSE(ds.empty());
+  TempDir dir("annotate");
+  auto run = [&](const std::string& store, std::vector<std::string> extra) {
+    std::vector<std::string> args = {"annotate", ds, "--store", dir / store, "--strategy", "gripper", "-q"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    auto r = RunDemian(args);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    return LastJsonLine(r.out);
+  };
+  auto counts = [](const nlohmann::json& j) {
+    return std::vector<int64_t>{j.value("segments_total", int64_t{-1}), j.value("segments_shard", int64_t{-1}),
+                                j.value("planned", int64_t{-1}), j.value("skipped", int64_t{-1})};
+  };
+  for (const std::vector<std::string>& variant :
+       {std::vector<std::string>{}, {"--shard", "1/2"}, {"--limit", "3"}, {"--shard", "0/2", "--limit", "2"}}) {
+    std::string name;
+    for (const auto& v : variant) name += v;
+    for (auto& c : name)
+      if (c == '/') c = '_';
+    auto one = run("one" + name + ".duckdb", variant);
+    std::vector<std::string> tiny_args = variant;
+    tiny_args.insert(tiny_args.end(), {"--block-segments", "1"});
+    auto tiny = run("tiny" + name + ".duckdb", tiny_args);
+    EXPECT_EQ(counts(tiny), counts(one)) << name;
+    auto a = ReadStore(dir / ("one" + name + ".duckdb"));
+    auto b = ReadStore(dir / ("tiny" + name + ".duckdb"));
+    EXPECT_GT(a.segments, 0) << name;
+    EXPECT_EQ(b.segments, a.segments) << name;
+    EXPECT_EQ(b.ann, a.ann) << name;
+    // A resume in tiny blocks skips everything the first run did.
+    auto again = run("tiny" + name + ".duckdb", tiny_args);
+    EXPECT_EQ(again.value("planned", int64_t{-1}), 0) << name;
+    EXPECT_EQ(again.value("skipped", int64_t{-1}), one.value("planned", int64_t{-2})) << name;
+  }
+  // --limit counts this shard's segments in dataset order, whatever the blocks.
+  auto limited = run("limit-only.duckdb", {"--limit", "3", "--block-segments", "2"});
+  EXPECT_EQ(limited.value("segments_shard", int64_t{-1}), 3);
+  EXPECT_EQ(limited.value("planned", int64_t{-1}), 12);
+}
+
 TEST(Annotate, ExportsJsonlParquetAndLeRobot) {
   const std::string& ds = SampleDataset();
   ASSERT_FALSE(ds.empty());

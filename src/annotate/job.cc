@@ -189,12 +189,6 @@ struct Block {
   std::map<int64_t, std::pair<size_t, std::vector<std::string>>> episodes;  // episode index -> (pos, labels)
 };
 
-// Blocks hold about this many segments of this shard (a block ends after the episode that
-// reaches it): large enough that the per-block store work (segment rows, one done-key scan)
-// stays a small share of a run, small enough that a block's segments, plan and labels are a
-// few MB whatever the corpus.
-constexpr size_t kBlockSegments = 8192;
-
 Status CheckOptions(const JobOptions& o) {
   if (o.aspects.empty()) return Status::InvalidArgument("--aspects is empty");
   for (const auto& a : o.aspects) {
@@ -206,6 +200,7 @@ Status CheckOptions(const JobOptions& o) {
   }
   if (o.frames < 1 || o.frames > 64) return Status::InvalidArgument("--frames must be between 1 and 64");
   if (o.max_sentences < 1) return Status::InvalidArgument("--max-sentences must be at least 1");
+  if (o.block_segments < 1) return Status::InvalidArgument("--block-segments must be at least 1");
   return Status::Ok();
 }
 
@@ -470,7 +465,7 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   for (const auto& a : o.aspects) hashes.push_back({a, prompts.aspect_hash[a]});
   const auto& episodes = ds->episodes();
   spdlog::info("{}: {} episodes; segmenting, planning and annotating them in blocks of ~{} segments into {}",
-               info.root, episodes.size(), kBlockSegments, o.store);
+               info.root, episodes.size(), o.block_segments, o.store);
 
   // --- block by block: segment, record the segments, skip what is done, load, submit ---
   // Replies go to the writer as they come. Nothing here is kept across blocks but the counters,
@@ -491,7 +486,7 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
       Block block;
       {
         std::optional<ScopedCpu> cpu(std::in_place, CpuStage::kDataset);
-        for (; next < episodes.size() && block.segments.size() < kBlockSegments; ++next) {
+        for (; next < episodes.size() && static_cast<int64_t>(block.segments.size()) < o.block_segments; ++next) {
           const dataset::Episode& ep = episodes[next];
           DEMIAN_ASSIGN_OR_RETURN(auto segs, segment::SegmentEpisode(*ds, ep, o.strategy, embodiment));
           sum.segments_total += static_cast<int64_t>(segs.size());

@@ -1,16 +1,16 @@
 // job.h — the annotation job: dataset -> segments -> requests -> backend -> store.
 //
 // RunAnnotateJob opens the dataset and works through its episodes in blocks of consecutive
-// episodes holding ~8K segments of this shard: it segments the block's episodes, keeps this
-// shard's segments (a deterministic hash partition of segment ids; with --limit N the first N of
-// them in dataset order), writes their segment rows, skips (segment, aspect) pairs the store
-// already holds for this backend/model/prompt (asking the store about the block's segments
-// only), and submits the rest to the backend episode by episode: per episode it reads the
-// numeric columns once and, if the backend looks at pixels, samples every segment's frames in
-// one forward decoding pass; then the next block. The progress total grows as blocks are
-// planned (shown with a '+' until the last one); the summary's counts cover the whole run.
-// A segmentation error stops the run at that episode, after the blocks before it were
-// annotated and committed. Completed annotations go to a
+// episodes holding ~`block_segments` (8192) segments of this shard: it segments the block's
+// episodes, keeps this shard's segments (a deterministic hash partition of segment ids; with
+// --limit N the first N of them in dataset order), writes their segment rows, skips (segment,
+// aspect) pairs the store already holds for this backend/model/prompt (asking the store about
+// the block's segments only), and submits the rest to the backend episode by episode: per
+// episode it reads the numeric columns once and, if the backend looks at pixels, samples every
+// segment's frames in one forward decoding pass; then the next block. The progress total grows
+// as blocks are planned (shown with a '+' until the last one); the summary's counts cover the
+// whole run. A segmentation error stops the run at that episode, after the blocks before it
+// were annotated and committed. Completed annotations go to a
 // single writer thread that commits in groups (one transaction per group): it waits until 20 ms
 // have passed since the first queued reply (or 4096 rows are queued), then commits everything
 // queued. A SIGKILL loses at most the annotations not yet committed: the `concurrency` HTTP
@@ -58,6 +58,10 @@ struct JobOptions {
   int max_episodes_in_flight = 8;
   bool progress = true;
   int64_t limit_segments = -1;  // annotate at most this many segments (after sharding); -1 = all
+  // Segments of this shard per block (a block ends after the episode that reaches it): a
+  // block's segments, plan and labels are what the job holds, and each block costs one scan of
+  // the store's annotations for its done keys.
+  int64_t block_segments = 8192;
 };
 
 struct JobSummary {

@@ -58,6 +58,9 @@ int RunAnnotate(int argc, char** argv) {
   app.add_option("--max-attempts", oa.max_attempts, "HTTP attempts per request");
   app.add_option("--max-tokens", oa.max_tokens, "max_tokens per request");
   app.add_option("--limit", o.limit_segments, "Annotate at most this many segments (for a trial run)");
+  app.add_option("--block-segments", o.block_segments,
+                 "Segments of this shard planned at a time (memory per block vs one store scan per block)")
+      ->check(CLI::Range(int64_t{1}, int64_t{1} << 30));
   app.add_flag("--quiet,-q", quiet, "No progress output");
   DEMIAN_PARSE(app, argc, argv);
 
