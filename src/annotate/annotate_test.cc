@@ -289,6 +289,48 @@ TEST(AnnotateOpenAi, FullRunAgainstFakeServerIsValidAndGrounded) {
   EXPECT_EQ(cj["runs"][0]["tokens_in"].get<int64_t>(), LastJsonLine(r.out)["tokens_in"].get<int64_t>());
 }
 
+// The shared prompt layout (prompts.h): a prefix-caching server prefills a segment's frames once
+// and the aspect definitions once per run, so the cached share of the prompt tokens is higher
+// than with each call's definition inline; the layouts are stored under different prompt
+// hashes, and the shared hashes do not depend on which aspects a run selects.
+TEST(AnnotateOpenAi, SharedPromptLayoutIsPrefixCachedAndResumesPerLayout) {
+  const std::string& ds = SampleDataset();
+  ASSERT_FALSE(ds.empty());
+  TempDir dir("annotate-layout");
+  auto cached_share = [&](const std::string& layout, const std::string& store) {
+    FakeVlm vlm({"--model", "fake-vl", "--report-cached"});  // a fresh cache per layout
+    auto r = RunDemian({"annotate", ds, "--store", store, "--backend", "openai", "--endpoint", vlm.endpoint(),
+                        "--model", "fake-vl", "--frames", "4", "--prompt-layout", layout, "-q"});
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    auto j = LastJsonLine(r.out);
+    EXPECT_EQ(j["failed"].get<int64_t>(), 0) << r.out;
+    return static_cast<double>(j["tokens_cached"].get<int64_t>()) / j["tokens_in"].get<double>();
+  };
+  std::string store = dir / "a.duckdb";
+  double shared = cached_share("shared", store);
+  double inline_share = cached_share("inline", dir / "b.duckdb");
+  EXPECT_GT(shared, inline_share + 0.05) << "shared " << shared << ", inline " << inline_share;
+  EXPECT_GT(shared, 0.72);
+
+  FakeVlm vlm({"--model", "fake-vl"});
+  auto rerun = [&](std::vector<std::string> extra) {
+    std::vector<std::string> argv = {"annotate", ds, "--store", store, "--backend", "openai", "--endpoint",
+                                     vlm.endpoint(), "--model", "fake-vl", "--frames", "4", "-q"};
+    argv.insert(argv.end(), extra.begin(), extra.end());
+    auto r = RunDemian(argv);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    return LastJsonLine(r.out);
+  };
+  auto segments = ReadStore(store).segments;
+  auto one = rerun({"--aspects", "physical_motion"});  // same hashes as the four-aspect run
+  EXPECT_EQ(one["planned"].get<int64_t>(), 0);
+  EXPECT_EQ(one["skipped"].get<int64_t>(), segments);
+  auto other = rerun({"--prompt-layout", "inline"});  // another layout is another prompt
+  EXPECT_EQ(other["planned"].get<int64_t>(), segments * 4);
+  auto again = rerun({});
+  EXPECT_EQ(again["planned"].get<int64_t>(), 0);  // shared is the default
+}
+
 TEST(AnnotateOpenAi, BadRepliesAreStoredAsFailedNeverAsOk) {
   const std::string& ds = SampleDataset();
   ASSERT_FALSE(ds.empty());

@@ -430,7 +430,7 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   DEMIAN_ASSIGN_OR_RETURN(auto embodiment, dataset::ResolveEmbodiment(info, o.embodiment));
   const std::string prompt_set =
       o.prompts.empty() ? (info.format == dataset::Format::kEgoVerse ? "egocentric" : "robot") : o.prompts;
-  DEMIAN_ASSIGN_OR_RETURN(auto prompts, LoadPrompts(prompt_set, o.aspects, o.max_sentences));
+  DEMIAN_ASSIGN_OR_RETURN(auto prompts, LoadPrompts(prompt_set, o.aspects, o.max_sentences, o.prompt_layout));
   DEMIAN_ASSIGN_OR_RETURN(const std::string camera, ChooseCamera(o, info, be));
   DEMIAN_ASSIGN_OR_RETURN(auto all_segments, segment::SegmentDataset(*ds, o.strategy, embodiment));
   dataset_cpu.reset();

@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "annotate/prompts.h"
 #include "backend/backend.h"
 #include "dataset/dataset.h"
 #include "common/cpu_stages.h"
@@ -36,6 +37,7 @@ struct JobOptions {
   std::string store;
   std::vector<std::string> aspects = backend::AllAspects();
   std::string prompts;  // "" = by format: egocentric for EgoVerse, robot otherwise
+  PromptLayout prompt_layout = PromptLayout::kShared;  // prompts.h
   int frames = 10;
   std::string camera;   // "" = the first present camera
   int frame_width = 0;  // 0 = native size

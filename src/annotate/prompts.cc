@@ -4,6 +4,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "common/aspects.h"
 #include "common/hash.h"
 #include "common/paths.h"
 
@@ -13,8 +14,16 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// Bumped when the way prompts are assembled into requests changes.
-constexpr const char* kLayoutVersion = "layout-v1";
+// Bumped when the way prompts are assembled into requests changes. "layout-v1" is the inline
+// layout's and must stay as it is: stores annotated with it resume with --prompt-layout inline.
+constexpr const char* kInlineLayoutVersion = "layout-v1";
+constexpr const char* kSharedLayoutVersion = "layout-shared-v1";
+
+std::string Humanise(std::string s) {
+  for (auto& c : s)
+    if (c == '_') c = ' ';
+  return s;
+}
 
 Result<std::string> ReadText(const fs::path& p) {
   std::ifstream f(p, std::ios::binary);
@@ -36,7 +45,7 @@ std::string Substitute(std::string s, int max_sentences) {
 }  // namespace
 
 Result<PromptSet> LoadPrompts(const std::string& name_or_dir, const std::vector<std::string>& aspects,
-                              int max_sentences) {
+                              int max_sentences, PromptLayout layout) {
   PromptSet set;
   set.name = name_or_dir;
   fs::path dir = name_or_dir;
@@ -48,11 +57,27 @@ Result<PromptSet> LoadPrompts(const std::string& name_or_dir, const std::vector<
   set.dir = dir.string();
   DEMIAN_ASSIGN_OR_RETURN(std::string system, ReadText(dir / "system.txt"));
   set.system = Substitute(system, max_sentences);
-  for (const auto& a : aspects) {
-    DEMIAN_ASSIGN_OR_RETURN(std::string text, ReadText(dir / (a + ".txt")));
-    set.aspect[a] = Substitute(text, max_sentences);
-    set.aspect_hash[a] = Sha256Hex(std::string(kLayoutVersion) + "\n" + set.system + "\n" + set.aspect[a]).substr(0, 16);
+  set.layout = layout;
+  const char* version = kInlineLayoutVersion;
+  if (layout == PromptLayout::kShared) {
+    version = kSharedLayoutVersion;
+    // Every aspect of the set, whatever --aspects selects: the system text (and so the hashes)
+    // must not change with the selection, or a run over fewer aspects would redo finished ones.
+    set.system += "\n\nEach call asks about one of these aspects of the clip:";
+    for (const auto& a : AllAspects()) {
+      DEMIAN_ASSIGN_OR_RETURN(std::string text, ReadText(dir / (a + ".txt")));
+      set.system += "\n\n" + Humanise(a) + ": " + Substitute(text, max_sentences);
+    }
+    for (const auto& a : aspects)
+      set.aspect[a] = "Answer about the " + Humanise(a) + " of this clip, as its description above says.";
+  } else {
+    for (const auto& a : aspects) {
+      DEMIAN_ASSIGN_OR_RETURN(std::string text, ReadText(dir / (a + ".txt")));
+      set.aspect[a] = Substitute(text, max_sentences);
+    }
   }
+  for (const auto& a : aspects)
+    set.aspect_hash[a] = Sha256Hex(std::string(version) + "\n" + set.system + "\n" + set.aspect[a]).substr(0, 16);
   return set;
 }
 

@@ -38,6 +38,11 @@ int RunAnnotate(int argc, char** argv) {
   app.add_option("--model", oa.model, "Model name sent to the server and recorded per annotation");
   app.add_option("--aspects", aspects, "Comma-separated aspects");
   app.add_option("--prompts", o.prompts, "robot | egocentric | DIR (default: by dataset format)");
+  std::string layout = "shared";
+  app.add_option("--prompt-layout", layout,
+                 "shared: the aspect definitions in the system text, the aspect to answer last (prefix-cache "
+                 "friendly) | inline: each call's own definition last (stores annotated before 'shared')")
+      ->check(CLI::IsMember({"shared", "inline"}));
   app.add_option("--frames", o.frames, "Frames sampled per segment")->check(CLI::Range(1, 64));
   app.add_option("--frame-size", frame_size, "Resize sampled frames to WxH (default: native)");
   app.add_option("--camera", o.camera, "Camera key (default: the first present camera)");
@@ -63,6 +68,7 @@ int RunAnnotate(int argc, char** argv) {
 
   o.aspects = SplitComma(aspects);
   o.joint = mode == "joint";
+  o.prompt_layout = layout == "inline" ? demian::annotate::PromptLayout::kInline : demian::annotate::PromptLayout::kShared;
   o.progress = !quiet;
   auto st = demian::segment::ParseStrategy(strategy);
   if (!st.ok()) return demian::cli::Fail("annotate", st.status());
