@@ -250,9 +250,11 @@ class LeRobotDataset final : public Dataset {
 // Cached file columns are bounded: a v3 file holds ~100 MB of parquet by default, which can be
 // far more once decoded, so a file is read in runs of consecutive episodes of at most this many
 // decoded bytes (estimated as 8 bytes per value), one query per run instead of one per episode.
-// Small enough that a run's table stays a few tens of MB (peak RSS independent of the corpus),
-// large enough that a query covers hundreds of episodes.
-constexpr int64_t kMaxCachedFileBytes = 16ll << 20;
+// Small enough that a run's table stays a few MB (peak RSS independent of the corpus: the
+// query's sort, DuckDB's result and the table copied from it are alive at once, ~4x this),
+// large enough that a query covers hundreds of episodes. 16 MB runs cost 38 MB more peak RSS
+// than 4 MB runs at 100K segments (kinematic_bench, docs/performance.md) for ~4% less CPU.
+constexpr int64_t kMaxCachedFileBytes = 4ll << 20;
 
 struct LeRobotDataset::FileFrames {
   std::string file;
