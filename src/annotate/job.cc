@@ -552,7 +552,7 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   // --- the summary ---
   Status ws = writer.Stop();
   if (sum.planned > 0) progress.Finish(tally.progress);
-  spdlog::info("{}: {} segments ({} in this shard), {} annotations done this run, {} already in {}", info.root,
+  spdlog::info("{}: {} segments ({} in this shard), {} annotations planned this run, {} already in {}", info.root,
                sum.segments_total, sum.segments_shard, sum.planned, sum.skipped, o.store);
   sum.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   sum.cpu_seconds = ProcessCpuSeconds();

@@ -53,9 +53,10 @@ void Progress::Print(const ProgressCounters& c, bool final_line) {
     std::fputs(line, stderr);
     if (final_line) std::fputs("\n", stderr);
   } else {
-    std::snprintf(line, sizeof line, "%s: %lld/%lld%s (%.0f%%) %.1f/s ETA %.0fs tokens %lld in %lld out $%.4f failed %lld\n",
-                  what_.c_str(), static_cast<long long>(c.done), static_cast<long long>(c.total), more, frac * 100, rate,
-                  eta, static_cast<long long>(c.tokens_in), static_cast<long long>(c.tokens_out), c.dollars,
+    std::snprintf(line, sizeof line,
+                  "%s: %lld/%lld%s (%.0f%%) %.1f/s ETA %.0fs tokens %lld in %lld out $%.4f failed %lld\n",
+                  what_.c_str(), static_cast<long long>(c.done), static_cast<long long>(c.total), more, frac * 100,
+                  rate, eta, static_cast<long long>(c.tokens_in), static_cast<long long>(c.tokens_out), c.dollars,
                   static_cast<long long>(c.failed));
     std::fputs(line, stderr);
   }

@@ -31,7 +31,9 @@
 //
 // Ownership: Store owns its DuckDB connection (a writable store's database runs one DuckDB
 // thread: its statements are small, and extra threads only add scheduling CPU). Thread-safety:
-// one thread at a time (the job runner funnels writes through a single writer thread).
+// one thread at a time per Store object; Connect() gives another thread its own connection to
+// the same file (the job runner: annotations from its writer thread through one, segment rows
+// and done-key lookups from the planning thread through the other).
 #pragma once
 
 #include <cstdint>
