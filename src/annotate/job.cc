@@ -12,6 +12,8 @@
 #include <set>
 #include <thread>
 
+#include <pthread.h>
+
 #include <nlohmann/json.hpp>
 
 #include "annotate/context.h"
@@ -56,7 +58,7 @@ namespace {
 // commits everything queued as one PutAnnotations (one transaction). A process killed at any
 // moment loses only the rows not yet committed: the replies of the last kGroupCommitMs plus the
 // batch being committed; never a committed row (see store.h).
-constexpr int64_t kGroupCommitMs = 20;
+constexpr int64_t kGroupCommitMs = 250;
 constexpr size_t kGroupCommitRows = 4096;
 
 class Writer {
@@ -90,6 +92,7 @@ class Writer {
 
  private:
   void Loop() {
+    pthread_setname_np(pthread_self(), "demian-writer");  // in top -H, perf, gdb
     while (true) {
       std::vector<store::AnnotationRow> batch;
       {

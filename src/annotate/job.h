@@ -5,10 +5,12 @@
 // already holds for this backend/model/prompt, and submits the rest to the backend episode by
 // episode: per episode it reads the numeric columns once and, if the backend looks at pixels,
 // samples every segment's frames in one forward decoding pass. Completed annotations go to a
-// single writer thread that commits in groups (one transaction per group): it waits until 20 ms
+// single writer thread that commits in groups (one transaction per group): it waits until 250 ms
 // have passed since the first queued reply (or 4096 rows are queued), then commits everything
 // queued. A SIGKILL loses at most the annotations not yet committed: the `concurrency` HTTP
-// requests, the replies of the last 20 ms and the group being committed; never a committed row.
+// requests, the replies of the last 250 ms and the group being committed; never a committed row.
+// (A commit costs ~1.5–5 ms of CPU whatever its size, mostly DuckDB's transaction and WAL work:
+// with a 20 ms window a fast server made it 1.7 ms of client CPU per call, with 250 ms 0.7 ms.)
 // A rerun redoes exactly those.
 //
 // Memory: at most `max_episodes_in_flight` episodes' columns and frames are alive at once, so
