@@ -2,6 +2,7 @@
 // paper-style success-rate tables and plots (see eval/report.h, eval/suite.h, eval/svg.h).
 // `demian report --attention FILE [--attention FILE2] [--svg DIR]`: the seed's Figure 3 (eval/attention.h).
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 
 #include <cstdio>
 #include <filesystem>
@@ -23,11 +24,64 @@ std::string FileSafe(const std::string& s) {
   return out.empty() ? "all" : out;
 }
 
+// demian evaluate-instructor's figures (learn/instructor.h EvaluateInstructor) as Markdown.
+Result<std::string> InstructorOfflineMarkdown(const std::string& path) {
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(path, ec);
+  if (ec) return Status::NotFound(path + ": " + ec.message());
+  if (size > (16u << 20)) return Status::InvalidArgument(path + ": too large for instructor figures");
+  std::ifstream in(path, std::ios::binary);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  nlohmann::json j = nlohmann::json::parse(text, nullptr, false);
+  if (j.is_discarded() || !j.is_object() || !j.contains("examples"))
+    return Status::Corrupt(path + ": not the JSON of demian evaluate-instructor");
+  const nlohmann::json empty = nlohmann::json::object();
+  const nlohmann::json& para = j.contains("paraphrased") ? j["paraphrased"] : empty;
+  auto num = [](const nlohmann::json& o, const char* key, int digits) -> std::string {
+    if (!o.contains(key) || !o[key].is_number()) return "—";
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.*f", digits, o[key].get<double>());
+    return buf;
+  };
+  auto ms = [&](const nlohmann::json& o, const char* key) -> std::string {
+    return o.contains("latency_ms") ? num(o["latency_ms"], key, 1) : "—";
+  };
+  auto aspects = [](const nlohmann::json& o) {
+    std::string s;
+    if (o.contains("answer_aspects") && o["answer_aspects"].is_object())
+      for (const auto& [k, v] : o["answer_aspects"].items()) s += (s.empty() ? "" : ", ") + k + " " + v.dump();
+    return s.empty() ? std::string("—") : s;
+  };
+  std::string md = "| Figure | Held-out episodes | Paraphrased task texts |\n|---|---:|---:|\n";
+  auto row = [&](const std::string& name, const std::string& a, const std::string& b) {
+    md += "| " + name + " | " + a + " | " + b + " |\n";
+  };
+  row("examples", num(j, "examples", 0), num(para, "examples", 0));
+  row("aspect agreement with the reward table's per-task argmax", num(j, "aspect_agreement", 2),
+      num(para, "aspect_agreement", 2));
+  row("examples that should abstain / abstained", num(j, "should_abstain", 0) + " / " + num(j, "abstained", 0),
+      num(para, "should_abstain", 0) + " / " + num(para, "abstained", 0));
+  row("abstain precision / recall", num(j, "abstain_precision", 2) + " / " + num(j, "abstain_recall", 2),
+      num(para, "abstain_precision", 2) + " / " + num(para, "abstain_recall", 2));
+  row("caption exact match", num(j, "exact_match", 2), num(para, "exact_match", 2));
+  row("caption ROUGE-L", num(j, "rouge_l", 2), num(para, "rouge_l", 2));
+  row("answer latency p50 / p99 (ms)", ms(j, "p50") + " / " + ms(j, "p99"), ms(para, "p50") + " / " + ms(para, "p99"));
+  row("answers per aspect", aspects(j), aspects(para));
+  md += "\nCheckpoint step " + num(j, "step", 0) + ", recipe " + (j.value("recipe", std::string("?"))) +
+        ". With no abstain task in the reward table, abstain precision and recall are undefined (printed 0); "
+        "where every aspect ties (e.g. all rewards 0), any choice agrees with the argmax.\n";
+  return md;
+}
+
 int RunReport(int argc, char** argv) {
   CLI::App app{"Paper-style success-rate tables (Markdown, LaTeX, CSV, JSON) and SVG plots from rollout results"};
   std::string results_path, suite_name, format = "md", svg_dir, units = "fraction";
   std::vector<std::string> attention_files;
+  std::string offline_path;
   app.add_option("RESULTS", results_path, "rollout results (CSV or JSONL; per episode, counts or rates)");
+  app.add_option("--instructor-offline", offline_path,
+                 "instead of RESULTS: demian evaluate-instructor's JSON, as a Markdown table (held-out and "
+                 "paraphrased task texts side by side)");
   app.add_option("--attention", attention_files,
                  "instead of RESULTS: attention files of demian eval --attention-at (repeat to compare policies); "
                  "writes attention.svg (the seed's Figure 3) into --svg and a Markdown table");
@@ -38,6 +92,14 @@ int RunReport(int argc, char** argv) {
   app.add_option("--svg", svg_dir, "write heatmap_<arch>.svg and averages.svg (composite suites: composite_<arch>.svg) into this directory");
   app.add_option("--units", units, "unit of rate values in RESULTS")->check(CLI::IsMember({"fraction", "percent"}));
   DEMIAN_PARSE(app, argc, argv);
+  if (!offline_path.empty()) {
+    if (!results_path.empty() || !attention_files.empty())
+      return Fail("report", Status::InvalidArgument("give one of RESULTS, --attention, --instructor-offline"));
+    auto md = InstructorOfflineMarkdown(offline_path);
+    if (!md.ok()) return Fail("report", md.status());
+    std::fputs(md->c_str(), stdout);
+    return 0;
+  }
   if (!attention_files.empty()) {
     if (!results_path.empty()) return Fail("report", Status::InvalidArgument("give RESULTS or --attention, not both"));
     std::vector<eval::AttentionPanel> panels;

@@ -75,6 +75,29 @@ TEST(Cli, ReportWarnsOnStderr) {
   EXPECT_EQ(RunDemian({"report", dir / "r.csv", "--format", "pdf"}).exit_code, 2);
 }
 
+// The learned instructor's offline figures as they go into the experiment's report.md.
+TEST(Cli, ReportInstructorOfflineFigures) {
+  testing::TempDir dir;
+  testing::WriteFile(dir / "offline.json", R"({"examples": 12, "aspect_agreement": 0.75, "should_abstain": 4,
+    "abstained": 3, "abstain_precision": 1.0, "abstain_recall": 0.75, "exact_match": 0.5, "rouge_l": 0.625,
+    "latency_ms": {"p50": 9.51, "p99": 34.66}, "answer_aspects": {"arm_pose": 5, "reasoning": 4},
+    "recipe": "sampled", "step": 600,
+    "paraphrased": {"examples": 12, "aspect_agreement": 0.5, "exact_match": 0.25, "rouge_l": 0.5}})");
+  auto r = RunDemian({"report", "--instructor-offline", dir / "offline.json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("| aspect agreement with the reward table's per-task argmax | 0.75 | 0.50 |"), std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("| abstain precision / recall | 1.00 / 0.75 | — / — |"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("| caption ROUGE-L | 0.62 | 0.50 |"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("| answer latency p50 / p99 (ms) | 9.5 / 34.7 | — / — |"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("| answers per aspect | arm_pose 5, reasoning 4 | — |"), std::string::npos) << r.out;
+  testing::WriteFile(dir / "bad.json", "{\"not\": \"figures\"}");
+  auto bad = RunDemian({"report", "--instructor-offline", dir / "bad.json"});
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.err.find("bad.json"), std::string::npos) << bad.err;
+  EXPECT_NE(RunDemian({"report", "--instructor-offline", dir / "offline.json", dir / "bad.json"}).exit_code, 0);
+}
+
 TEST(Cli, Frontier) {
   testing::TempDir dir;
   auto r = RunDemian({"frontier", Data("frontier_molmobot_like.csv"), "--charge-annotation", "5e19", "--svg", dir / "f.svg"});
