@@ -1,9 +1,11 @@
 // The `demian` binary: dispatches to the subcommand registered under argv[1].
+#include <malloc.h>
 #include <pthread.h>
 #include <signal.h>
 
 #include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <string>
 
@@ -59,6 +61,16 @@ void Usage(FILE* out) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // glibc serves blocks over 128 KB with a fresh mmap and returns freed heap tops to the kernel;
+  // video frames, decoded parquet runs and DuckDB results are such blocks, allocated and freed
+  // per episode, so every one was page-faulted in again (on this VM a fault is expensive: a
+  // third of `demian segment`'s CPU was the kernel). Keeping blocks up to 4 MB in the heap and
+  // up to 32 MB of freed top cost 2 MB of RSS and saved 16% of the decode CPU per openai call
+  // (client_cpu_bench; docs/performance.md). GLIBC_TUNABLES still overrides for an experiment.
+  if (std::getenv("GLIBC_TUNABLES") == nullptr) {
+    mallopt(M_MMAP_THRESHOLD, 4 << 20);
+    mallopt(M_TRIM_THRESHOLD, 32 << 20);
+  }
   demian::InitLogging();
   if (argc < 2) {
     Usage(stderr);
