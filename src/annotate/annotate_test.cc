@@ -420,7 +420,7 @@ TEST(AnnotateOpenAi, KillDashNineThenRerunLosesNothing) {
   const int concurrency = 4;
   std::vector<std::string> args = {testing::DemianBin(), "annotate", ds, "--store", store, "--backend", "openai",
                                    "--endpoint", vlm.endpoint(), "--model", "m", "--frames", "2",
-                                   "--concurrency", std::to_string(concurrency), "-q"};
+                                   "--concurrency", std::to_string(concurrency), "--commit-ms", "20", "-q"};
   int64_t total = -1;
   {
     testing::Background job(args);
@@ -438,7 +438,8 @@ TEST(AnnotateOpenAi, KillDashNineThenRerunLosesNothing) {
   auto after_kill = ReadStore(store);
   // Every request the server took is in the store, except those in flight at the kill: at most
   // `concurrency` HTTP requests, plus the replies waiting for or inside the writer's current
-  // group commit (each at most `concurrency`, as no more can arrive meanwhile). See job.h.
+  // group commit (each at most `concurrency`, as no more can arrive meanwhile: the 20 ms
+  // window is shorter than the server's 60 ms). See job.h.
   EXPECT_GT(after_kill.annotation_rows + 3 * concurrency, served) << "served " << served;
   EXPECT_LE(after_kill.annotation_rows, served);
   auto r = RunDemian(std::vector<std::string>(args.begin() + 1, args.end()));

@@ -54,16 +54,16 @@ Status ParseShard(const std::string& text, int* index, int* count) {
 namespace {
 
 // Completed annotations, committed by one thread in groups (group commit): the writer waits
-// until kGroupCommitRows rows are queued or the oldest queued row is kGroupCommitMs old, then
+// until kGroupCommitRows rows are queued or the oldest queued row is `window` old, then
 // commits everything queued as one PutAnnotations (one transaction). A process killed at any
-// moment loses only the rows not yet committed: the replies of the last kGroupCommitMs plus the
+// moment loses only the rows not yet committed: the replies of the last `window` plus the
 // batch being committed; never a committed row (see store.h).
-constexpr int64_t kGroupCommitMs = 250;
 constexpr size_t kGroupCommitRows = 4096;
 
 class Writer {
  public:
-  explicit Writer(store::Store* store) : store_(store), thread_([this] { Loop(); }) {}
+  Writer(store::Store* store, std::chrono::milliseconds window)
+      : store_(store), window_(window), thread_([this] { Loop(); }) {}
   ~Writer() { (void)Stop(); }
 
   void Push(std::vector<store::AnnotationRow> rows) {
@@ -99,7 +99,7 @@ class Writer {
         std::unique_lock<std::mutex> lock(mu_);
         cv_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
         if (queue_.empty() && stopping_) return;
-        cv_.wait_until(lock, oldest_ + std::chrono::milliseconds(kGroupCommitMs),
+        cv_.wait_until(lock, oldest_ + window_,
                        [&] { return stopping_ || queue_.size() >= kGroupCommitRows; });
         batch.assign(std::make_move_iterator(queue_.begin()), std::make_move_iterator(queue_.end()));
         queue_.clear();
@@ -120,6 +120,7 @@ class Writer {
   }
 
   store::Store* store_;
+  const std::chrono::milliseconds window_;
   std::mutex mu_;
   std::condition_variable cv_;
   std::vector<store::AnnotationRow> queue_;
@@ -204,6 +205,7 @@ Status CheckOptions(const JobOptions& o) {
   if (o.frames < 1 || o.frames > 64) return Status::InvalidArgument("--frames must be between 1 and 64");
   if (o.max_sentences < 1) return Status::InvalidArgument("--max-sentences must be at least 1");
   if (o.block_segments < 1) return Status::InvalidArgument("--block-segments must be at least 1");
+  if (o.commit_ms < 1) return Status::InvalidArgument("--commit-ms must be at least 1");
   return Status::Ok();
 }
 
@@ -474,7 +476,7 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   // Replies go to the writer as they come. Nothing here is kept across blocks but the counters,
   // so the job's memory does not grow with the corpus (job.h).
   Progress progress(o.progress);
-  Writer writer(&store);
+  Writer writer(&store, std::chrono::milliseconds(o.commit_ms));
   Recorder recorder(be, prompts, embodiment, model_info, tally, progress, writer);
   Slots slots(std::max(1, o.max_episodes_in_flight));
   auto progress_planned = [&](size_t episodes_seen) {

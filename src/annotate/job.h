@@ -11,10 +11,11 @@
 // as blocks are planned (shown with a '+' until the last one); the summary's counts cover the
 // whole run. A segmentation error stops the run at that episode, after the blocks before it
 // were annotated and committed. Completed annotations go to a
-// single writer thread that commits in groups (one transaction per group): it waits until 250 ms
-// have passed since the first queued reply (or 4096 rows are queued), then commits everything
-// queued. A SIGKILL loses at most the annotations not yet committed: the `concurrency` HTTP
-// requests, the replies of the last 250 ms and the group being committed; never a committed row.
+// single writer thread that commits in groups (one transaction per group): it waits until
+// `commit_ms` (250) have passed since the first queued reply (or 4096 rows are queued), then
+// commits everything queued. A SIGKILL loses at most the annotations not yet committed: the
+// `concurrency` HTTP requests, the replies of the last `commit_ms` and the group being
+// committed; never a committed row.
 // (A commit costs ~1.5–5 ms of CPU whatever its size, mostly DuckDB's transaction and WAL work:
 // with a 20 ms window a fast server made it 1.7 ms of client CPU per call, with 250 ms 0.7 ms.)
 // A rerun redoes exactly those.
@@ -66,6 +67,8 @@ struct JobOptions {
   // block's segments, plan and labels are what the job holds, and each block costs one scan of
   // the store's annotations for its done keys.
   int64_t block_segments = 8192;
+  // Group-commit window (above): what a kill may lose against the commits' CPU.
+  int64_t commit_ms = 250;
 };
 
 struct JobSummary {

@@ -66,6 +66,11 @@ int RunAnnotate(int argc, char** argv) {
   app.add_option("--block-segments", o.block_segments,
                  "Segments of this shard planned at a time (memory per block vs one store scan per block)")
       ->check(CLI::Range(int64_t{1}, int64_t{1} << 30));
+  app.add_option("--commit-ms", o.commit_ms,
+                 "Group-commit window: replies are committed together at most this many ms after the first "
+                 "(a kill -9 loses at most these; shorter costs more CPU per reply)")
+      ->check(CLI::Range(int64_t{1}, int64_t{60000}))
+      ->capture_default_str();
   app.add_flag("--quiet,-q", quiet, "No progress output");
   DEMIAN_PARSE(app, argc, argv);
 

@@ -15,7 +15,7 @@
 // Writes: each Put* call is one transaction: its rows go through DuckDB's appender into one
 // set-based INSERT OR REPLACE (keyed by the primary key; a call holding a key twice keeps the
 // last row), so a call costs one plan and one WAL commit however many rows it holds. Callers
-// batch: the job runner's writer thread commits what arrived in the last 250 ms (group commit,
+// batch: the job runner's writer thread commits what arrived in the last `--commit-ms` (250 ms; group commit,
 // annotate/job.h).
 //
 // Durability: every Put* commits before it returns, so a process killed at any moment (SIGKILL
