@@ -19,11 +19,6 @@ namespace {
 constexpr const char* kInlineLayoutVersion = "layout-v1";
 constexpr const char* kSharedLayoutVersion = "layout-shared-v1";
 
-std::string Humanise(std::string s) {
-  for (auto& c : s)
-    if (c == '_') c = ' ';
-  return s;
-}
 
 Result<std::string> ReadText(const fs::path& p) {
   std::ifstream f(p, std::ios::binary);
@@ -66,10 +61,10 @@ Result<PromptSet> LoadPrompts(const std::string& name_or_dir, const std::vector<
     set.system += "\n\nEach call asks about one of these aspects of the clip:";
     for (const auto& a : AllAspects()) {
       DEMIAN_ASSIGN_OR_RETURN(std::string text, ReadText(dir / (a + ".txt")));
-      set.system += "\n\n" + Humanise(a) + ": " + Substitute(text, max_sentences);
+      set.system += "\n\n" + AspectWords(a) + ": " + Substitute(text, max_sentences);
     }
     for (const auto& a : aspects)
-      set.aspect[a] = "Answer about the " + Humanise(a) + " of this clip, as its description above says.";
+      set.aspect[a] = "Answer about the " + AspectWords(a) + " of this clip, as its description above says.";
   } else {
     for (const auto& a : aspects) {
       DEMIAN_ASSIGN_OR_RETURN(std::string text, ReadText(dir / (a + ".txt")));

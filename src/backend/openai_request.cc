@@ -15,12 +15,6 @@ std::string ShapeText(const std::vector<std::string>& aspects) {
   return s + "}";
 }
 
-std::string Humanise(const std::string& aspect) {
-  std::string s = aspect;
-  std::replace(s.begin(), s.end(), '_', ' ');
-  return s;
-}
-
 // Stands in for frame i's URL while the body is serialised. Control characters around it make a
 // collision need a prompt text that is exactly this string; even then the splice below stays
 // in bounds (a missing placeholder is an internal error, answered with the slow path).
@@ -41,7 +35,7 @@ std::string InstructionText(const AnnotationRequest& request, const std::vector<
     auto it = request.instructions.find(aspect);
     std::string text = it != request.instructions.end() && !Trim(it->second).empty()
                            ? std::string(Trim(it->second))
-                           : "Describe the " + Humanise(aspect) + " in this clip.";
+                           : "Describe the " + AspectWords(aspect) + " in this clip.";
     if (aspects.size() > 1) s += aspect + ": ";
     s += text + "\n";
   }

@@ -24,4 +24,11 @@ inline bool IsAspect(std::string_view name) {
   return std::find(std::begin(kAspects), std::end(kAspects), name) != std::end(kAspects);
 }
 
+// An aspect's name as words, for prompts: "physical_motion" -> "physical motion".
+inline std::string AspectWords(std::string_view aspect) {
+  std::string s(aspect);
+  std::replace(s.begin(), s.end(), '_', ' ');
+  return s;
+}
+
 }  // namespace demian

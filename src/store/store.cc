@@ -224,7 +224,6 @@ Result<std::set<std::pair<std::string, std::string>>> Store::DoneKeys(
   DEMIAN_RETURN_IF_ERROR(stmt.BindString(1, backend));
   DEMIAN_RETURN_IF_ERROR(stmt.BindString(2, model));
   DEMIAN_ASSIGN_OR_RETURN(auto t, stmt.ExecuteQuery());
-  DEMIAN_RETURN_IF_ERROR(con_.Execute("DELETE FROM done_probe"));
   std::set<std::pair<std::string, std::string>> wanted(aspect_prompt_hashes.begin(), aspect_prompt_hashes.end());
   for (size_t r = 0; r < t.rows(); ++r) {
     const std::string& aspect = t.String(1, r);
