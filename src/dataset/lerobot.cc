@@ -209,8 +209,8 @@ class LeRobotDataset final : public Dataset {
   // names the templated path when neither exists.
   Result<std::string> ResolvePath(const std::string& tmpl, const char* what, size_t pos,
                                   const std::string& video_key = "") const;
-  // The SQL source and filter of one episode's frames.
-  std::string FramesFrom(const std::string& file, const Schema& schema, int64_t episode_index) const;
+  // " FROM ... [WHERE episode_index = e] [ORDER BY the order column]" for one episode's rows.
+  std::string FramesFrom(const std::string& file, const Schema& schema, int64_t episode_index, bool sorted) const;
   // A connection to the dataset's one DuckDB database (created by Load; connections are cheap,
   // a database is not).
   Result<sql::Connection> Connect() const;
@@ -248,6 +248,10 @@ class LeRobotDataset final : public Dataset {
   mutable std::mutex file_mu_;                // guards file_cache_, schemas_, members_
   mutable std::shared_ptr<const FileFrames> file_cache_;
   mutable std::map<std::string, Schema> schemas_;
+  // v2.0: the first data file's schema, taken for every episode file (one file per episode, all
+  // written with info.json's features), so a file is not described before each read; a file
+  // whose read fails under it is described on its own (FileColumns). Set by Load.
+  std::optional<Schema> v2_schema_;
   mutable std::map<std::pair<int64_t, int64_t>, std::vector<size_t>> members_;  // (chunk, file) -> positions
 };
 
@@ -324,6 +328,7 @@ Status LeRobotDataset::Load(const std::string& root) {
   // The first file's footer tells us whether the parquet is readable at all.
   DEMIAN_ASSIGN_OR_RETURN(std::string first, ResolvePath(data_template_, "data_path", 0));
   DEMIAN_ASSIGN_OR_RETURN(Schema schema, DescribeParquet(con, first));
+  if (!v3()) v2_schema_ = schema;
   for (const std::string* key : {&state_key_, &action_key_})
     if (!key->empty() && !schema.Has(*key))
       spdlog::warn("{}: info.json declares {} but the data has no such column", first, *key);
@@ -656,26 +661,49 @@ Result<std::string> LeRobotDataset::ResolvePath(const std::string& tmpl, const c
   return Status::NotFound(path + ": missing (" + what + " template '" + tmpl + "' in " + info_path + ")");
 }
 
-std::string LeRobotDataset::FramesFrom(const std::string& file, const Schema& schema, int64_t episode_index) const {
+std::string LeRobotDataset::FramesFrom(const std::string& file, const Schema& schema, int64_t episode_index,
+                                       bool sorted) const {
   // v3 files hold many episodes; the filter is pushed into the parquet scan (row-group
   // statistics on episode_index), so only this episode's rows are materialised.
   std::string sql = " FROM " + ReadParquet(file);
   if (schema.Has("episode_index")) sql += " WHERE episode_index = " + std::to_string(episode_index);
   std::string order = schema.OrderColumn();
-  if (!order.empty()) sql += " ORDER BY " + sql::QuoteIdent(order);
+  if (sorted && !order.empty()) sql += " ORDER BY " + sql::QuoteIdent(order);
   return sql;
 }
 
 namespace {
 
-// The select list of the frame columns ToFrames reads.
+// The select list of the frame columns ToFrames reads; the sixth is the row order key
+// (Schema::OrderColumn), which InFileOrder checks.
 std::string FrameColumns(const Schema& schema, const std::string& state_key, const std::string& action_key) {
   std::string select = schema.Has("episode_index") ? "SELECT CAST(episode_index AS BIGINT)" : "SELECT NULL::BIGINT";
   select += schema.Has("timestamp") ? ", CAST(\"timestamp\" AS DOUBLE)" : ", NULL::DOUBLE";
   select += schema.Has(state_key) ? ", " + sql::QuoteIdent(state_key) : std::string(", NULL::DOUBLE[]");
   select += schema.Has(action_key) ? ", " + sql::QuoteIdent(action_key) : std::string(", NULL::DOUBLE[]");
   select += schema.Has("task_index") ? ", CAST(task_index AS BIGINT)" : ", NULL::BIGINT";
+  const std::string order = schema.OrderColumn();
+  select += order.empty() ? ", NULL::DOUBLE" : ", CAST(" + sql::QuoteIdent(order) + " AS DOUBLE)";
   return select;
+}
+
+// Whether the rows of a FrameColumns result already come in the order the readers need
+// (episode_index, then the order key, both ascending, no NULL key). LeRobot writers store rows
+// in that order and a one-thread scan keeps file order, so the readers ask for it without an
+// ORDER BY — a sort of every list column was ~60% of a v2.0 episode's read (1.7 -> 0.75 ms,
+// docs/performance.md) — and fall back to the sorted query only when this says no.
+bool InFileOrder(const sql::Table& t, bool by_episode, bool has_order) {
+  for (size_t r = 0; r < t.rows(); ++r) {
+    if ((by_episode && t.IsNull(0, r)) || (has_order && t.IsNull(5, r))) return false;
+    if (r == 0) continue;
+    if (by_episode) {
+      const int64_t a = t.Int(0, r - 1), b = t.Int(0, r);
+      if (b < a) return false;
+      if (b > a) continue;
+    }
+    if (has_order && t.Double(5, r) < t.Double(5, r - 1)) return false;
+  }
+  return true;
 }
 
 }  // namespace
@@ -684,6 +712,7 @@ Result<Schema> LeRobotDataset::FileSchema(sql::Connection* con, const std::strin
   {
     std::lock_guard<std::mutex> lock(file_mu_);
     if (auto it = schemas_.find(file); it != schemas_.end()) return it->second;
+    if (v2_schema_) return *v2_schema_;
   }
   Schema schema;
   if (con) {
@@ -741,16 +770,38 @@ Result<std::shared_ptr<const LeRobotDataset::FileFrames>> LeRobotDataset::FileCo
 
   DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
   DEMIAN_ASSIGN_OR_RETURN(Schema schema, FileSchema(&con, file));
-  std::string sql = FrameColumns(schema, state_key_, action_key_) + " FROM " + ReadParquet(file);
-  std::string order = schema.OrderColumn();
-  if (schema.Has("episode_index")) {
-    if (!whole_file)
-      sql += " WHERE episode_index BETWEEN " + std::to_string(first) + " AND " + std::to_string(last);
-    sql += " ORDER BY episode_index" + (order.empty() ? "" : ", " + sql::QuoteIdent(order));
-  } else if (!order.empty()) {
-    sql += " ORDER BY " + sql::QuoteIdent(order);
+  auto read = [&](const Schema& schema) -> Result<sql::Table> {
+    std::string sql = FrameColumns(schema, state_key_, action_key_) + " FROM " + ReadParquet(file);
+    const std::string order = schema.OrderColumn();
+    std::string order_by;
+    if (schema.Has("episode_index")) {
+      if (!whole_file)
+        sql += " WHERE episode_index BETWEEN " + std::to_string(first) + " AND " + std::to_string(last);
+      order_by = " ORDER BY episode_index" + (order.empty() ? "" : ", " + sql::QuoteIdent(order));
+    } else if (!order.empty()) {
+      order_by = " ORDER BY " + sql::QuoteIdent(order);
+    }
+    auto t = con.Query(sql);
+    if (t.ok() && !order_by.empty() && !InFileOrder(*t, schema.Has("episode_index"), !order.empty())) {
+      t = sql::Table();  // let the unsorted result go before the sorted one is built
+      t = con.Query(sql + order_by);
+    }
+    return t;
+  };
+  auto t = read(schema);
+  bool own_schema;
+  {
+    std::lock_guard<std::mutex> lock(file_mu_);
+    own_schema = v3() || schemas_.count(file) > 0;
   }
-  auto t = con.Query(sql);
+  if (!t.ok() && !own_schema) {  // read under the first file's schema: describe this one, retry
+    DEMIAN_ASSIGN_OR_RETURN(schema, DescribeParquet(con, file));
+    {
+      std::lock_guard<std::mutex> lock(file_mu_);
+      schemas_.emplace(file, schema);
+    }
+    t = read(schema);
+  }
   if (!t.ok()) return Annotate(t.status(), StatusCode::kCorrupt, file);
   auto ff = std::make_shared<FileFrames>();
   ff->file = file;
@@ -789,7 +840,12 @@ Result<FrameData> LeRobotDataset::ReadFrames(int64_t episode_index) const {
   }
   DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
   DEMIAN_ASSIGN_OR_RETURN(Schema schema, FileSchema(&con, file));
-  auto t = con.Query(FrameColumns(schema, state_key_, action_key_) + FramesFrom(file, schema, episode_index));
+  const std::string select = FrameColumns(schema, state_key_, action_key_);
+  auto t = con.Query(select + FramesFrom(file, schema, episode_index, /*sorted=*/false));
+  if (t.ok() && !schema.OrderColumn().empty() && !InFileOrder(*t, false, true)) {
+    t = sql::Table();
+    t = con.Query(select + FramesFrom(file, schema, episode_index, /*sorted=*/true));
+  }
   if (!t.ok()) return Annotate(t.status(), StatusCode::kCorrupt, file);
   return ToFrames(*t, 0, static_cast<int64_t>(t->rows()),
                   {schema.Has(state_key_), schema.Has(action_key_), schema.Has("task_index")}, file, episode_index);
@@ -896,7 +952,7 @@ Result<std::vector<LabelSpan>> LeRobotDataset::Labels(int64_t episode_index) con
   // the first frame at or after it (half a frame of tolerance for float noise).
   std::vector<double> frame_ts;
   if (schema.Has("timestamp")) {
-    auto ts = con.Query("SELECT CAST(\"timestamp\" AS DOUBLE)" + FramesFrom(file, schema, episode_index));
+    auto ts = con.Query("SELECT CAST(\"timestamp\" AS DOUBLE)" + FramesFrom(file, schema, episode_index, /*sorted=*/true));
     if (!ts.ok()) return Annotate(ts.status(), StatusCode::kCorrupt, file);
     for (size_t r = 0; r < ts->rows(); ++r) frame_ts.push_back(ts->IsNull(0, r) ? 0.0 : ts->Double(0, r));
   }

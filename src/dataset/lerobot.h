@@ -40,9 +40,11 @@
 //
 // Reading frames: the dataset keeps one in-memory DuckDB database (const methods open a cheap
 // connection to it per call), and ReadFrames reads a data file's numeric columns once for every
-// episode in it (LeRobot v3 packs many episodes per file), keeping the last file's columns while
-// the next episodes come from it; files whose columns would exceed 64 MB are read episode by
-// episode instead.
+// episode in it (LeRobot v3 packs many episodes per file), in runs of consecutive episodes of
+// at most a few MB decoded, keeping the last run while the next episodes come from it. Rows are
+// scanned in file order and checked to be in (episode_index, index) order; only a file that is
+// not is read again sorted. A v2.0 dataset (one file per episode) takes the first file's schema
+// for all its files; a file whose read fails under it is described and read on its own.
 // Thread-safety: as Dataset (the file cache is guarded by a mutex).
 #pragma once
 

@@ -150,6 +150,38 @@ TEST(LeRobotV20, Gr00tFramesResolveTheStandardChunk) {
   EXPECT_FALSE(meta->has_value());
 }
 
+// v2.0 episode files are read under the first file's schema, and without an ORDER BY when
+// the rows are stored in order: a file stored backwards, and lacking a column the first file
+// has, still reads as the original did (the reader sorts it and describes it on its own).
+TEST(LeRobotV20, AFileOutOfOrderAndWithOtherColumnsReadsLikeTheOriginal) {
+  DEMIAN_FIXTURE_OR_SKIP(fixture, "lerobot/gr00t_pick_v20");
+  auto original = MustOpen(fixture);
+  ASSERT_TRUE(original);
+  auto want = original->ReadFrames(1);
+  ASSERT_TRUE(want.ok()) << want.status().ToString();
+
+  TempDir tmp("lerobot-v20-order");
+  fs::path root = tmp.path() / "gr00t";
+  testdata::CopyWritable(fixture, root);
+  auto con = sql::Connection::Open("");
+  ASSERT_TRUE(con.ok());
+  std::string f = (root / "data/chunk-000/episode_000001.parquet").string();
+  ASSERT_TRUE(con->Execute("COPY (SELECT * EXCLUDE (task_index) FROM read_parquet(" + sql::Quote(f) +
+                           ") ORDER BY \"index\" DESC) TO " + sql::Quote(f + ".tmp") + " (FORMAT parquet)")
+                  .ok());
+  fs::rename(f + ".tmp", f);
+  auto ds = MustOpen(root.string());
+  ASSERT_TRUE(ds);
+  ASSERT_TRUE(ds->ReadFrames(0).ok());  // the first file: its schema is the dataset's
+  auto got = ds->ReadFrames(1);
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  EXPECT_EQ(got->frames, want->frames);
+  EXPECT_EQ(got->state, want->state);
+  EXPECT_EQ(got->action, want->action);
+  EXPECT_EQ(got->timestamp, want->timestamp);
+  EXPECT_TRUE(got->task_index.empty());  // the column this file lacks
+}
+
 TEST(LeRobotV30, RebotFixture) {
   DEMIAN_FIXTURE_OR_SKIP(root, "lerobot/rebot_devarm_v30");
   auto ds = MustOpen(root);
@@ -390,6 +422,32 @@ TEST_F(BrokenSynthetic, LengthDisagreeingWithRowsIsCorrupt) {
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), StatusCode::kCorrupt);
   EXPECT_THAT(r.status().message(), HasSubstr("file-001.parquet"));
+}
+
+// A v3.0 file whose rows are not stored in (episode, index) order — here backwards, the two
+// episodes interleaved by the reversal — reads in order: the reader checks the order of what it
+// scanned and sorts only when it has to.
+TEST_F(BrokenSynthetic, RowsStoredOutOfOrderReadInOrder) {
+  TempDir tmp("lerobot-order");
+  fs::path root = Copy(tmp);
+  auto con = sql::Connection::Open("");
+  ASSERT_TRUE(con.ok());
+  std::string f = (root / "data/chunk-000/file-000.parquet").string();
+  ASSERT_TRUE(con->Execute("COPY (SELECT * FROM read_parquet(" + sql::Quote(f) + ") ORDER BY frame_index DESC, "
+                           "episode_index) TO " + sql::Quote(f + ".tmp") + " (FORMAT parquet)").ok());
+  fs::rename(f + ".tmp", f);
+  auto ds = MustOpen(root.string());
+  ASSERT_TRUE(ds);
+  for (int64_t e : {1, 0}) {
+    auto r = ds->ReadFrames(e);
+    ASSERT_TRUE(r.ok()) << r.status().ToString();
+    ASSERT_EQ(r->frames, e == 0 ? 20 : 15);
+    for (int64_t i = 0; i < r->frames; ++i) {
+      EXPECT_EQ(r->State(i, 0), static_cast<double>(e));
+      EXPECT_EQ(r->State(i, 1), static_cast<double>(i)) << "episode " << e << " frame " << i;
+      EXPECT_NEAR(r->timestamp[static_cast<size_t>(i)], i / 10.0, 1e-6);
+    }
+  }
 }
 
 TEST_F(BrokenSynthetic, CorruptSidecarIsCorrupt) {

@@ -97,13 +97,13 @@ std::vector<size_t> LastOfEachKey(size_t n, KeyOf key_of) {
 
 }  // namespace
 
-Status Store::PutSegments(const std::vector<SegmentRow>& rows) {
+Status Store::PutSegmentsWith(const char* verb, const std::vector<SegmentRow>& rows) {
   if (rows.empty()) return Status::Ok();
   using T = sql::AppendType;
   const std::vector<size_t> keep = LastOfEachKey(rows.size(), [&](size_t i) { return rows[i].segment.id; });
   return InTransaction(con_, [&]() -> Status {
     DEMIAN_ASSIGN_OR_RETURN(
-        auto app, con_.QueryAppender(std::string("INSERT OR REPLACE INTO segments (") + kSegmentColumns +
+        auto app, con_.QueryAppender(std::string(verb) + " segments (" + kSegmentColumns +
                                          ") SELECT * FROM appended_data",
                                      {T::kVarchar, T::kVarchar, T::kVarchar, T::kBigint, T::kBigint, T::kBigint,
                                       T::kVarchar, T::kVarchar, T::kVarchar, T::kVarchar, T::kInteger, T::kInteger,
@@ -144,11 +144,20 @@ bool IsConstraintViolation(const Status& s) {
 // several ms per statement even when nothing conflicts. A batch that holds a key the store
 // already has (--retry-failed, a rerun with replaced rows) fails that INSERT as a whole; it is
 // rolled back and the batch upserted with INSERT OR REPLACE instead.
+// Segment rows the same way: a run's new block inserts; a resumed run's blocks, whose segments
+// are all there already, fall back to the upsert (which keeps a moved dataset's root current).
 Status Store::PutAnnotations(const std::vector<AnnotationRow>& rows) {
   if (rows.empty()) return Status::Ok();
   Status s = PutAnnotationsWith("INSERT INTO", rows);
   if (s.ok() || !IsConstraintViolation(s)) return s;
   return PutAnnotationsWith("INSERT OR REPLACE INTO", rows);
+}
+
+Status Store::PutSegments(const std::vector<SegmentRow>& rows) {
+  if (rows.empty()) return Status::Ok();
+  Status s = PutSegmentsWith("INSERT INTO", rows);
+  if (s.ok() || !IsConstraintViolation(s)) return s;
+  return PutSegmentsWith("INSERT OR REPLACE INTO", rows);
 }
 
 Status Store::PutAnnotationsWith(const char* verb, const std::vector<AnnotationRow>& rows) {

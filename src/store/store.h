@@ -165,6 +165,7 @@ class Store {
  private:
   // One transaction: `verb` ("INSERT INTO" or "INSERT OR REPLACE INTO") over the batch.
   Status PutAnnotationsWith(const char* verb, const std::vector<AnnotationRow>& rows);
+  Status PutSegmentsWith(const char* verb, const std::vector<SegmentRow>& rows);
   Store(sql::Connection con, std::string path) : con_(std::move(con)), path_(std::move(path)) {}
   mutable sql::Connection con_;
   std::string path_;
