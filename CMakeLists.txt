@@ -163,7 +163,9 @@ endif()
 demian_module(common   LIBS nlohmann_json::nlohmann_json fmt::fmt spdlog::spdlog Threads::Threads)
 demian_module(sql      DEPS common LIBS duckdb)
 demian_module(dataset  DEPS common sql LIBS PkgConfig::HDF5 PkgConfig::LZF PkgConfig::ZSTD PkgConfig::TURBOJPEG)
-demian_module(video    DEPS common dataset LIBS PkgConfig::FFMPEG PkgConfig::TURBOJPEG PkgConfig::PNG)
+# FFmpeg is dlopen'ed by video/ffmpeg_loader.cc on first use (only its headers are needed here).
+demian_module(video    DEPS common dataset LIBS PkgConfig::TURBOJPEG PkgConfig::PNG ${CMAKE_DL_LIBS})
+target_include_directories(demian_video PUBLIC ${FFMPEG_INCLUDE_DIRS})
 demian_module(segment  DEPS common dataset)
 # OSMesa is dlopen'ed by sample/render.cc on first use (only its header is needed here).
 demian_module(sample   DEPS common sql dataset video LIBS mujoco::mujoco ${CMAKE_DL_LIBS})

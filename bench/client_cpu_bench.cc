@@ -8,7 +8,9 @@
 // (cpu_seconds, common/cpu_stages.h) gives user+sys CPU per stage; printed in us per call:
 // dataset, decode, encode, request (prompt, base64, body), http (libcurl's I/O thread), validate,
 // record (reply -> rows), store, other (start-up, DuckDB's threads, the rest). The target of
-// issue #11 is client CPU per call excluding decode and encode <= 2 ms.
+// issue #11 is client CPU per call excluding decode and encode <= 2 ms. A second run of the
+// first segment only (--limit 1, 4 calls) gives each stage's fixed cost per process, and the
+// difference the marginal cost per call; both are printed beside the per-call average.
 //
 // Part 2 (reference comparison): the 20 calls of the gr00t fixture itself, demian vs the
 // reference client, against the same fake server, each run --repeat times; the CPU of each
@@ -29,7 +31,9 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -177,45 +181,85 @@ int main(int argc, char** argv) {
     return 1;
   }
 
-  auto annotate = [&](const std::string& ds, const Server& server, const std::string& label) {
+  auto annotate = [&](const std::string& ds, const Server& server, const std::string& label,
+                      std::vector<std::string> extra = {}) {
     fs::path store = w / (label + ".duckdb");
     fs::remove(store);
     fs::remove(store.string() + ".wal");
-    return RunMeasured({demian, "annotate", ds, "--store", store.string(), "--backend", "openai", "--endpoint",
-                        server.endpoint(), "--model", "bench", "--concurrency", std::to_string(concurrency), "-q"},
-                       w / (label + ".out"), /*quiet=*/true);
+    std::vector<std::string> argv = {demian, "annotate", ds, "--store", store.string(), "--backend", "openai",
+                                     "--endpoint", server.endpoint(), "--model", "bench", "--concurrency",
+                                     std::to_string(concurrency), "-q"};
+    argv.insert(argv.end(), extra.begin(), extra.end());
+    return RunMeasured(argv, w / (label + ".out"), /*quiet=*/true);
   };
 
   // --- part 1 ---
+  // The whole run (240 calls) and a run of its first segment only (4 calls), each --repeat
+  // times (medians per stage): the one-segment run is the process's fixed cost (loading the
+  // shared libraries, opening and closing DuckDB twice, the decoder's first use), and
+  // (whole - one segment) / (calls - 4) the marginal cost of a call.
   {
     Server server;
     if (!server.Start(server_path)) {
       std::cerr << "client_cpu_bench: could not start " << server_path << "\n";
       return 1;
     }
-    MeasuredRun p = annotate(copy.string(), server, "part1");
-    json s = LastJson(p.out);
-    if (p.exit_code != 0 || !s.is_object() || !s.contains("cpu_seconds")) {
-      std::cerr << "client_cpu_bench: demian annotate failed (exit " << p.exit_code << ")\n" << p.out << "\n";
-      return 1;
+    const std::vector<const char*> stages = {"dataset", "decode", "encode", "request", "http",
+                                             "validate", "record", "store", "other"};
+    struct Runs {
+      double calls = 0;
+      std::vector<double> cpu, wall;
+      std::map<std::string, std::vector<double>> stage;  // seconds per run
+      double Stage(const std::string& k) const { return Median(stage.at(k)); }
+    };
+    auto measure = [&](const std::string& label, std::vector<std::string> extra) -> std::optional<Runs> {
+      Runs runs;
+      for (int i = 0; i < repeat; ++i) {
+        MeasuredRun p = annotate(copy.string(), server, label, extra);
+        json s = LastJson(p.out);
+        if (p.exit_code != 0 || !s.is_object() || !s.contains("cpu_seconds")) {
+          std::cerr << "client_cpu_bench: demian annotate failed (exit " << p.exit_code << ")\n" << p.out << "\n";
+          return std::nullopt;
+        }
+        runs.calls = static_cast<double>(std::max<int64_t>(1, s.value("calls", int64_t{0})));
+        runs.cpu.push_back(p.cpu);
+        runs.wall.push_back(p.wall);
+        for (const char* k : stages) runs.stage[k].push_back(s["cpu_seconds"].value(k, 0.0));
+      }
+      return runs;
+    };
+    auto whole = measure("part1", {});
+    auto one = measure("part1-one", {"--limit", "1"});
+    if (!whole || !one) return 1;
+    const double calls = whole->calls, extra_calls = std::max(1.0, whole->calls - one->calls);
+    std::printf("part 1: %s, %.0f calls, concurrency %d, fake server at 0 ms, median of %d runs; process CPU "
+                "%.2f s (wall %.2f s)\n",
+                copy.c_str(), calls, concurrency, repeat, Median(whole->cpu), Median(whole->wall));
+    std::printf("%-10s %14s %16s %18s\n", "stage", "us/call (all)", "fixed ms/process", "marginal us/call");
+    json line = {{"calls", calls}, {"process_cpu_s", Median(whole->cpu)}, {"wall_s", Median(whole->wall)},
+                 {"one_segment_calls", one->calls}};
+    double excl = 0, excl_fixed = 0, excl_marginal = 0;
+    for (const char* k : stages) {
+      const double all_us = whole->Stage(k) / calls * 1e6;
+      const double fixed_ms = one->Stage(k) * 1e3;
+      const double marginal_us = (whole->Stage(k) - one->Stage(k)) / extra_calls * 1e6;
+      std::printf("%-10s %14.0f %16.1f %18.0f\n", k, all_us, fixed_ms, marginal_us);
+      line[std::string(k) + "_us_per_call"] = all_us;
+      line[std::string(k) + "_fixed_ms"] = fixed_ms;
+      line[std::string(k) + "_marginal_us_per_call"] = marginal_us;
+      if (std::string(k) != "decode" && std::string(k) != "encode") {
+        excl += all_us;
+        excl_fixed += fixed_ms;
+        excl_marginal += marginal_us;
+      }
     }
-    const double calls = std::max<int64_t>(1, s.value("calls", int64_t{0}));
-    const json& cpu = s["cpu_seconds"];
-    std::printf("part 1: %s, %.0f calls, concurrency %d, fake server at 0 ms; process CPU %.2f s (wall %.2f s)\n",
-                copy.c_str(), calls, concurrency, p.cpu, p.wall);
-    std::printf("%-10s %12s\n", "stage", "CPU us/call");
-    json line = {{"calls", calls}, {"process_cpu_s", p.cpu}, {"wall_s", p.wall}};
-    double excl = 0;
-    for (const char* k : {"dataset", "decode", "encode", "request", "http", "validate", "record", "store", "other"}) {
-      const double us = cpu.value(k, 0.0) / calls * 1e6;
-      std::printf("%-10s %12.0f\n", k, us);
-      line[std::string(k) + "_us_per_call"] = us;
-      if (std::string(k) != "decode" && std::string(k) != "encode") excl += us;
-    }
-    // The job's total is measured inside the process just before it returns; the process total
-    // (wait4) also covers exit. Excluding decode and encode, per call:
-    std::printf("%-10s %12.0f   (all stages but decode and encode; target <= 2000)\n", "client", excl);
+    // The job's totals are measured inside the process just before it returns; the process
+    // total (wait4) also covers exit. Excluding decode and encode:
+    std::printf("%-10s %14.0f %16.1f %18.0f   (all stages but decode and encode; target <= 2000 us/call)\n",
+                "client", excl, excl_fixed, excl_marginal);
     line["client_excl_decode_encode_us_per_call"] = excl;
+    line["client_excl_decode_encode_fixed_ms"] = excl_fixed;
+    line["client_excl_decode_encode_marginal_us_per_call"] = excl_marginal;
     std::cout << "json: " << line.dump() << std::endl;
   }
 

@@ -1,5 +1,6 @@
 #include "video/encoder.h"
 #include "video/av_error.h"
+#include "video/ffmpeg_loader.h"
 
 #include <string>
 #include <utility>
@@ -84,6 +85,7 @@ Result<Mp4Writer> Mp4Writer::Open(const std::string& path, int width, int height
   if (fps < 1 || fps > 1000) {
     return Status::InvalidArgument(path + ": fps " + std::to_string(fps) + " must be in [1, 1000]");
   }
+  if (Status st = FfmpegStatus(); !st.ok()) return st.WithContext(path);
   // libx264 reports its settings and statistics at AV_LOG_INFO, FFmpeg's default level, which
   // would flood stderr with a dozen lines per file; keep warnings unless someone chose a level.
   if (av_log_get_level() == AV_LOG_INFO) av_log_set_level(AV_LOG_WARNING);

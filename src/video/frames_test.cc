@@ -19,6 +19,7 @@
 #include <map>
 
 #include "testing/testing.h"
+#include "video/ffmpeg_loader.h"
 #include "video/reader.h"
 
 namespace demian::video {
@@ -127,6 +128,18 @@ int64_t ClassifyCodedColour(const Image& img, int64_t candidates) {
 }
 
 // --- UniformIndices -------------------------------------------------------------------------
+
+// FFmpeg is loaded on first use (ffmpeg_loader.h): a command that reads no video never maps
+// its ~130 libraries, and the in-process loader finds them.
+TEST(Ffmpeg, IsLoadedOnlyWhenAVideoIsRead) {
+  auto r = Exec({"env", "LD_DEBUG=libs", ::demian::testing::DemianBin(), "--help"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  ASSERT_NE(r.err.find("libduckdb"), std::string::npos) << "LD_DEBUG=libs printed no library loads";
+  EXPECT_EQ(r.err.find("libavcodec"), std::string::npos);
+  EXPECT_EQ(r.err.find("libavformat"), std::string::npos);
+  Status s = FfmpegStatus();
+  EXPECT_TRUE(s.ok()) << s.ToString();
+}
 
 TEST(UniformIndices, CentresOfEqualBins) {
   EXPECT_EQ(UniformIndices(0, 416, 10), (std::vector<int64_t>{20, 62, 104, 145, 187, 228, 270, 312, 353, 395}));

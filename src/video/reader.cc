@@ -18,6 +18,7 @@ extern "C" {
 
 #include "common/log.h"
 #include "video/av_error.h"
+#include "video/ffmpeg_loader.h"
 
 namespace demian::video {
 namespace {
@@ -313,6 +314,7 @@ const ReaderStats& VideoReader::stats() const { return state_->stats; }
 const std::string& VideoReader::path() const { return state_->path; }
 
 Result<std::unique_ptr<VideoReader>> VideoReader::Open(const std::string& path, const ReaderOptions& options) {
+  if (Status s = FfmpegStatus(); !s.ok()) return s.WithContext(path);
   static std::once_flag log_once;
   std::call_once(log_once, [] { av_log_set_callback(LogFromFfmpeg); });
   auto st = std::make_unique<State>();
