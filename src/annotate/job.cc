@@ -26,6 +26,7 @@
 #include "common/log.h"
 #include "dataset/embodiment.h"
 #include "store/store.h"
+#include "video/ffmpeg_loader.h"
 #include "video/frames.h"
 
 namespace demian::annotate {
@@ -443,6 +444,10 @@ void SubmitEpisode(const std::shared_ptr<EpisodeWork>& work, const EpisodeItems&
 Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   const auto t0 = std::chrono::steady_clock::now();
   DEMIAN_RETURN_IF_ERROR(CheckOptions(o));
+  // A pixel backend decodes video: load FFmpeg now (ffmpeg_loader.h), so a machine without it
+  // fails before any work rather than on the first episode; its loader CPU stays in `other`,
+  // start-up, where it was when FFmpeg was linked.
+  if (be.needs_frames()) DEMIAN_RETURN_IF_ERROR(video::FfmpegStatus());
 
   // --- open the dataset, the prompts and the store ---
   std::optional<ScopedCpu> dataset_cpu(std::in_place, CpuStage::kDataset);
