@@ -46,13 +46,12 @@ Status Annotate(const Status& s, StatusCode code, const std::string& file) {
 }
 
 Result<sql::Connection> NewConnection() {
-  DEMIAN_ASSIGN_OR_RETURN(auto con, sql::Connection::Open(""));
+  DEMIAN_ASSIGN_OR_RETURN(auto con, sql::Connection::Open("", /*threads=*/1));
   // One thread: a dataset's queries are one file or one run of episodes at a time (a row group or
   // two), read by a caller that has its own threads; DuckDB's second thread only added task
   // scheduling. Measured against 2: `demian annotate` on a 60-episode v2.0 copy of gr00t, CPU
   // 0.46 -> 0.39 s; on a 100K-episode v3.0 dataset 15.0 -> 13.7 s, wall unchanged
   // (docs/performance.md).
-  DEMIAN_RETURN_IF_ERROR(con.Execute("SET threads TO 1"));
   return con;
 }
 

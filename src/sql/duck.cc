@@ -324,7 +324,7 @@ Result<Table> Materialise(duckdb_result* res) {
 
 }  // namespace
 
-Result<Connection> Connection::Open(const std::string& path) {
+Result<Connection> Connection::Open(const std::string& path, int threads) {
   duckdb_database db;
   char* err = nullptr;
   duckdb_config config;
@@ -332,6 +332,8 @@ Result<Connection> Connection::Open(const std::string& path) {
   // Keep DuckDB from phoning home or auto-installing extensions: the machine is offline.
   duckdb_set_config(config, "autoinstall_known_extensions", "false");
   duckdb_set_config(config, "autoload_known_extensions", "true");
+  const std::string thread_count = std::to_string(threads);
+  if (threads > 0) duckdb_set_config(config, "threads", thread_count.c_str());
   const char* p = path.empty() ? nullptr : path.c_str();
   duckdb_state st = duckdb_open_ext(p, &db, config, &err);
   duckdb_destroy_config(&config);

@@ -139,7 +139,9 @@ class Appender {
 class Connection {
  public:
   // Opens (creating if needed) the database file at `path`; ":memory:" or "" for in-memory.
-  static Result<Connection> Open(const std::string& path);
+  // `threads` > 0 sets DuckDB's worker threads at open (a later SET threads first starts the
+  // default pool, one per core, and then stops it: ~3 ms per database); 0 keeps DuckDB's default.
+  static Result<Connection> Open(const std::string& path, int threads = 0);
 
   ~Connection();
   Connection(const Connection&) = delete;

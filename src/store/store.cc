@@ -53,11 +53,10 @@ Result<Store> Store::Open(const std::string& path) {
   auto parent = std::filesystem::path(path).parent_path();
   if (!parent.empty() && !std::filesystem::exists(parent, ec))
     return Status::NotFound("store directory does not exist: " + parent.string());
-  auto con = sql::Connection::Open(path);
-  if (!con.ok()) return con.status();
   // One DuckDB thread: the store's statements are batches of small rows; more threads only add
   // task scheduling and idle spinning to every commit (store.h).
-  DEMIAN_RETURN_IF_ERROR(con->Execute("SET threads TO 1"));
+  auto con = sql::Connection::Open(path, /*threads=*/1);
+  if (!con.ok()) return con.status();
   Status s = con->Execute(kSchema);
   if (!s.ok()) return Status::Corrupt(path + ": not a DeMiAn annotation store (" + s.message() + ")");
   auto version = con->Query("SELECT value FROM meta WHERE key = 'schema_version'");
