@@ -137,26 +137,27 @@ bool IsConstraintViolation(const Status& s) {
   return m.find("constraint") != std::string::npos;
 }
 
-}  // namespace
-
 // New keys (a run's normal case) go in with a plain INSERT: DuckDB's conflict handling costs
 // several ms per statement even when nothing conflicts. A batch that holds a key the store
 // already has (--retry-failed, a rerun with replaced rows) fails that INSERT as a whole; it is
-// rolled back and the batch upserted with INSERT OR REPLACE instead.
-// Segment rows the same way: a run's new block inserts; a resumed run's blocks, whose segments
-// are all there already, fall back to the upsert (which keeps a moved dataset's root current).
-Status Store::PutAnnotations(const std::vector<AnnotationRow>& rows) {
-  if (rows.empty()) return Status::Ok();
-  Status s = PutAnnotationsWith("INSERT INTO", rows);
+// rolled back and the batch upserted with INSERT OR REPLACE instead. Segment rows the same way:
+// a run's new block inserts; a resumed run's blocks, whose segments are all there already, fall
+// back to the upsert (which keeps a moved dataset's root current).
+template <typename Put>
+Status InsertElseUpsert(Put put) {
+  Status s = put("INSERT INTO");
   if (s.ok() || !IsConstraintViolation(s)) return s;
-  return PutAnnotationsWith("INSERT OR REPLACE INTO", rows);
+  return put("INSERT OR REPLACE INTO");
+}
+
+}  // namespace
+
+Status Store::PutAnnotations(const std::vector<AnnotationRow>& rows) {
+  return InsertElseUpsert([&](const char* verb) { return PutAnnotationsWith(verb, rows); });
 }
 
 Status Store::PutSegments(const std::vector<SegmentRow>& rows) {
-  if (rows.empty()) return Status::Ok();
-  Status s = PutSegmentsWith("INSERT INTO", rows);
-  if (s.ok() || !IsConstraintViolation(s)) return s;
-  return PutSegmentsWith("INSERT OR REPLACE INTO", rows);
+  return InsertElseUpsert([&](const char* verb) { return PutSegmentsWith(verb, rows); });
 }
 
 Status Store::PutAnnotationsWith(const char* verb, const std::vector<AnnotationRow>& rows) {

@@ -45,13 +45,19 @@ TEST(Store, UpsertNeverDuplicates) {
   auto st = Store::Open(dir / "s.duckdb");
   ASSERT_TRUE(st.ok()) << st.status().ToString();
   ASSERT_TRUE(st->PutSegments({Seg("a", 0, 0, 10), Seg("b", 0, 10, 20)}).ok());
-  ASSERT_TRUE(st->PutSegments({Seg("a", 0, 0, 10)}).ok());
+  // A batch mixing a stored key (with a new label) and a new one: the insert fails on the first,
+  // and the upsert replaces it and adds the second.
+  SegmentRow renamed = Seg("a", 0, 0, 10);
+  renamed.segment.label = "reach, renamed";
+  ASSERT_TRUE(st->PutSegments({renamed, Seg("c", 0, 20, 30)}).ok());
   ASSERT_TRUE(st->PutAnnotations({Ann("a", "arm_pose", "failed")}).ok());
   ASSERT_TRUE(st->PutAnnotations({Ann("a", "arm_pose", "ok", "The gripper is open.")}).ok());
   auto segs = st->Segments();
   auto anns = st->Annotations();
   ASSERT_TRUE(segs.ok() && anns.ok());
-  EXPECT_EQ(segs->size(), 2u);
+  ASSERT_EQ(segs->size(), 3u);
+  for (const auto& seg : *segs)
+    if (seg.segment.id == "a") EXPECT_EQ(seg.segment.label, "reach, renamed");
   ASSERT_EQ(anns->size(), 1u);
   EXPECT_EQ((*anns)[0].status, "ok");
   EXPECT_EQ((*anns)[0].text, "The gripper is open.");
