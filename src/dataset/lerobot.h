@@ -44,7 +44,8 @@
 // at most a few MB decoded, keeping the last run while the next episodes come from it. Rows are
 // scanned in file order and checked to be in (episode_index, index) order; only a file that is
 // not is read again sorted. A v2.0 dataset (one file per episode) takes the first file's schema
-// for all its files; a file whose read fails under it is described and read on its own.
+// for all its files (so Labels() looks for `language_persistent` only when the first file has
+// it); a file whose read fails under it is described and read on its own.
 // Thread-safety: as Dataset (the file cache is guarded by a mutex).
 #pragma once
 
