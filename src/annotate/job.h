@@ -22,7 +22,8 @@
 //
 // Memory: one block's segments, plan and labels, and at most `max_episodes_in_flight` episodes'
 // columns and frames, are alive at once; what still grows with the corpus is the dataset's
-// episode list (Dataset::episodes()) and the store's DuckDB primary-key index (docs/performance.md).
+// episode list (Dataset::episodes()) and the store's DuckDB memory while it is written, of which
+// the primary-key index is a part (docs/performance.md).
 //
 // Thread-safety: one job per store at a time (DuckDB locks the store file against a second
 // process; the error says so).

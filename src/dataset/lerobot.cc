@@ -209,13 +209,13 @@ class LeRobotDataset final : public Dataset {
   Result<std::string> ResolvePath(const std::string& tmpl, const char* what, size_t pos,
                                   const std::string& video_key = "") const;
   // " FROM ... [WHERE episode_index = e] [ORDER BY the order column]" for one episode's rows.
-  std::string FramesFrom(const std::string& file, const Schema& schema, int64_t episode_index, bool sorted) const;
+  std::string FramesFrom(const std::string& file, const Schema& schema, int64_t episode_index) const;
   // A connection to the dataset's one DuckDB database (created by Load; connections are cheap,
   // a database is not).
   Result<sql::Connection> Connect() const;
-  // The numeric columns of one data file (every episode in it), read once and kept while
-  // ReadFrames asks for episodes of the same file; nullptr when the file is too large to hold
-  // (then each episode is read on its own).
+  // The numeric columns of the run of a data file's episodes that starts at `pos` (a few MB
+  // decoded at most, at least that episode), read once and kept while ReadFrames asks for
+  // episodes of the same run. Never nullptr.
   struct FileFrames;
   Result<std::shared_ptr<const FileFrames>> FileColumns(size_t pos, const std::string& file) const;
   // FrameData of rows [begin, begin + rows) of `t` (columns: episode_index, timestamp, state,
@@ -660,14 +660,13 @@ Result<std::string> LeRobotDataset::ResolvePath(const std::string& tmpl, const c
   return Status::NotFound(path + ": missing (" + what + " template '" + tmpl + "' in " + info_path + ")");
 }
 
-std::string LeRobotDataset::FramesFrom(const std::string& file, const Schema& schema, int64_t episode_index,
-                                       bool sorted) const {
+std::string LeRobotDataset::FramesFrom(const std::string& file, const Schema& schema, int64_t episode_index) const {
   // v3 files hold many episodes; the filter is pushed into the parquet scan (row-group
   // statistics on episode_index), so only this episode's rows are materialised.
   std::string sql = " FROM " + ReadParquet(file);
   if (schema.Has("episode_index")) sql += " WHERE episode_index = " + std::to_string(episode_index);
   std::string order = schema.OrderColumn();
-  if (sorted && !order.empty()) sql += " ORDER BY " + sql::QuoteIdent(order);
+  if (!order.empty()) sql += " ORDER BY " + sql::QuoteIdent(order);
   return sql;
 }
 
@@ -831,23 +830,10 @@ Result<FrameData> LeRobotDataset::ReadFrames(int64_t episode_index) const {
   DEMIAN_ASSIGN_OR_RETURN(size_t pos, Position(episode_index));
   DEMIAN_ASSIGN_OR_RETURN(std::string file, ResolvePath(data_template_, "data_path", pos));
   DEMIAN_ASSIGN_OR_RETURN(auto cached, FileColumns(pos, file));
-  if (cached) {
-    auto it = cached->rows.find(episode_index);
-    const size_t begin = it == cached->rows.end() ? 0 : it->second.first;
-    const int64_t rows = it == cached->rows.end() ? 0 : static_cast<int64_t>(it->second.second);
-    return ToFrames(cached->table, begin, rows, cached->has, file, episode_index);
-  }
-  DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
-  DEMIAN_ASSIGN_OR_RETURN(Schema schema, FileSchema(&con, file));
-  const std::string select = FrameColumns(schema, state_key_, action_key_);
-  auto t = con.Query(select + FramesFrom(file, schema, episode_index, /*sorted=*/false));
-  if (t.ok() && !schema.OrderColumn().empty() && !InFileOrder(*t, false, true)) {
-    t = sql::Table();
-    t = con.Query(select + FramesFrom(file, schema, episode_index, /*sorted=*/true));
-  }
-  if (!t.ok()) return Annotate(t.status(), StatusCode::kCorrupt, file);
-  return ToFrames(*t, 0, static_cast<int64_t>(t->rows()),
-                  {schema.Has(state_key_), schema.Has(action_key_), schema.Has("task_index")}, file, episode_index);
+  auto it = cached->rows.find(episode_index);
+  const size_t begin = it == cached->rows.end() ? 0 : it->second.first;
+  const int64_t rows = it == cached->rows.end() ? 0 : static_cast<int64_t>(it->second.second);
+  return ToFrames(cached->table, begin, rows, cached->has, file, episode_index);
 }
 
 Result<FrameData> LeRobotDataset::ToFrames(const sql::Table& tab, size_t begin, int64_t rows, HasColumns has,
@@ -951,7 +937,7 @@ Result<std::vector<LabelSpan>> LeRobotDataset::Labels(int64_t episode_index) con
   // the first frame at or after it (half a frame of tolerance for float noise).
   std::vector<double> frame_ts;
   if (schema.Has("timestamp")) {
-    auto ts = con.Query("SELECT CAST(\"timestamp\" AS DOUBLE)" + FramesFrom(file, schema, episode_index, /*sorted=*/true));
+    auto ts = con.Query("SELECT CAST(\"timestamp\" AS DOUBLE)" + FramesFrom(file, schema, episode_index));
     if (!ts.ok()) return Annotate(ts.status(), StatusCode::kCorrupt, file);
     for (size_t r = 0; r < ts->rows(); ++r) frame_ts.push_back(ts->IsNull(0, r) ? 0.0 : ts->Double(0, r));
   }

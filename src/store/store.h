@@ -13,10 +13,11 @@
 // contradicted | unknown (NULL when not checked).
 //
 // Writes: each Put* call is one transaction: its rows go through DuckDB's appender into one
-// set-based INSERT OR REPLACE (keyed by the primary key; a call holding a key twice keeps the
-// last row), so a call costs one plan and one WAL commit however many rows it holds. Callers
-// batch: the job runner's writer thread commits what arrived in the last `--commit-ms` (250 ms; group commit,
-// annotate/job.h).
+// set-based INSERT, or, when a row's primary key is already stored, into one INSERT OR REPLACE
+// instead (DuckDB's conflict handling costs several ms per statement, so new keys skip it); a
+// call holding a key twice keeps the last row. A call costs one plan and one WAL commit however
+// many rows it holds. Callers batch: the job runner's writer thread commits what arrived in the
+// last `--commit-ms` (250 ms; group commit, annotate/job.h).
 //
 // Durability: every Put* commits before it returns, so a process killed at any moment (SIGKILL
 // included) loses only rows not yet handed to a Put* that returned, never a committed row;
