@@ -6,8 +6,9 @@
 // starts tools/fake_vlm_server (answers at once, 2 threads) and runs `demian annotate --backend
 // openai --concurrency 64` on it: 240 per-aspect calls of 10 frames each. The job's summary
 // (cpu_seconds, common/cpu_stages.h) gives user+sys CPU per stage; printed in us per call:
-// dataset, decode, encode, request (prompt, base64, body), http (libcurl's I/O thread), validate,
-// record (reply -> rows), store, other (start-up, DuckDB's threads, the rest). The target of
+// dataset, decode (with loading FFmpeg's libraries, also printed on its own), encode, request
+// (prompt, base64, body), http (libcurl's I/O thread), validate, record (reply -> rows), store,
+// other (start-up, DuckDB's threads, the rest). The target of
 // issue #11 is client CPU per call excluding decode and encode <= 2 ms. A second run of the
 // first segment only (--limit 1, 4 calls) gives each stage's fixed cost per process, and the
 // difference the marginal cost per call; both are printed beside the per-call average.
@@ -210,6 +211,7 @@ int main(int argc, char** argv) {
       double calls = 0;
       std::vector<double> cpu, wall;
       std::map<std::string, std::vector<double>> stage;  // seconds per run
+      std::vector<double> ffmpeg_load;                    // seconds per run (inside decode)
       double Stage(const std::string& k) const { return Median(stage.at(k)); }
     };
     auto measure = [&](const std::string& label, std::vector<std::string> extra) -> std::optional<Runs> {
@@ -225,6 +227,7 @@ int main(int argc, char** argv) {
         runs.cpu.push_back(p.cpu);
         runs.wall.push_back(p.wall);
         for (const char* k : stages) runs.stage[k].push_back(s["cpu_seconds"].value(k, 0.0));
+        runs.ffmpeg_load.push_back(s.value("ffmpeg_load_cpu_seconds", 0.0));
       }
       return runs;
     };
@@ -260,6 +263,13 @@ int main(int argc, char** argv) {
     line["client_excl_decode_encode_us_per_call"] = excl;
     line["client_excl_decode_encode_fixed_ms"] = excl_fixed;
     line["client_excl_decode_encode_marginal_us_per_call"] = excl_marginal;
+    // Loading FFmpeg's libraries is charged to decode (only decoding needs them); before the
+    // sixth session it was start-up (`other`). Both readings, so the tables stay comparable.
+    const double load_ms = Median(whole->ffmpeg_load) * 1e3;
+    std::printf("%-10s %14.0f %16.1f %18s   (client with FFmpeg's load, %.1f ms of decode, counted as start-up)\n",
+                "client+ld", excl + load_ms * 1e3 / calls, excl_fixed + load_ms, "", load_ms);
+    line["ffmpeg_load_ms"] = load_ms;
+    line["client_with_ffmpeg_load_us_per_call"] = excl + load_ms * 1e3 / calls;
     std::cout << "json: " << line.dump() << std::endl;
   }
 

@@ -78,6 +78,7 @@ TEST(Annotate, KinematicOnSampleThenResumeSkipsEverything) {
   ASSERT_GT(rows.segments, 0);
   EXPECT_EQ(rows.annotation_rows, rows.segments * 4);
   EXPECT_EQ(summary["planned"].get<int64_t>(), rows.segments * 4);
+  EXPECT_EQ(summary["ffmpeg_load_cpu_seconds"].get<double>(), 0.0);  // no frames: FFmpeg is never loaded
   int ok = 0;
   for (const auto& [key, value] : rows.ann) {
     const auto& [status, text] = value;
@@ -312,6 +313,10 @@ TEST(AnnotateOpenAi, FullRunAgainstFakeServerIsValidAndGrounded) {
   auto r = RunDemian({"annotate", ds, "--store", store, "--backend", "openai", "--endpoint", vlm.endpoint(),
                       "--model", "fake-vl", "--concurrency", "8", "--frames", "4", "-q"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
+  // Loading FFmpeg is decode CPU (common/cpu_stages.h), also reported on its own.
+  const auto summary = LastJsonLine(r.out);
+  EXPECT_GT(summary["ffmpeg_load_cpu_seconds"].get<double>(), 0.0);
+  EXPECT_LE(summary["ffmpeg_load_cpu_seconds"].get<double>(), summary["cpu_seconds"]["decode"].get<double>());
   auto stats = vlm.Stats();
   EXPECT_EQ(stats["violations"].get<int64_t>(), 0) << stats.dump();
   auto rows = ReadStore(store);

@@ -445,9 +445,16 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   const auto t0 = std::chrono::steady_clock::now();
   DEMIAN_RETURN_IF_ERROR(CheckOptions(o));
   // A pixel backend decodes video: load FFmpeg now (ffmpeg_loader.h), so a machine without it
-  // fails before any work rather than on the first episode; its loader CPU stays in `other`,
-  // start-up, where it was when FFmpeg was linked.
-  if (be.needs_frames()) DEMIAN_RETURN_IF_ERROR(video::FfmpegStatus());
+  // fails before any work rather than on the first episode. Loading its ~130 shared objects is
+  // CPU only decoding needs, so it is charged to the decode stage (and reported on its own).
+  double ffmpeg_load_cpu = 0;
+  if (be.needs_frames()) {
+    ScopedCpu cpu(CpuStage::kDecode);
+    const double before = ThreadCpuSeconds();
+    Status loaded = video::FfmpegStatus();
+    ffmpeg_load_cpu = ThreadCpuSeconds() - before;
+    DEMIAN_RETURN_IF_ERROR(loaded);
+  }
 
   // --- open the dataset, the prompts and the store ---
   std::optional<ScopedCpu> dataset_cpu(std::in_place, CpuStage::kDataset);
@@ -471,6 +478,7 @@ Result<JobSummary> RunAnnotateJob(const JobOptions& o, backend::Backend& be) {
   Tally tally;
   JobSummary& sum = tally.s;
   sum.prompts = prompts.name;
+  sum.ffmpeg_load_cpu_seconds = ffmpeg_load_cpu;
   std::vector<std::pair<std::string, std::string>> hashes;
   for (const auto& a : o.aspects) hashes.push_back({a, prompts.aspect_hash[a]});
   const auto& episodes = ds->episodes();
@@ -598,6 +606,7 @@ std::string SummaryJson(const JobSummary& s) {
   }
   cpu["other"] = std::max(0.0, s.cpu_seconds - staged);
   j["cpu_seconds"] = std::move(cpu);
+  j["ffmpeg_load_cpu_seconds"] = s.ffmpeg_load_cpu_seconds;  // part of cpu_seconds.decode
   return j.dump();
 }
 

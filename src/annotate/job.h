@@ -85,6 +85,7 @@ struct JobSummary {
   double wall_seconds = 0;
   double cpu_seconds = 0;  // user + sys of the whole process when the job ended
   std::array<double, kCpuStageCount> cpu_stage_seconds{};  // per CpuStage (common/cpu_stages.h)
+  double ffmpeg_load_cpu_seconds = 0;  // loading FFmpeg's libraries (video/ffmpeg_loader.h); part of decode
   std::string prompts;  // the prompt set used
 };
 

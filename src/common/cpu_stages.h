@@ -17,7 +17,7 @@ namespace demian {
 
 enum class CpuStage : int {
   kDataset,   // opening the dataset, segmenting, reading episode columns and metadata
-  kDecode,    // video decoding and resizing of the sampled frames
+  kDecode,    // video decoding and resizing of the sampled frames, and loading FFmpeg for it
   kEncode,    // JPEG encoding of the sampled frames
   kRequest,   // prompts, base64 data URLs and request bodies
   kHttp,      // the HTTP client's I/O thread (libcurl), less the stages nested in it

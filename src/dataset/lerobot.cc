@@ -218,6 +218,9 @@ class LeRobotDataset final : public Dataset {
   // episodes of the same run. Never nullptr.
   struct FileFrames;
   Result<std::shared_ptr<const FileFrames>> FileColumns(size_t pos, const std::string& file) const;
+  // v2.0: the run of episode files from `pos` (whose file is `file`) on, read in one query, or
+  // nullptr when they cannot be (fewer than two, or rows that are not exactly theirs in order).
+  std::shared_ptr<const FileFrames> EpisodeFilesRun(sql::Connection& con, size_t pos, const std::string& file) const;
   // FrameData of rows [begin, begin + rows) of `t` (columns: episode_index, timestamp, state,
   // action, task_index).
   struct HasColumns {
@@ -263,12 +266,27 @@ class LeRobotDataset final : public Dataset {
 // than 4 MB runs at 100K segments (kinematic_bench, docs/performance.md) for ~4% less CPU.
 constexpr int64_t kMaxCachedFileBytes = 4ll << 20;
 
+// v2.0 keeps one data file per episode; up to this many consecutive episode files are read in one
+// query (read_parquet of a list). Alone, each file cost DuckDB ~0.4 ms more of bind and scan
+// set-up than as one of eight (a gr00t episode: 0.85 -> 0.50 ms, docs/performance.md).
+constexpr size_t kMaxFilesPerRun = 16;
+
 struct LeRobotDataset::FileFrames {
   std::string file;
   int64_t first_episode = 0, last_episode = -1;  // the episode_index range read (v3: a run of the file's episodes)
+  // A v2.0 run of several episode files: (episode_index, its file), in the order read; `file`
+  // is then empty.
+  std::vector<std::pair<int64_t, std::string>> members;
   HasColumns has;
   sql::Table table;
   std::map<int64_t, std::pair<size_t, size_t>> rows;  // episode_index -> [first row, count)
+
+  bool Holds(const std::string& f, int64_t episode_index) const {
+    if (members.empty()) return file == f && episode_index >= first_episode && episode_index <= last_episode;
+    for (const auto& [e, mf] : members)
+      if (e == episode_index) return mf == f;
+    return false;
+  }
 };
 
 Result<sql::Connection> LeRobotDataset::Connect() const {
@@ -748,9 +766,7 @@ Result<std::shared_ptr<const LeRobotDataset::FileFrames>> LeRobotDataset::FileCo
   bool whole_file = false;
   {
     std::lock_guard<std::mutex> lock(file_mu_);
-    if (file_cache_ && file_cache_->file == file && episode_index >= file_cache_->first_episode &&
-        episode_index <= file_cache_->last_episode)
-      return file_cache_;
+    if (file_cache_ && file_cache_->Holds(file, episode_index)) return file_cache_;
     const std::vector<size_t>& members = FileMembersLocked(pos);
     const int64_t per_frame = 8 * (4 + std::max(0, info_.state_dim) + std::max(0, info_.action_dim));
     auto at = std::lower_bound(members.begin(), members.end(), episode_index,
@@ -767,6 +783,13 @@ Result<std::shared_ptr<const LeRobotDataset::FileFrames>> LeRobotDataset::FileCo
   }
 
   DEMIAN_ASSIGN_OR_RETURN(auto con, Connect());
+  if (!v3()) {
+    if (auto run = EpisodeFilesRun(con, pos, file)) {
+      std::lock_guard<std::mutex> lock(file_mu_);
+      file_cache_ = run;
+      return run;
+    }
+  }
   DEMIAN_ASSIGN_OR_RETURN(Schema schema, FileSchema(&con, file));
   auto read = [&](const Schema& schema) -> Result<sql::Table> {
     std::string sql = FrameColumns(schema, state_key_, action_key_) + " FROM " + ReadParquet(file);
@@ -824,6 +847,50 @@ Result<std::shared_ptr<const LeRobotDataset::FileFrames>> LeRobotDataset::FileCo
   std::lock_guard<std::mutex> lock(file_mu_);
   file_cache_ = out;
   return out;
+}
+
+std::shared_ptr<const LeRobotDataset::FileFrames> LeRobotDataset::EpisodeFilesRun(sql::Connection& con, size_t pos,
+                                                                                 const std::string& file) const {
+  if (!v2_schema_ || !v2_schema_->Has("episode_index")) return nullptr;
+  std::vector<std::pair<int64_t, std::string>> members = {{episodes_[pos].index, file}};
+  {
+    std::lock_guard<std::mutex> lock(file_mu_);
+    if (schemas_.count(file)) return nullptr;  // a file with a schema of its own is read alone
+    const int64_t per_frame = 8 * (4 + std::max(0, info_.state_dim) + std::max(0, info_.action_dim));
+    int64_t bytes = std::max<int64_t>(1, episodes_[pos].length) * per_frame;
+    for (size_t p = pos + 1; p < episodes_.size() && members.size() < kMaxFilesPerRun; ++p) {
+      if (episodes_[p].index <= episodes_[p - 1].index) break;  // the check below needs ascending indices
+      bytes += std::max<int64_t>(1, episodes_[p].length) * per_frame;
+      if (bytes > kMaxCachedFileBytes) break;
+      auto f = ResolvePath(data_template_, "data_path", p);
+      if (!f.ok() || schemas_.count(*f)) break;
+      members.push_back({episodes_[p].index, std::move(f).value()});
+    }
+  }
+  if (members.size() < 2) return nullptr;
+  std::string list;
+  for (const auto& [e, f] : members) list += (list.empty() ? "[" : ", ") + sql::Quote(f);
+  auto t = con.Query(FrameColumns(*v2_schema_, state_key_, action_key_) + " FROM read_parquet(" + list + "])");
+  // Read as a run only when the rows are exactly the members' episodes, each file's rows
+  // together and in order; anything else (a file that fails under the shared schema, an
+  // episode_index that does not match its file, rows out of order) goes file by file, where
+  // FileColumns describes, sorts or reports it as it always has.
+  if (!t.ok() || !InFileOrder(*t, /*by_episode=*/true, !v2_schema_->OrderColumn().empty())) return nullptr;
+  auto ff = std::make_shared<FileFrames>();
+  const size_t n = t->rows();
+  size_t r = 0;
+  for (const auto& [e, f] : members) {
+    size_t end = r;
+    while (end < n && t->Int(0, end) == e) ++end;
+    if (end == r) return nullptr;
+    ff->rows[e] = {r, end - r};
+    r = end;
+  }
+  if (r != n) return nullptr;
+  ff->members = std::move(members);
+  ff->has = {v2_schema_->Has(state_key_), v2_schema_->Has(action_key_), v2_schema_->Has("task_index")};
+  ff->table = std::move(t).value();
+  return ff;
 }
 
 Result<FrameData> LeRobotDataset::ReadFrames(int64_t episode_index) const {

@@ -45,7 +45,9 @@
 // scanned in file order and checked to be in (episode_index, index) order; only a file that is
 // not is read again sorted. A v2.0 dataset (one file per episode) takes the first file's schema
 // for all its files (so Labels() looks for `language_persistent` only when the first file has
-// it); a file whose read fails under it is described and read on its own.
+// it) and reads up to 16 consecutive episode files in one query, kept like a v3.0 run; a run
+// whose rows are not exactly its files' episodes in order, or a file whose read fails under the
+// shared schema, is read file by file (described on its own when it has to be).
 // Thread-safety: as Dataset (the file cache is guarded by a mutex).
 #pragma once
 

@@ -5,7 +5,10 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdio>
 #include <filesystem>
+#include <map>
 #include <memory>
 
 #include "dataset/dataset.h"
@@ -460,6 +463,100 @@ TEST_F(BrokenSynthetic, CorruptSidecarIsCorrupt) {
   ASSERT_FALSE(m.ok());
   EXPECT_EQ(m.status().code(), StatusCode::kCorrupt);
   EXPECT_THAT(m.status().message(), HasSubstr("ep_meta.json"));
+}
+
+// --- synthetic v2.0: one data file per episode --------------------------------------------------
+
+// Writes a LeRobot v2.0 dataset of `n` episodes without cameras: episode e has 5 + e % 4 frames,
+// each in its own file, with the values of testdata::FramesSql (state {e, frame, 0.5}).
+// `episode_index_of_file` overrides the episode_index stored in an episode's file.
+::testing::AssertionResult WriteSyntheticV20(const fs::path& dir, int n,
+                                             const std::map<int, int>& episode_index_of_file = {}) {
+  fs::create_directories(dir / "meta");
+  fs::create_directories(dir / "data/chunk-000");
+  demian::testing::WriteFile((dir / "meta/info.json").string(), R"({
+    "codebase_version": "v2.0", "robot_type": "toy_gripper", "chunks_size": 1000, "fps": 10,
+    "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
+    "features": {
+      "observation.state": {"dtype": "float32", "shape": [3], "names": {"motors": ["x", "y", "gripper"]}},
+      "action": {"dtype": "float32", "shape": [2], "names": null},
+      "timestamp": {"dtype": "float32", "shape": [1], "names": null},
+      "frame_index": {"dtype": "int64", "shape": [1], "names": null},
+      "episode_index": {"dtype": "int64", "shape": [1], "names": null},
+      "index": {"dtype": "int64", "shape": [1], "names": null},
+      "task_index": {"dtype": "int64", "shape": [1], "names": null}}})");
+  demian::testing::WriteFile((dir / "meta/tasks.jsonl").string(), "{\"task_index\": 0, \"task\": \"pick the cube\"}\n");
+  std::string episodes;
+  auto con = sql::Connection::Open("");
+  if (!con.ok()) return ::testing::AssertionFailure() << con.status().ToString();
+  int from = 0;
+  for (int e = 0; e < n; ++e) {
+    const int length = 5 + e % 4;
+    episodes += "{\"episode_index\": " + std::to_string(e) + ", \"tasks\": [\"pick the cube\"], \"length\": " +
+                std::to_string(length) + "}\n";
+    auto it = episode_index_of_file.find(e);
+    char name[64];
+    std::snprintf(name, sizeof name, "data/chunk-000/episode_%06d.parquet", e);
+    Status s = con->Execute("COPY (" + testdata::FramesSql(it == episode_index_of_file.end() ? e : it->second, length,
+                                                           from, 0, "") +
+                            ") TO " + sql::Quote((dir / name).string()) + " (FORMAT parquet)");
+    if (!s.ok()) return ::testing::AssertionFailure() << s.ToString();
+    from += length;
+  }
+  demian::testing::WriteFile((dir / "meta/episodes.jsonl").string(), episodes);
+  return ::testing::AssertionSuccess();
+}
+
+// Whether `f` holds exactly episode e's synthetic rows.
+::testing::AssertionResult IsEpisode(const Result<FrameData>& f, int e) {
+  if (!f.ok()) return ::testing::AssertionFailure() << "episode " << e << ": " << f.status().ToString();
+  if (f->frames != 5 + e % 4) return ::testing::AssertionFailure() << "episode " << e << ": " << f->frames << " frames";
+  for (int64_t i = 0; i < f->frames; ++i) {
+    if (f->State(i, 0) != e || f->State(i, 1) != static_cast<double>(i) || f->Action(i, 1) != e ||
+        std::abs(f->timestamp[static_cast<size_t>(i)] - i / 10.0) > 1e-6)
+      return ::testing::AssertionFailure() << "episode " << e << " frame " << i << ": state " << f->State(i, 0)
+                                           << ", " << f->State(i, 1);
+  }
+  return ::testing::AssertionSuccess();
+}
+
+// Consecutive v2.0 episode files are read in one query (a run); every episode still gets
+// exactly its own rows, whichever order the episodes are asked for, across run boundaries.
+TEST(SyntheticV20, EpisodeFilesReadTogetherGiveEachEpisodeItsOwnRows) {
+  TempDir tmp("lerobot-v20-runs");
+  fs::path root = tmp.path() / "toy_v20";
+  ASSERT_TRUE(WriteSyntheticV20(root, 40));
+  auto forward = MustOpen(root.string());
+  ASSERT_TRUE(forward);
+  for (int e = 0; e < 40; ++e) EXPECT_TRUE(IsEpisode(forward->ReadFrames(e), e));
+  auto backward = MustOpen(root.string());
+  ASSERT_TRUE(backward);
+  for (int e = 39; e >= 0; --e) EXPECT_TRUE(IsEpisode(backward->ReadFrames(e), e));
+  auto skipping = MustOpen(root.string());
+  ASSERT_TRUE(skipping);
+  for (int e : {7, 3, 30, 31, 8, 0}) EXPECT_TRUE(IsEpisode(skipping->ReadFrames(e), e));
+}
+
+// A file inside a run that stores another episode's index never lends its rows to that
+// episode: here episode 5's file says 6, so the run's rows are still in (episode, index) order
+// and only the check of each file's episode catches it. Episode 5 is reported corrupt, naming
+// its own file, and episode 6 reads its own rows.
+TEST(SyntheticV20, AFileWithAnotherEpisodesIndexKeepsItsRowsToItself) {
+  TempDir tmp("lerobot-v20-mislabeled");
+  fs::path root = tmp.path() / "toy_v20";
+  ASSERT_TRUE(WriteSyntheticV20(root, 12, {{5, 6}}));
+  auto ds = MustOpen(root.string());
+  ASSERT_TRUE(ds);
+  for (int e = 0; e < 12; ++e) {
+    auto f = ds->ReadFrames(e);
+    if (e == 5) {
+      ASSERT_FALSE(f.ok());
+      EXPECT_EQ(f.status().code(), StatusCode::kCorrupt);
+      EXPECT_THAT(f.status().message(), HasSubstr("episode_000005.parquet"));
+    } else {
+      EXPECT_TRUE(IsEpisode(f, e));
+    }
+  }
 }
 
 TEST(DatasetOpen, DetectsFormatsAndRejectsOthers) {
