@@ -19,6 +19,7 @@
 #include <random>
 #include <thread>
 
+#include "backend/curl_loader.h"
 #include "backend/openai_request.h"
 #include "backend/reply.h"
 #include "common/cpu_stages.h"
@@ -532,6 +533,7 @@ Result<std::unique_ptr<Backend>> MakeOpenAiBackend(const OpenAiOptions& options)
   if (opt.max_queued < 0) opt.max_queued = opt.concurrency;
   if (opt.endpoint_failure_limit < 1) opt.endpoint_failure_limit = 1;
 
+  DEMIAN_RETURN_IF_ERROR(CurlStatus());  // libcurl is loaded on first use (curl_loader.h)
   static std::once_flag curl_once;
   static CURLcode curl_init = CURLE_OK;
   std::call_once(curl_once, [] { curl_init = curl_global_init(CURL_GLOBAL_DEFAULT); });

@@ -6,6 +6,8 @@
 #include <hdf5.h>
 #include <lzf.h>
 
+#include "dataset/hdf5_loader.h"
+
 namespace demian::dataset {
 namespace {
 
@@ -78,6 +80,9 @@ const H5Z_class2_t kLzfClass = {
 }  // namespace
 
 Status RegisterLzfFilter() {
+  // Every reader and writer registers the filter before its first file: the place to load
+  // libhdf5 (hdf5_loader.h) and report a missing one.
+  DEMIAN_RETURN_IF_ERROR(Hdf5Status());
   static std::once_flag once;
   static herr_t result = 0;
   std::call_once(once, [] {

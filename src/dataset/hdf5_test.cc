@@ -6,6 +6,7 @@
 #include <cmath>
 #include <functional>
 
+#include "dataset/hdf5_loader.h"
 #include "dataset/hdf5_lzf.h"
 #include "testing/testing.h"
 
@@ -157,6 +158,18 @@ void WriteRobomimic(const std::string& path, std::function<void(Writer&, hid_t d
   }
   if (extra) extra(w, data);
   w.Close();
+}
+
+// libhdf5, and the libcurl and TLS libraries Debian's build of it needs, are loaded by the first
+// HDF5 file a process reads (hdf5_loader.h), not by every demian process.
+TEST(Hdf5, IsLoadedOnlyWhenAnHdf5FileIsRead) {
+  auto r = demian::testing::Run({"env", "LD_DEBUG=libs", demian::testing::DemianBin(), "--help"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  ASSERT_NE(r.err.find("libduckdb"), std::string::npos) << "LD_DEBUG=libs printed no library loads";
+  EXPECT_EQ(r.err.find("libhdf5"), std::string::npos);
+  EXPECT_EQ(r.err.find("libcurl"), std::string::npos);
+  Status s = Hdf5Status();
+  EXPECT_TRUE(s.ok()) << s.ToString();
 }
 
 TEST(Hdf5, ReadsEveryField) {

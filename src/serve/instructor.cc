@@ -15,6 +15,7 @@
 #include <random>
 #include <spdlog/spdlog.h>
 
+#include "backend/curl_loader.h"
 #include "backend/openai_request.h"
 #include "common/aspects.h"
 #include "eval/rewards.h"
@@ -174,6 +175,7 @@ class OpenAiSource : public InstructionSource {
                            {"temperature", 0}};
     std::string request = body.dump();
 
+    DEMIAN_RETURN_IF_ERROR(backend::CurlStatus());  // libcurl is loaded on first use (curl_loader.h)
     CURL* curl = curl_easy_init();
     if (!curl) return Status::Internal("curl_easy_init failed");
     std::string reply;
