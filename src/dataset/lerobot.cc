@@ -218,6 +218,11 @@ class LeRobotDataset final : public Dataset {
   // episodes of the same run. Never nullptr.
   struct FileFrames;
   Result<std::shared_ptr<const FileFrames>> FileColumns(size_t pos, const std::string& file) const;
+  // The estimated decoded size of the episode at `pos` in a run (8 bytes per value read).
+  int64_t DecodedBytes(size_t pos) const {
+    return std::max<int64_t>(1, episodes_[pos].length) * 8 *
+           (4 + std::max(0, info_.state_dim) + std::max(0, info_.action_dim));
+  }
   // v2.0: the run of episode files from `pos` (whose file is `file`) on, read in one query, or
   // nullptr when they cannot be (fewer than two, or rows that are not exactly theirs in order).
   std::shared_ptr<const FileFrames> EpisodeFilesRun(sql::Connection& con, size_t pos, const std::string& file) const;
@@ -768,12 +773,11 @@ Result<std::shared_ptr<const LeRobotDataset::FileFrames>> LeRobotDataset::FileCo
     std::lock_guard<std::mutex> lock(file_mu_);
     if (file_cache_ && file_cache_->Holds(file, episode_index)) return file_cache_;
     const std::vector<size_t>& members = FileMembersLocked(pos);
-    const int64_t per_frame = 8 * (4 + std::max(0, info_.state_dim) + std::max(0, info_.action_dim));
     auto at = std::lower_bound(members.begin(), members.end(), episode_index,
                                [&](size_t p, int64_t e) { return episodes_[p].index < e; });
     int64_t bytes = 0;
     for (auto it = at; it != members.end(); ++it) {
-      const int64_t b = std::max<int64_t>(1, episodes_[*it].length) * per_frame;
+      const int64_t b = DecodedBytes(*it);
       if (it != at && bytes + b > kMaxCachedFileBytes) break;
       bytes += b;
       last = episodes_[*it].index;
@@ -856,11 +860,10 @@ std::shared_ptr<const LeRobotDataset::FileFrames> LeRobotDataset::EpisodeFilesRu
   {
     std::lock_guard<std::mutex> lock(file_mu_);
     if (schemas_.count(file)) return nullptr;  // a file with a schema of its own is read alone
-    const int64_t per_frame = 8 * (4 + std::max(0, info_.state_dim) + std::max(0, info_.action_dim));
-    int64_t bytes = std::max<int64_t>(1, episodes_[pos].length) * per_frame;
+    int64_t bytes = DecodedBytes(pos);
     for (size_t p = pos + 1; p < episodes_.size() && members.size() < kMaxFilesPerRun; ++p) {
       if (episodes_[p].index <= episodes_[p - 1].index) break;  // the check below needs ascending indices
-      bytes += std::max<int64_t>(1, episodes_[p].length) * per_frame;
+      bytes += DecodedBytes(p);
       if (bytes > kMaxCachedFileBytes) break;
       auto f = ResolvePath(data_template_, "data_path", p);
       if (!f.ok() || schemas_.count(*f)) break;
