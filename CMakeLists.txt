@@ -160,10 +160,10 @@ if(DEMIAN_BUILD_TESTS)
 endif()
 
 # Data-flow order; each module's own dependencies are listed here, nowhere else.
-demian_module(common   LIBS nlohmann_json::nlohmann_json fmt::fmt spdlog::spdlog Threads::Threads)
+demian_module(common   LIBS nlohmann_json::nlohmann_json fmt::fmt spdlog::spdlog Threads::Threads ${CMAKE_DL_LIBS})
 demian_module(sql      DEPS common LIBS duckdb)
 # libhdf5 is dlopen'ed by dataset/hdf5_loader.cc on first use (its header and soname are needed here).
-demian_module(dataset  DEPS common sql LIBS PkgConfig::LZF PkgConfig::ZSTD PkgConfig::TURBOJPEG ${CMAKE_DL_LIBS})
+demian_module(dataset  DEPS common sql LIBS PkgConfig::LZF PkgConfig::ZSTD PkgConfig::TURBOJPEG)
 target_include_directories(demian_dataset PUBLIC ${HDF5_INCLUDE_DIRS})
 find_library(hdf5_library NAMES ${HDF5_LIBRARIES} HINTS ${HDF5_LIBRARY_DIRS} NO_DEFAULT_PATH)
 execute_process(COMMAND ${CMAKE_OBJDUMP} -p ${hdf5_library} OUTPUT_VARIABLE hdf5_dynamic ERROR_QUIET)
@@ -173,7 +173,7 @@ if(NOT CMAKE_MATCH_1)
 endif()
 target_compile_definitions(demian_dataset PRIVATE DEMIAN_HDF5_SONAME="${CMAKE_MATCH_1}")
 # FFmpeg is dlopen'ed by video/ffmpeg_loader.cc on first use (only its headers are needed here).
-demian_module(video    DEPS common dataset LIBS PkgConfig::TURBOJPEG PkgConfig::PNG ${CMAKE_DL_LIBS})
+demian_module(video    DEPS common dataset LIBS PkgConfig::TURBOJPEG PkgConfig::PNG)
 target_include_directories(demian_video PUBLIC ${FFMPEG_INCLUDE_DIRS})
 demian_module(segment  DEPS common dataset)
 # OSMesa is dlopen'ed by sample/render.cc on first use (only its header is needed here).
@@ -181,7 +181,7 @@ demian_module(sample   DEPS common sql dataset video LIBS mujoco::mujoco ${CMAKE
 target_include_directories(demian_sample PRIVATE ${OSMESA_INCLUDE_DIRS})
 demian_module(store    DEPS common sql segment)
 # libcurl is dlopen'ed by backend/curl_loader.cc on first use (only its header is needed here).
-demian_module(backend  DEPS common dataset segment video LIBS PkgConfig::TURBOJPEG ${CMAKE_DL_LIBS})
+demian_module(backend  DEPS common dataset segment video LIBS PkgConfig::TURBOJPEG)
 target_include_directories(demian_backend PUBLIC ${CURL_INCLUDE_DIRS})
 demian_module(annotate DEPS common dataset video segment store backend)
 demian_module(export   DEPS common sql dataset store)

@@ -5,42 +5,21 @@
 #include "backend/curl_loader.h"
 
 #include <curl/curl.h>
-#include <dlfcn.h>
 
 #include <cstdarg>
-#include <mutex>
-#include <string>
+
+#include "common/lazy_library.h"
 
 namespace demian::backend {
 namespace {
 
-constexpr const char* kSoname = "libcurl.so.4";
-
-struct Loaded {
-  void* handle = nullptr;
-  std::string error;  // empty when the library loaded
-};
-
-const Loaded& Load() {
-  static Loaded loaded;
-  static std::once_flag once;
-  std::call_once(once, [] {
-    // RTLD_LOCAL: nothing is added to the global scope, so no other library binds to libcurl's
-    // symbols (or its TLS library's) by accident.
-    loaded.handle = dlopen(kSoname, RTLD_LAZY | RTLD_LOCAL);
-    if (!loaded.handle) {
-      const char* e = dlerror();
-      loaded.error = std::string("cannot load libcurl (") + kSoname + "): " + (e ? e : "unknown error") +
-                     " (Debian: apt-get install libcurl4)";
-    }
-  });
-  return loaded;
+// libcurl's ABI soname since 7.16.
+const LazyLibrary& Curl() {
+  static const LazyLibrary lib("libcurl.so.4", "libcurl", "Debian: apt-get install libcurl4");
+  return lib;
 }
 
-void* Symbol(const char* name) {
-  const Loaded& l = Load();
-  return l.error.empty() ? dlsym(l.handle, name) : nullptr;
-}
+void* Symbol(const char* name) { return Curl().Symbol(name); }
 
 template <typename Fn>
 Fn Resolve(const char* name) {
@@ -76,11 +55,7 @@ R ForwardOption(R (*fn)(H, O, ...), H handle, O option, va_list ap) {
 
 }  // namespace
 
-Status CurlStatus() {
-  const Loaded& l = Load();
-  if (!l.error.empty()) return Status::NotFound(l.error);
-  return Status::Ok();
-}
+Status CurlStatus() { return Curl().status(); }
 
 }  // namespace demian::backend
 

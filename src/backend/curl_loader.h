@@ -6,7 +6,8 @@
 // (and its tests and benchmarks) call, each forwarding to the loaded library's symbol; the
 // variadic setopt/getinfo forward their one argument by the option's type, as libcurl reads it.
 //
-// The soname is libcurl.so.4 (libcurl's ABI since 7.16). When it cannot be loaded, CurlStatus()
+// The soname is libcurl.so.4 (libcurl's ABI since 7.16), loaded by common/lazy_library.h. When
+// it cannot be loaded, CurlStatus()
 // is NotFound naming it and dlerror(), and the forwarders fail the way libcurl fails
 // (CURLE_FAILED_INIT, CURLM_INTERNAL_ERROR, nullptr) rather than crash; the openai backend and
 // the instructor client check CurlStatus() first, so the user sees the loader's message.

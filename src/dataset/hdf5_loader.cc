@@ -3,11 +3,11 @@
 // above) and forwards it to the symbol of the loaded library.
 #include "dataset/hdf5_loader.h"
 
-#include <dlfcn.h>
 #include <hdf5.h>
 
 #include <mutex>
-#include <string>
+
+#include "common/lazy_library.h"
 
 #ifndef DEMIAN_HDF5_SONAME
 #error "DEMIAN_HDF5_SONAME (the soname of the libhdf5 built against) must be defined by the build"
@@ -16,39 +16,16 @@
 namespace demian::dataset {
 namespace {
 
-struct Loaded {
-  void* handle = nullptr;
-  std::string error;  // empty when the library loaded
-};
-
-const Loaded& Load() {
-  static Loaded loaded;
-  static std::once_flag once;
-  std::call_once(once, [] {
-    // RTLD_LOCAL: nothing is added to the global scope, so no other library binds to libhdf5's
-    // symbols (or its libcurl's) by accident.
-    loaded.handle = dlopen(DEMIAN_HDF5_SONAME, RTLD_LAZY | RTLD_LOCAL);
-    if (!loaded.handle) {
-      const char* e = dlerror();
-      loaded.error = std::string("cannot load libhdf5 (") + DEMIAN_HDF5_SONAME + "): " + (e ? e : "unknown error") +
-                     " (Debian: apt-get install libhdf5-103-1)";
-    }
-  });
-  return loaded;
+const LazyLibrary& Hdf5() {
+  static const LazyLibrary lib(DEMIAN_HDF5_SONAME, "libhdf5", "Debian: apt-get install libhdf5-103-1");
+  return lib;
 }
 
-void* Symbol(const char* name) {
-  const Loaded& l = Load();
-  return l.error.empty() ? dlsym(l.handle, name) : nullptr;
-}
+void* Symbol(const char* name) { return Hdf5().Symbol(name); }
 
 }  // namespace
 
-Status Hdf5Status() {
-  const Loaded& l = Load();
-  if (!l.error.empty()) return Status::NotFound(l.error);
-  return Status::Ok();
-}
+Status Hdf5Status() { return Hdf5().status(); }
 
 }  // namespace demian::dataset
 

@@ -7,10 +7,11 @@
 // (H5T_NATIVE_DOUBLE is `(H5open(), H5T_NATIVE_DOUBLE_g)`): the forwarded H5open copies them
 // from the library once it has initialised them.
 //
-// The soname is libhdf5_serial.so.<H5_VERS_MAJOR * 100 + ...> as Debian names it (taken from the
-// build: HDF5_SONAME in CMake). When it cannot be loaded, Hdf5Status() is NotFound naming it and
-// dlerror(); the forwarders then fail the way HDF5 fails (a negative id or status), and the
-// readers and the writer check Hdf5Status() first, so the user sees the loader's message.
+// The soname is the one of the libhdf5 built against (DEMIAN_HDF5_SONAME, read from the library's
+// SONAME when CMake configures: libhdf5_serial.so.103 on Debian 12), loaded by common/
+// lazy_library.h. When it cannot be loaded, Hdf5Status() is NotFound naming it and dlerror(); the
+// forwarders then fail the way HDF5 fails (a negative id or status), and every reader and the
+// writer check it first (RegisterLzfFilter), so the user sees the loader's message.
 //
 // Thread-safety: the library is loaded once (std::call_once); Debian's libhdf5 is thread-safe.
 #pragma once

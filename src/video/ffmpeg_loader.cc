@@ -3,13 +3,9 @@
 // are included above) and forwards it to the symbol of the loaded library.
 #include "video/ffmpeg_loader.h"
 
-#include <dlfcn.h>
-
 #include <array>
 #include <cerrno>
 #include <cstdarg>
-#include <mutex>
-#include <string>
 
 extern "C" {
 #include <libavcodec/avcodec.h>
@@ -21,6 +17,8 @@ extern "C" {
 #include <libswscale/swscale.h>
 }
 
+#include "common/lazy_library.h"
+
 namespace demian::video {
 namespace {
 
@@ -28,43 +26,26 @@ enum Lib { kAvUtil, kSwScale, kAvCodec, kAvFormat, kLibCount };
 
 #define DEMIAN_SONAME(name, major) "lib" name ".so." AV_STRINGIFY(major)
 
-struct Loaded {
-  std::array<void*, kLibCount> handle{};
-  std::string error;  // empty when every library loaded
-};
+constexpr const char* kHint = "Debian: apt-get install libavformat59 libavcodec59 libswscale6 libavutil57";
 
-const Loaded& Load() {
-  static Loaded loaded;
-  static std::once_flag once;
-  std::call_once(once, [] {
-    // Dependency order; each handle's own DT_NEEDED closure comes with it. RTLD_LOCAL: nothing
-    // is added to the global scope, so no other library binds to FFmpeg's symbols by accident.
-    const std::array<const char*, kLibCount> sonames = {
-        DEMIAN_SONAME("avutil", LIBAVUTIL_VERSION_MAJOR), DEMIAN_SONAME("swscale", LIBSWSCALE_VERSION_MAJOR),
-        DEMIAN_SONAME("avcodec", LIBAVCODEC_VERSION_MAJOR), DEMIAN_SONAME("avformat", LIBAVFORMAT_VERSION_MAJOR)};
-    for (int i = 0; i < kLibCount; ++i) {
-      loaded.handle[i] = dlopen(sonames[i], RTLD_LAZY | RTLD_LOCAL);
-      if (!loaded.handle[i]) {
-        const char* e = dlerror();
-        loaded.error = std::string("cannot load FFmpeg (") + sonames[i] + "): " + (e ? e : "unknown error") +
-                       " (Debian: apt-get install libavformat59 libavcodec59 libswscale6 libavutil57)";
-        return;
-      }
-    }
-  });
-  return loaded;
+// In dependency order; each library's own DT_NEEDED closure comes with it.
+const std::array<LazyLibrary, kLibCount>& Libraries() {
+  static const std::array<LazyLibrary, kLibCount> libs = {
+      LazyLibrary(DEMIAN_SONAME("avutil", LIBAVUTIL_VERSION_MAJOR), "FFmpeg", kHint),
+      LazyLibrary(DEMIAN_SONAME("swscale", LIBSWSCALE_VERSION_MAJOR), "FFmpeg", kHint),
+      LazyLibrary(DEMIAN_SONAME("avcodec", LIBAVCODEC_VERSION_MAJOR), "FFmpeg", kHint),
+      LazyLibrary(DEMIAN_SONAME("avformat", LIBAVFORMAT_VERSION_MAJOR), "FFmpeg", kHint)};
+  return libs;
 }
 
 void* Symbol(Lib lib, const char* name) {
-  const Loaded& l = Load();
-  return l.error.empty() ? dlsym(l.handle[lib], name) : nullptr;
+  return FfmpegStatus().ok() ? Libraries()[lib].Symbol(name) : nullptr;
 }
 
 }  // namespace
 
 Status FfmpegStatus() {
-  const Loaded& l = Load();
-  if (!l.error.empty()) return Status::NotFound(l.error);
+  for (const LazyLibrary& lib : Libraries()) DEMIAN_RETURN_IF_ERROR(lib.status());
   return Status::Ok();
 }
 
