@@ -7,10 +7,10 @@
 // variadic setopt/getinfo forward their one argument by the option's type, as libcurl reads it.
 //
 // The soname is libcurl.so.4 (libcurl's ABI since 7.16), loaded by common/lazy_library.h. When
-// it cannot be loaded, CurlStatus()
-// is NotFound naming it and dlerror(), and the forwarders fail the way libcurl fails
-// (CURLE_FAILED_INIT, CURLM_INTERNAL_ERROR, nullptr) rather than crash; the openai backend and
-// the instructor client check CurlStatus() first, so the user sees the loader's message.
+// it cannot be loaded, CurlStatus() is NotFound naming it and dlerror(), and the forwarders fail
+// the way libcurl fails (CURLE_FAILED_INIT, CURLM_INTERNAL_ERROR, nullptr) rather than crash; the
+// openai backend and the instructor client check CurlStatus() first, so the user sees the
+// loader's message.
 //
 // Thread-safety: the library is loaded once (std::call_once); everything here may be called
 // from any thread (libcurl's own rules for its handles apply).

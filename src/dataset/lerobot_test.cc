@@ -11,6 +11,8 @@
 #include <map>
 #include <memory>
 
+#include <nlohmann/json.hpp>
+
 #include "dataset/dataset.h"
 #include "testing/lerobot_test_dataset.h"
 #include "testing/testing.h"
@@ -474,17 +476,14 @@ TEST_F(BrokenSynthetic, CorruptSidecarIsCorrupt) {
                                              const std::map<int, int>& episode_index_of_file = {}) {
   fs::create_directories(dir / "meta");
   fs::create_directories(dir / "data/chunk-000");
-  demian::testing::WriteFile((dir / "meta/info.json").string(), R"({
-    "codebase_version": "v2.0", "robot_type": "toy_gripper", "chunks_size": 1000, "fps": 10,
-    "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
-    "features": {
-      "observation.state": {"dtype": "float32", "shape": [3], "names": {"motors": ["x", "y", "gripper"]}},
-      "action": {"dtype": "float32", "shape": [2], "names": null},
-      "timestamp": {"dtype": "float32", "shape": [1], "names": null},
-      "frame_index": {"dtype": "int64", "shape": [1], "names": null},
-      "episode_index": {"dtype": "int64", "shape": [1], "names": null},
-      "index": {"dtype": "int64", "shape": [1], "names": null},
-      "task_index": {"dtype": "int64", "shape": [1], "names": null}}})");
+  // The synthetic v3.0 dataset's info.json, as v2.0 lays it out, without cameras or language.
+  nlohmann::json info = nlohmann::json::parse(testdata::kSyntheticInfoJson);
+  info["codebase_version"] = "v2.0";
+  info["data_path"] = "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet";
+  for (const char* k : {"video_path", "total_episodes", "total_frames", "total_tasks"}) info.erase(k);
+  info["features"].erase("observation.images.front");
+  info["features"].erase("language_persistent");
+  demian::testing::WriteFile((dir / "meta/info.json").string(), info.dump());
   demian::testing::WriteFile((dir / "meta/tasks.jsonl").string(), "{\"task_index\": 0, \"task\": \"pick the cube\"}\n");
   std::string episodes;
   auto con = sql::Connection::Open("");
