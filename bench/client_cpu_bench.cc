@@ -8,10 +8,10 @@
 // (cpu_seconds, common/cpu_stages.h) gives user+sys CPU per stage; printed in us per call:
 // dataset, decode (with loading FFmpeg's libraries, also printed on its own), encode, request
 // (prompt, base64, body), http (libcurl's I/O thread), validate, record (reply -> rows), store,
-// other (start-up, DuckDB's threads, the rest). The target of
-// issue #11 is client CPU per call excluding decode and encode <= 2 ms. A second run of the
-// first segment only (--limit 1, 4 calls) gives each stage's fixed cost per process, and the
-// difference the marginal cost per call; both are printed beside the per-call average.
+// other (start-up, DuckDB's threads, the rest). The target of issue #11 is client CPU per call
+// excluding decode and encode <= 2 ms. A second run of the first segment only (--limit 1, 4
+// calls) gives each stage's fixed cost per process, and the difference the marginal cost per
+// call; both are printed beside the per-call average.
 //
 // Part 2 (reference comparison): the 20 calls of the gr00t fixture itself, demian vs the
 // reference client, against the same fake server, each run --repeat times; the CPU of each

@@ -252,13 +252,15 @@ class LeRobotDataset final : public Dataset {
   // `pos`, by ascending episode index (caller holds file_mu_).
   const std::vector<size_t>& FileMembersLocked(size_t pos) const;
 
-  mutable std::mutex file_mu_;                // guards file_cache_, schemas_, members_
+  mutable std::mutex file_mu_;                // guards file_cache_, schemas_, members_, solo_span_
   mutable std::shared_ptr<const FileFrames> file_cache_;
   mutable std::map<std::string, Schema> schemas_;
   // v2.0: the first data file's schema, taken for every episode file (one file per episode, all
   // written with info.json's features), so a file is not described before each read; a file
   // whose read fails under it is described on its own (FileColumns). Set by Load.
   std::optional<Schema> v2_schema_;
+  // v2.0: positions [first, second) of the last episode-file run that could not be read as one.
+  mutable std::pair<size_t, size_t> solo_span_{0, 0};
   mutable std::map<std::pair<int64_t, int64_t>, std::vector<size_t>> members_;  // (chunk, file) -> positions
 };
 
@@ -860,6 +862,9 @@ std::shared_ptr<const LeRobotDataset::FileFrames> LeRobotDataset::EpisodeFilesRu
   {
     std::lock_guard<std::mutex> lock(file_mu_);
     if (schemas_.count(file)) return nullptr;  // a file with a schema of its own is read alone
+    // Inside the span of a run that failed, episodes go file by file: the episodes after the
+    // one it started at would otherwise query the same bad file again, up to 15 more times.
+    if (pos >= solo_span_.first && pos < solo_span_.second) return nullptr;
     int64_t bytes = DecodedBytes(pos);
     for (size_t p = pos + 1; p < episodes_.size() && members.size() < kMaxFilesPerRun; ++p) {
       if (episodes_[p].index <= episodes_[p - 1].index) break;  // the check below needs ascending indices
@@ -878,18 +883,23 @@ std::shared_ptr<const LeRobotDataset::FileFrames> LeRobotDataset::EpisodeFilesRu
   // together and in order; anything else (a file that fails under the shared schema, an
   // episode_index that does not match its file, rows out of order) goes file by file, where
   // FileColumns describes, sorts or reports it as it always has.
-  if (!t.ok() || !InFileOrder(*t, /*by_episode=*/true, !v2_schema_->OrderColumn().empty())) return nullptr;
+  auto failed = [&]() -> std::shared_ptr<const FileFrames> {
+    std::lock_guard<std::mutex> lock(file_mu_);
+    solo_span_ = {pos, pos + members.size()};
+    return nullptr;
+  };
+  if (!t.ok() || !InFileOrder(*t, /*by_episode=*/true, !v2_schema_->OrderColumn().empty())) return failed();
   auto ff = std::make_shared<FileFrames>();
   const size_t n = t->rows();
   size_t r = 0;
   for (const auto& [e, f] : members) {
     size_t end = r;
     while (end < n && t->Int(0, end) == e) ++end;
-    if (end == r) return nullptr;
+    if (end == r) return failed();
     ff->rows[e] = {r, end - r};
     r = end;
   }
-  if (r != n) return nullptr;
+  if (r != n) return failed();
   ff->members = std::move(members);
   ff->has = {v2_schema_->Has(state_key_), v2_schema_->Has(action_key_), v2_schema_->Has("task_index")};
   ff->table = std::move(t).value();
