@@ -215,8 +215,10 @@ Result<std::set<std::pair<std::string, std::string>>> Store::DoneKeys(
   // The block's ids go into a per-connection TEMP table (never written to the store file) and
   // the annotations are joined with it: one scan of the backend/model's rows per block, and
   // only the block's rows come back.
-  DEMIAN_RETURN_IF_ERROR(con_.Execute("CREATE TEMP TABLE IF NOT EXISTS done_probe(segment_id VARCHAR); "
-                                      "DELETE FROM done_probe"));
+  // The table is created and dropped per call: DuckDB never reclaims a TEMP table's deleted
+  // rows, so one emptied with DELETE and refilled per block kept every id ever probed in memory
+  // (~33 MB after 100 blocks of 8,192 ids; docs/performance.md).
+  DEMIAN_RETURN_IF_ERROR(con_.Execute("CREATE OR REPLACE TEMP TABLE done_probe(segment_id VARCHAR)"));
   {
     DEMIAN_ASSIGN_OR_RETURN(auto app, con_.QueryAppender("INSERT INTO done_probe SELECT col1 FROM appended_data",
                                                          {sql::AppendType::kVarchar}));
@@ -233,6 +235,7 @@ Result<std::set<std::pair<std::string, std::string>>> Store::DoneKeys(
   DEMIAN_RETURN_IF_ERROR(stmt.BindString(1, backend));
   DEMIAN_RETURN_IF_ERROR(stmt.BindString(2, model));
   DEMIAN_ASSIGN_OR_RETURN(auto t, stmt.ExecuteQuery());
+  DEMIAN_RETURN_IF_ERROR(con_.Execute("DROP TABLE done_probe"));
   std::set<std::pair<std::string, std::string>> wanted(aspect_prompt_hashes.begin(), aspect_prompt_hashes.end());
   for (size_t r = 0; r < t.rows(); ++r) {
     const std::string& aspect = t.String(1, r);
