@@ -32,6 +32,9 @@ namespace {
 constexpr uintmax_t kMaxJsonBytes = 64u << 20;     // info.json, ep_meta.json
 constexpr int64_t kMaxVectorDim = 1 << 16;          // state/action length
 constexpr int64_t kMaxEpisodeFrames = 100'000'000;  // one episode's length
+constexpr int64_t kMaxEpisodesReserved = 2'000'000;  // info.json's total_episodes, trusted up to this
+// Episode metadata rows per streamed block.
+constexpr size_t kEpisodeBlockRows = 8192;
 
 // DuckDB errors span several lines (the SQL with a caret); keep the first for our one-liners.
 std::string FirstLine(const std::string& s) {
@@ -201,6 +204,9 @@ class LeRobotDataset final : public Dataset {
   Status ParseInfo(sql::Connection& con);
   Status LoadEpisodesV3(sql::Connection& con);
   Status LoadEpisodesV2(sql::Connection& con);
+  // Orders episodes_ (and files_ with them) by episode index, keeping the read order of equal
+  // ones; kCorrupt naming `where` when an index is listed twice.
+  Status SortEpisodes(const std::string& where);
   Status LoadTasks(sql::Connection& con, std::map<int64_t, std::string>& tasks);
   Status FillTasksFromData(sql::Connection& con, const std::map<int64_t, std::string>& tasks);
   TemplateVars VarsFor(size_t pos) const;
@@ -488,43 +494,52 @@ Status LeRobotDataset::LoadEpisodesV3(sql::Connection& con) {
     select += ", " + col("videos/" + cam.key + "/file_index", "BIGINT");
     select += ", " + col("videos/" + cam.key + "/from_timestamp", "DOUBLE");
   }
-  select += " FROM read_parquet(" + list + ", union_by_name = true) ORDER BY 1";
-  auto t = con.Query(select);
-  if (!t.ok()) return Annotate(t.status(), StatusCode::kCorrupt, dir.string());
-
-  episodes_.reserve(t->rows());  // a corpus-sized vector: no doubling reallocations
-  files_.reserve(t->rows());
-  for (size_t r = 0; r < t->rows(); ++r) {
-    if (t->IsNull(0, r) || t->IsNull(1, r))
-      return Status::Corrupt(dir.string() + ": an episode row has a NULL episode_index or length");
-    Episode e;
-    e.index = t->Int(0, r);
-    e.length = t->Int(1, r);
-    if (e.length <= 0 || e.length > kMaxEpisodeFrames)
-      return Status::Corrupt(dir.string() + ": episode " + std::to_string(e.index) + " has length " +
-                             std::to_string(e.length));
-    if (!episodes_.empty() && episodes_.back().index == e.index)
-      return Status::Corrupt(dir.string() + ": episode " + std::to_string(e.index) + " is listed twice");
-    if (!t->IsNull(2, r)) e.tasks = t->StringList(2, r);
-    if (!e.tasks.empty()) e.task = e.tasks.front();
-    e.global_from = t->IsNull(3, r) ? -1 : t->Int(3, r);
-    EpisodeFiles files_row;
-    files_row.data_chunk = t->IsNull(4, r) ? 0 : t->Int(4, r);
-    files_row.data_file = t->IsNull(5, r) ? 0 : t->Int(5, r);
-    for (size_t c = 0; c < info_.cameras.size(); ++c) {
-      size_t base = 6 + 3 * c;
-      EpisodeFiles::VideoRef v;
-      v.known = !t->IsNull(base, r) && !t->IsNull(base + 1, r);
-      if (v.known) {
-        v.chunk = t->Int(base, r);
-        v.file = t->Int(base + 1, r);
-        v.from_timestamp = t->IsNull(base + 2, r) ? 0.0 : t->Double(base + 2, r);
-      }
-      files_row.videos.push_back(v);
+  // Streamed in blocks, without ORDER BY: a sorted query would have DuckDB hold every row and us
+  // a copy of them (at 100K episodes 22 MB of the open's peak; docs/performance.md). The files
+  // list their episodes in order in every dataset seen; when they do not, the rows are sorted
+  // here.
+  select += " FROM read_parquet(" + list + ", union_by_name = true)";
+  if (const auto& raw = info_.raw_info; raw.contains("total_episodes") && raw["total_episodes"].is_number_integer()) {
+    const int64_t hint = raw["total_episodes"].get<int64_t>();  // advisory; bounded before trusting it
+    if (hint > 0 && hint <= kMaxEpisodesReserved) {
+      episodes_.reserve(static_cast<size_t>(hint));  // a corpus-sized vector: no doubling reallocations
+      files_.reserve(static_cast<size_t>(hint));
     }
-    episodes_.push_back(std::move(e));
-    files_.push_back(std::move(files_row));
   }
+  Status read = con.QueryBlocks(select, kEpisodeBlockRows, [&](const sql::Table& t) -> Status {
+    for (size_t r = 0; r < t.rows(); ++r) {
+      if (t.IsNull(0, r) || t.IsNull(1, r))
+        return Status::Corrupt(dir.string() + ": an episode row has a NULL episode_index or length");
+      Episode e;
+      e.index = t.Int(0, r);
+      e.length = t.Int(1, r);
+      if (e.length <= 0 || e.length > kMaxEpisodeFrames)
+        return Status::Corrupt(dir.string() + ": episode " + std::to_string(e.index) + " has length " +
+                               std::to_string(e.length));
+      if (!t.IsNull(2, r)) e.tasks = t.StringList(2, r);
+      if (!e.tasks.empty()) e.task = e.tasks.front();
+      e.global_from = t.IsNull(3, r) ? -1 : t.Int(3, r);
+      EpisodeFiles files_row;
+      files_row.data_chunk = t.IsNull(4, r) ? 0 : t.Int(4, r);
+      files_row.data_file = t.IsNull(5, r) ? 0 : t.Int(5, r);
+      for (size_t c = 0; c < info_.cameras.size(); ++c) {
+        size_t base = 6 + 3 * c;
+        EpisodeFiles::VideoRef v;
+        v.known = !t.IsNull(base, r) && !t.IsNull(base + 1, r);
+        if (v.known) {
+          v.chunk = t.Int(base, r);
+          v.file = t.Int(base + 1, r);
+          v.from_timestamp = t.IsNull(base + 2, r) ? 0.0 : t.Double(base + 2, r);
+        }
+        files_row.videos.push_back(v);
+      }
+      episodes_.push_back(std::move(e));
+      files_.push_back(std::move(files_row));
+    }
+    return Status::Ok();
+  });
+  if (!read.ok()) return Annotate(read, StatusCode::kCorrupt, dir.string());
+  DEMIAN_RETURN_IF_ERROR(SortEpisodes(dir.string()));
   // Rows without dataset_from_index get the running sum, like v2.
   int64_t next = 0;
   for (auto& e : episodes_) {
@@ -538,30 +553,61 @@ Status LeRobotDataset::LoadEpisodesV2(sql::Connection& con) {
   const std::string path = MetaPath("meta/episodes.jsonl");
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) return Status::NotFound(path + ": missing");
-  // Explicit columns: no sampling-based type guess, unknown keys ignored.
-  auto t = con.Query("SELECT episode_index, length, tasks FROM read_json(" + sql::Quote(path) +
-                     ", format = 'newline_delimited', maximum_object_size = 16777216, "
-                     "columns = {episode_index: 'BIGINT', length: 'BIGINT', tasks: 'VARCHAR[]'}) ORDER BY 1");
-  if (!t.ok()) return Annotate(t.status(), StatusCode::kCorrupt, path);
-  for (size_t r = 0; r < t->rows(); ++r) {
-    if (t->IsNull(0, r) || t->IsNull(1, r))
-      return Status::Corrupt(path + ": line " + std::to_string(r + 1) + " lacks episode_index or length");
-    Episode e;
-    e.index = t->Int(0, r);
-    e.length = t->Int(1, r);
-    if (e.index < 0 || e.length <= 0 || e.length > kMaxEpisodeFrames)
-      return Status::Corrupt(path + ": episode " + std::to_string(e.index) + " has length " + std::to_string(e.length));
-    if (!episodes_.empty() && episodes_.back().index == e.index)
-      return Status::Corrupt(path + ": episode " + std::to_string(e.index) + " is listed twice");
-    if (!t->IsNull(2, r)) e.tasks = t->StringList(2, r);
-    // The first listed task is the instruction; GR00T appends a pseudo-task ("valid").
-    if (!e.tasks.empty()) e.task = e.tasks.front();
-    EpisodeFiles f;
-    f.data_chunk = e.index / chunks_size_;
-    f.videos.resize(info_.cameras.size());
-    episodes_.push_back(std::move(e));
-    files_.push_back(std::move(f));
+  // Explicit columns: no sampling-based type guess, unknown keys ignored. Streamed in file order
+  // (so an error names the line) and sorted afterwards, as for v3.0.
+  int64_t line = 0;
+  Status read = con.QueryBlocks(
+      "SELECT episode_index, length, tasks FROM read_json(" + sql::Quote(path) +
+          ", format = 'newline_delimited', maximum_object_size = 16777216, "
+          "columns = {episode_index: 'BIGINT', length: 'BIGINT', tasks: 'VARCHAR[]'})",
+      kEpisodeBlockRows, [&](const sql::Table& t) -> Status {
+        for (size_t r = 0; r < t.rows(); ++r) {
+          ++line;
+          if (t.IsNull(0, r) || t.IsNull(1, r))
+            return Status::Corrupt(path + ": line " + std::to_string(line) + " lacks episode_index or length");
+          Episode e;
+          e.index = t.Int(0, r);
+          e.length = t.Int(1, r);
+          if (e.index < 0 || e.length <= 0 || e.length > kMaxEpisodeFrames)
+            return Status::Corrupt(path + ": episode " + std::to_string(e.index) + " has length " +
+                                   std::to_string(e.length));
+          if (!t.IsNull(2, r)) e.tasks = t.StringList(2, r);
+          // The first listed task is the instruction; GR00T appends a pseudo-task ("valid").
+          if (!e.tasks.empty()) e.task = e.tasks.front();
+          EpisodeFiles f;
+          f.data_chunk = e.index / chunks_size_;
+          f.videos.resize(info_.cameras.size());
+          episodes_.push_back(std::move(e));
+          files_.push_back(std::move(f));
+        }
+        return Status::Ok();
+      });
+  if (!read.ok()) return Annotate(read, StatusCode::kCorrupt, path);
+  return SortEpisodes(path);
+}
+
+Status LeRobotDataset::SortEpisodes(const std::string& where) {
+  auto by_index = [&](size_t a, size_t b) { return episodes_[a].index < episodes_[b].index; };
+  bool sorted = true;
+  for (size_t i = 1; i < episodes_.size() && sorted; ++i) sorted = episodes_[i - 1].index <= episodes_[i].index;
+  if (!sorted) {
+    std::vector<size_t> order(episodes_.size());
+    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+    std::stable_sort(order.begin(), order.end(), by_index);
+    std::vector<Episode> episodes;
+    std::vector<EpisodeFiles> files;
+    episodes.reserve(order.size());
+    files.reserve(order.size());
+    for (size_t i : order) {
+      episodes.push_back(std::move(episodes_[i]));
+      files.push_back(std::move(files_[i]));
+    }
+    episodes_ = std::move(episodes);
+    files_ = std::move(files);
   }
+  for (size_t i = 1; i < episodes_.size(); ++i)
+    if (episodes_[i - 1].index == episodes_[i].index)
+      return Status::Corrupt(where + ": episode " + std::to_string(episodes_[i].index) + " is listed twice");
   return Status::Ok();
 }
 

@@ -299,6 +299,49 @@ TEST_F(SyntheticV30, ReadFramesFiltersTheSharedFile) {
   EXPECT_EQ(g->State(9, 0), 2.0);
 }
 
+// The episode metadata is read in the files' order and sorted by index afterwards: files that
+// list their episodes out of order (here episode 2 in file-000, then 1 and 0 in file-001) give
+// the same episodes, ranges, video offsets and frames as the ordered original.
+TEST_F(SyntheticV30, EpisodeRowsOutOfOrderAcrossFilesAreSorted) {
+  TempDir tmp("lerobot-v30-unordered");
+  const fs::path root = tmp.path() / "toy";
+  testdata::CopyWritable(root_, root);
+  const std::string meta = (root / "meta/episodes/chunk-000").string();
+  auto con = sql::Connection::Open("");
+  ASSERT_TRUE(con.ok());
+  const std::string original = sql::Quote(meta + "/file-000.parquet");
+  ASSERT_TRUE(con->Execute("CREATE TABLE e AS SELECT * FROM read_parquet(" + original + ")").ok());
+  ASSERT_TRUE(con->Execute("COPY (SELECT * FROM e WHERE episode_index = 2) TO " + original + " (FORMAT parquet)").ok());
+  ASSERT_TRUE(con->Execute("COPY (SELECT * FROM e WHERE episode_index < 2 ORDER BY episode_index DESC) TO " +
+                           sql::Quote(meta + "/file-001.parquet") + " (FORMAT parquet)")
+                  .ok());
+  auto ds = MustOpen(root.string());
+  ASSERT_TRUE(ds);
+  const auto& eps = ds->episodes();
+  ASSERT_EQ(eps.size(), 3u);
+  for (int e = 0; e < 3; ++e) EXPECT_EQ(eps[e].index, e);
+  EXPECT_EQ(eps[0].length, 20);
+  EXPECT_EQ(eps[1].global_from, 20);
+  EXPECT_EQ(eps[2].global_from, 35);
+  EXPECT_EQ(eps[2].task, "open the drawer");
+  auto v1 = ds->Video(1, "observation.images.front");
+  ASSERT_TRUE(v1.ok()) << v1.status().ToString();
+  EXPECT_EQ(v1->from_timestamp, 2.0);
+  auto f = ds->ReadFrames(1);
+  ASSERT_TRUE(f.ok()) << f.status().ToString();
+  EXPECT_EQ(f->frames, 15);
+  EXPECT_EQ(f->State(14, 0), 1.0);
+
+  // An episode listed in two files is refused, wherever the second row comes.
+  ASSERT_TRUE(con->Execute("COPY (SELECT * FROM e WHERE episode_index <= 2 ORDER BY episode_index DESC) TO " +
+                           original + " (FORMAT parquet)")
+                  .ok());
+  auto twice = Dataset::Open(root.string());
+  ASSERT_FALSE(twice.ok());
+  EXPECT_EQ(twice.status().code(), StatusCode::kCorrupt);
+  EXPECT_THAT(twice.status().message(), HasSubstr("is listed twice"));
+}
+
 TEST_F(SyntheticV30, VideoOffsetsOfEpisodesSharingAFile) {
   auto ds = MustOpen(root_);
   ASSERT_TRUE(ds);
@@ -534,6 +577,44 @@ TEST(SyntheticV20, EpisodeFilesReadTogetherGiveEachEpisodeItsOwnRows) {
   auto skipping = MustOpen(root.string());
   ASSERT_TRUE(skipping);
   for (int e : {7, 3, 30, 31, 8, 0}) EXPECT_TRUE(IsEpisode(skipping->ReadFrames(e), e));
+}
+
+// episodes.jsonl is read in line order and sorted by index: lines out of order give the ordered
+// dataset; a repeated index is refused; a line without a length is named by its line number.
+TEST(SyntheticV20, EpisodeLinesOutOfOrderAreSortedAndErrorsNameTheLine) {
+  TempDir tmp("lerobot-v20-unordered");
+  fs::path root = tmp.path() / "toy_v20";
+  ASSERT_TRUE(WriteSyntheticV20(root, 6));
+  const std::string jsonl = (root / "meta/episodes.jsonl").string();
+  std::string text = demian::testing::ReadFile(jsonl);
+  std::vector<std::string> lines;
+  for (size_t at = 0, nl; (nl = text.find('\n', at)) != std::string::npos; at = nl + 1)
+    lines.push_back(text.substr(at, nl - at + 1));
+  ASSERT_EQ(lines.size(), 6u);
+  std::string reversed;
+  for (auto it = lines.rbegin(); it != lines.rend(); ++it) reversed += *it;
+  demian::testing::WriteFile(jsonl, reversed);
+  auto ds = MustOpen(root.string());
+  ASSERT_TRUE(ds);
+  ASSERT_EQ(ds->episodes().size(), 6u);
+  int64_t from = 0;
+  for (int e = 0; e < 6; ++e) {
+    EXPECT_EQ(ds->episodes()[e].index, e);
+    EXPECT_EQ(ds->episodes()[e].global_from, from);
+    from += ds->episodes()[e].length;
+    EXPECT_TRUE(IsEpisode(ds->ReadFrames(e), e));
+  }
+
+  demian::testing::WriteFile(jsonl, reversed + lines[2]);
+  auto twice = Dataset::Open(root.string());
+  ASSERT_FALSE(twice.ok());
+  EXPECT_THAT(twice.status().message(), HasSubstr("episode 2 is listed twice"));
+
+  demian::testing::WriteFile(jsonl, lines[0] + lines[1] + "{\"episode_index\": 2, \"tasks\": []}\n");
+  auto no_length = Dataset::Open(root.string());
+  ASSERT_FALSE(no_length.ok());
+  EXPECT_EQ(no_length.status().code(), StatusCode::kCorrupt);
+  EXPECT_THAT(no_length.status().message(), HasSubstr("line 3 lacks episode_index or length"));
 }
 
 // A file inside a run that stores another episode's index never lends its rows to that

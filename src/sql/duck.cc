@@ -3,6 +3,7 @@
 #include <duckdb.h>
 
 #include <cstring>
+#include <functional>
 #include <utility>
 
 namespace demian::sql {
@@ -207,64 +208,74 @@ std::vector<std::string> Table::StringList(size_t col, size_t row) const {
 
 namespace {
 
-Result<Table> Materialise(duckdb_result* res) {
-  idx_t ncols = duckdb_column_count(res);
-  std::vector<ColumnReader> readers;
-  std::vector<Column> cols(ncols);
-  for (idx_t i = 0; i < ncols; ++i) {
-    duckdb_logical_type t = duckdb_column_logical_type(res, i);
-    cols[i].name = duckdb_column_name(res, i);
-    cols[i].type_name = TypeName(t);
-    auto reader = MakeReader(t, cols[i].name);
-    duckdb_destroy_logical_type(&t);
-    if (!reader.ok()) return reader.status();
-    cols[i].kind = reader->kind;
-    if (reader->kind == ColumnKind::kDoubleList || reader->kind == ColumnKind::kStringList)
-      cols[i].offsets.push_back(0);
-    readers.push_back(*reader);
+// Builds Tables from the chunks of one result: the columns' readers are set up once from the
+// result's schema, then each chunk's rows are appended; Take() hands the rows so far over as a
+// Table and starts the next one empty (a streamed query's blocks).
+class TableBuilder {
+ public:
+  static Result<TableBuilder> For(duckdb_result* res) {
+    TableBuilder b;
+    idx_t ncols = duckdb_column_count(res);
+    b.cols_.resize(ncols);
+    for (idx_t i = 0; i < ncols; ++i) {
+      duckdb_logical_type t = duckdb_column_logical_type(res, i);
+      b.cols_[i].name = duckdb_column_name(res, i);
+      b.cols_[i].type_name = TypeName(t);
+      auto reader = MakeReader(t, b.cols_[i].name);
+      duckdb_destroy_logical_type(&t);
+      if (!reader.ok()) return reader.status();
+      b.cols_[i].kind = reader->kind;
+      b.readers_.push_back(*reader);
+    }
+    b.Reset();
+    return b;
   }
-  // Sized once from the result's row count (a materialised result knows it), so a large result
-  // is not copied through a chain of doubling reallocations: at the peak the process holds
-  // DuckDB's result and one exactly sized copy, not DuckDB's result and up to three times it.
-  // List elements are reserved from the first chunk's elements per row (exact for fixed-size
-  // state/action vectors; a longer tail grows as usual).
-  const size_t expected_rows = static_cast<size_t>(duckdb_row_count(res));
-  for (idx_t c = 0; c < ncols; ++c) {
-    Column& col = cols[c];
-    col.valid.reserve(expected_rows);
-    switch (readers[c].kind) {
-      case ColumnKind::kInt64:
-      case ColumnKind::kBool:
-        col.ints.reserve(expected_rows);
-        break;
-      case ColumnKind::kDouble:
-        col.doubles.reserve(expected_rows);
-        break;
-      case ColumnKind::kString:
-        col.strings.reserve(expected_rows);
-        break;
-      case ColumnKind::kDoubleList:
-      case ColumnKind::kStringList:
-        col.offsets.reserve(expected_rows + 1);
-        break;
+
+  // Reserves room for `expected_rows`, so a large result is not copied through a chain of
+  // doubling reallocations: at the peak the process holds DuckDB's result and one exactly sized
+  // copy, not DuckDB's result and up to three times it. List elements are reserved from the
+  // first chunk's elements per row (exact for fixed-size state/action vectors; a longer tail
+  // grows as usual).
+  void Reserve(size_t expected_rows) {
+    expected_rows_ = expected_rows;
+    for (size_t c = 0; c < cols_.size(); ++c) {
+      Column& col = cols_[c];
+      col.valid.reserve(expected_rows);
+      switch (readers_[c].kind) {
+        case ColumnKind::kInt64:
+        case ColumnKind::kBool:
+          col.ints.reserve(expected_rows);
+          break;
+        case ColumnKind::kDouble:
+          col.doubles.reserve(expected_rows);
+          break;
+        case ColumnKind::kString:
+          col.strings.reserve(expected_rows);
+          break;
+        case ColumnKind::kDoubleList:
+        case ColumnKind::kStringList:
+          col.offsets.reserve(expected_rows + 1);
+          break;
+      }
     }
   }
-  size_t rows = 0;
-  while (true) {
-    duckdb_data_chunk chunk = duckdb_fetch_chunk(*res);
-    if (!chunk) break;
+
+  size_t rows() const { return rows_; }
+
+  void Append(duckdb_data_chunk chunk) {
     idx_t n = duckdb_data_chunk_get_size(chunk);
-    for (idx_t c = 0; c < ncols; ++c) {
+    for (idx_t c = 0; c < cols_.size(); ++c) {
       duckdb_vector vec = duckdb_data_chunk_get_vector(chunk, c);
       void* data = duckdb_vector_get_data(vec);
       uint64_t* validity = duckdb_vector_get_validity(vec);
-      Column& col = cols[c];
-      const ColumnReader& rd = readers[c];
-      if (rows == 0 && n > 0 && (rd.kind == ColumnKind::kDoubleList || rd.kind == ColumnKind::kStringList)) {
+      Column& col = cols_[c];
+      const ColumnReader& rd = readers_[c];
+      if (rows_ == 0 && n > 0 && expected_rows_ > 0 &&
+          (rd.kind == ColumnKind::kDoubleList || rd.kind == ColumnKind::kStringList)) {
         const double per_row = rd.is_array ? static_cast<double>(rd.array_size)
                                             : static_cast<double>(duckdb_list_vector_get_size(vec)) /
                                                   static_cast<double>(n);
-        const auto elements = static_cast<size_t>(per_row * static_cast<double>(expected_rows));
+        const auto elements = static_cast<size_t>(per_row * static_cast<double>(expected_rows_));
         if (rd.kind == ColumnKind::kDoubleList) col.doubles.reserve(elements);
         else col.strings.reserve(elements);
       }
@@ -316,10 +327,45 @@ Result<Table> Materialise(duckdb_result* res) {
         }
       }
     }
-    rows += n;
+    rows_ += n;
+  }
+
+  Table Take() {
+    std::vector<Column> next(cols_.size());
+    for (size_t c = 0; c < cols_.size(); ++c) {
+      next[c].name = cols_[c].name;
+      next[c].kind = cols_[c].kind;
+      next[c].type_name = cols_[c].type_name;
+    }
+    Table t(rows_, std::move(cols_));
+    cols_ = std::move(next);
+    Reset();
+    return t;
+  }
+
+ private:
+  void Reset() {
+    rows_ = 0;
+    expected_rows_ = 0;
+    for (size_t c = 0; c < cols_.size(); ++c)
+      if (cols_[c].kind == ColumnKind::kDoubleList || cols_[c].kind == ColumnKind::kStringList)
+        cols_[c].offsets.push_back(0);
+  }
+
+  std::vector<Column> cols_;
+  std::vector<ColumnReader> readers_;
+  size_t rows_ = 0;
+  size_t expected_rows_ = 0;
+};
+
+Result<Table> Materialise(duckdb_result* res) {
+  DEMIAN_ASSIGN_OR_RETURN(auto builder, TableBuilder::For(res));
+  builder.Reserve(static_cast<size_t>(duckdb_row_count(res)));  // a materialised result knows it
+  while (duckdb_data_chunk chunk = duckdb_fetch_chunk(*res)) {
+    builder.Append(chunk);
     duckdb_destroy_data_chunk(&chunk);
   }
-  return Table(rows, std::move(cols));
+  return builder.Take();
 }
 
 }  // namespace
@@ -404,6 +450,59 @@ Result<Table> Connection::Query(const std::string& sql) {
   auto t = Materialise(&res);
   duckdb_destroy_result(&res);
   return t;
+}
+
+Status Connection::QueryBlocks(const std::string& sql, size_t block_rows,
+                               const std::function<Status(const Table&)>& each) {
+  if (block_rows == 0) block_rows = 1;
+  duckdb_prepared_statement stmt;
+  if (duckdb_prepare(static_cast<duckdb_connection>(con_), sql.c_str(), &stmt) == DuckDBError) {
+    // A prepare error carries no error type; running the statement fails the same way (binding
+    // is where it failed) and classifies it as Query would (a lock, a missing file, bad data).
+    duckdb_destroy_prepare(&stmt);
+    duckdb_result res;
+    Status s = duckdb_query(static_cast<duckdb_connection>(con_), sql.c_str(), &res) == DuckDBError
+                   ? StatementError(&res, "query failed")
+                   : Status::Internal("a query that failed to prepare ran: " + sql);
+    duckdb_destroy_result(&res);
+    return s;
+  }
+  duckdb_pending_result pending;
+  if (duckdb_pending_prepared_streaming(stmt, &pending) == DuckDBError) {
+    Status s = Status::Corrupt(duckdb_pending_error(pending) ? duckdb_pending_error(pending) : "query failed");
+    duckdb_destroy_pending(&pending);
+    duckdb_destroy_prepare(&stmt);
+    return s;
+  }
+  duckdb_result res;
+  duckdb_state st = duckdb_execute_pending(pending, &res);
+  duckdb_destroy_pending(&pending);
+  duckdb_destroy_prepare(&stmt);
+  if (st == DuckDBError) {
+    Status s = StatementError(&res, "query failed");
+    duckdb_destroy_result(&res);
+    return s;
+  }
+  Status s;
+  auto builder = TableBuilder::For(&res);
+  if (!builder.ok()) s = builder.status();
+  while (s.ok()) {
+    duckdb_data_chunk chunk = duckdb_fetch_chunk(res);
+    if (!chunk) {
+      // A streamed query that fails mid-way (a corrupt file past the first rows) ends its chunks
+      // early and leaves the error on the result.
+      if (const char* e = duckdb_result_error(&res); e != nullptr && *e != '\0')
+        s = StatementError(&res, "query failed");
+      else if (builder->rows() > 0)
+        s = each(builder->Take());
+      break;
+    }
+    builder->Append(chunk);
+    duckdb_destroy_data_chunk(&chunk);
+    if (builder->rows() >= block_rows) s = each(builder->Take());
+  }
+  duckdb_destroy_result(&res);
+  return s;
 }
 
 Result<Prepared> Connection::Prepare(const std::string& sql) {

@@ -21,6 +21,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -156,6 +157,12 @@ class Connection {
   Status Execute(const std::string& sql);
   // Runs a query and materialises its result.
   Result<Table> Query(const std::string& sql);
+  // Runs a query as a stream and hands its rows to `each` in blocks of about `block_rows` rows
+  // (a block ends at the first DuckDB chunk, of up to 2,048 rows, that reaches it; the last block
+  // may be shorter; a result with no rows calls `each` never). Stops at the first error, `each`'s
+  // included, and returns it. Memory: one block and DuckDB's streaming state, not the result: a
+  // query without ORDER BY or aggregates over a large input stays small.
+  Status QueryBlocks(const std::string& sql, size_t block_rows, const std::function<Status(const Table&)>& each);
   Result<Prepared> Prepare(const std::string& sql);
   // A query appender (see Appender) for `sql` over columns of `types`.
   Result<Appender> QueryAppender(const std::string& sql, const std::vector<AppendType>& types);

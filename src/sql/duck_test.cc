@@ -60,6 +60,77 @@ TEST(Duck, ErrorsAreValues) {
   EXPECT_NE(u.status().message().find("'st'"), std::string::npos);
 }
 
+// QueryBlocks hands every row over once, in order, in blocks of about the size asked for (whole
+// DuckDB chunks: the first block to reach it ends there), and the same columns as Query.
+TEST(Duck, QueryBlocksStreamsEveryRowInBlocks) {
+  auto con = Connection::Open("");
+  ASSERT_TRUE(con.ok());
+  std::vector<size_t> sizes;
+  int64_t next = 0;
+  bool lists_ok = true;
+  Status s = con->QueryBlocks("SELECT i, 'row ' || i AS s, [i, i + 1] AS l FROM range(10000) t(i)", 4096,
+                              [&](const Table& t) {
+                                sizes.push_back(t.rows());
+                                for (size_t r = 0; r < t.rows(); ++r, ++next) {
+                                  if (t.Int(0, r) != next || t.String(1, r) != "row " + std::to_string(next))
+                                    return Status::Corrupt("row " + std::to_string(next) + " out of order");
+                                  auto [p, n] = t.DoubleList(2, r);
+                                  lists_ok = lists_ok && n == 2 && p[1] == static_cast<double>(next + 1);
+                                }
+                                return Status::Ok();
+                              });
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  EXPECT_EQ(next, 10000);
+  EXPECT_TRUE(lists_ok);
+  ASSERT_GE(sizes.size(), 2u);
+  for (size_t i = 0; i + 1 < sizes.size(); ++i) EXPECT_GE(sizes[i], 4096u);
+  for (size_t n : sizes) EXPECT_LE(n, 4096u + 2048u);
+
+  int calls = 0;
+  Status none = con->QueryBlocks("SELECT 1 WHERE false", 10, [&](const Table&) {
+    ++calls;
+    return Status::Ok();
+  });
+  EXPECT_TRUE(none.ok());
+  EXPECT_EQ(calls, 0);
+}
+
+// The first error ends the stream and is returned: the callback's own, a query that does not
+// bind (classified as Query classifies it), and a file that turns out corrupt past the first rows.
+TEST(Duck, QueryBlocksStopsAtTheFirstError) {
+  auto con = Connection::Open("");
+  ASSERT_TRUE(con.ok());
+  int calls = 0;
+  Status stop = con->QueryBlocks("SELECT * FROM range(100000)", 2048, [&](const Table&) {
+    return ++calls == 2 ? Status::InvalidArgument("enough") : Status::Ok();
+  });
+  EXPECT_EQ(stop.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(calls, 2);
+
+  Status missing = con->QueryBlocks("SELECT * FROM read_parquet('/nonexistent/x.parquet')", 10,
+                                    [](const Table&) { return Status::Ok(); });
+  auto query = con->Query("SELECT * FROM read_parquet('/nonexistent/x.parquet')");
+  ASSERT_FALSE(missing.ok());
+  EXPECT_EQ(missing.code(), query.status().code());
+  EXPECT_NE(missing.message().find("/nonexistent/x.parquet"), std::string::npos);
+
+  demian::testing::TempDir tmp("duck-blocks");
+  const std::string good = (tmp.path() / "a.parquet").string(), bad = (tmp.path() / "b.parquet").string();
+  ASSERT_TRUE(con->Execute("COPY (SELECT * FROM range(5000) t(i)) TO " + Quote(good) + " (FORMAT parquet)").ok());
+  ASSERT_TRUE(con->Execute("COPY (SELECT * FROM range(5000) t(i)) TO " + Quote(bad) + " (FORMAT parquet)").ok());
+  std::string bytes = demian::testing::ReadFile(bad);
+  for (size_t i = 4; i + 8 < bytes.size() / 2; ++i) bytes[i] = '\x5a';  // the data pages, not the footer
+  demian::testing::WriteFile(bad, bytes);
+  int64_t rows = 0;
+  Status corrupt = con->QueryBlocks("SELECT * FROM read_parquet([" + Quote(good) + ", " + Quote(bad) + "])", 1024,
+                                    [&](const Table& t) {
+                                      rows += static_cast<int64_t>(t.rows());
+                                      return Status::Ok();
+                                    });
+  EXPECT_FALSE(corrupt.ok());
+  EXPECT_LT(rows, 10000);
+}
+
 TEST(Duck, ReadsFixedSizeListParquet) {
   DEMIAN_FIXTURE_OR_SKIP(root, "lerobot/rebot_devarm_v30");
   auto con = Connection::Open("");
