@@ -204,6 +204,9 @@ class LeRobotDataset final : public Dataset {
   Status ParseInfo(sql::Connection& con);
   Status LoadEpisodesV3(sql::Connection& con);
   Status LoadEpisodesV2(sql::Connection& con);
+  // Appends one block of the v3.0 episode rows (LoadEpisodesV3's columns) to episodes_/files_;
+  // kCorrupt naming `dir` for a row that cannot be an episode.
+  Status AppendEpisodesV3(const sql::Table& t, const std::string& dir);
   // Orders episodes_ (and files_ with them) by episode index, keeping the read order of equal
   // ones; kCorrupt naming `where` when an index is listed twice.
   Status SortEpisodes(const std::string& where);
@@ -506,38 +509,12 @@ Status LeRobotDataset::LoadEpisodesV3(sql::Connection& con) {
       files_.reserve(static_cast<size_t>(hint));
     }
   }
+  Status bad_row;  // the first row refused below: returned as it is, not as a DuckDB error
   Status read = con.QueryBlocks(select, kEpisodeBlockRows, [&](const sql::Table& t) -> Status {
-    for (size_t r = 0; r < t.rows(); ++r) {
-      if (t.IsNull(0, r) || t.IsNull(1, r))
-        return Status::Corrupt(dir.string() + ": an episode row has a NULL episode_index or length");
-      Episode e;
-      e.index = t.Int(0, r);
-      e.length = t.Int(1, r);
-      if (e.length <= 0 || e.length > kMaxEpisodeFrames)
-        return Status::Corrupt(dir.string() + ": episode " + std::to_string(e.index) + " has length " +
-                               std::to_string(e.length));
-      if (!t.IsNull(2, r)) e.tasks = t.StringList(2, r);
-      if (!e.tasks.empty()) e.task = e.tasks.front();
-      e.global_from = t.IsNull(3, r) ? -1 : t.Int(3, r);
-      EpisodeFiles files_row;
-      files_row.data_chunk = t.IsNull(4, r) ? 0 : t.Int(4, r);
-      files_row.data_file = t.IsNull(5, r) ? 0 : t.Int(5, r);
-      for (size_t c = 0; c < info_.cameras.size(); ++c) {
-        size_t base = 6 + 3 * c;
-        EpisodeFiles::VideoRef v;
-        v.known = !t.IsNull(base, r) && !t.IsNull(base + 1, r);
-        if (v.known) {
-          v.chunk = t.Int(base, r);
-          v.file = t.Int(base + 1, r);
-          v.from_timestamp = t.IsNull(base + 2, r) ? 0.0 : t.Double(base + 2, r);
-        }
-        files_row.videos.push_back(v);
-      }
-      episodes_.push_back(std::move(e));
-      files_.push_back(std::move(files_row));
-    }
-    return Status::Ok();
+    bad_row = AppendEpisodesV3(t, dir.string());
+    return bad_row;
   });
+  if (!bad_row.ok()) return bad_row;
   if (!read.ok()) return Annotate(read, StatusCode::kCorrupt, dir.string());
   DEMIAN_RETURN_IF_ERROR(SortEpisodes(dir.string()));
   // Rows without dataset_from_index get the running sum, like v2.
@@ -549,6 +526,39 @@ Status LeRobotDataset::LoadEpisodesV3(sql::Connection& con) {
   return Status::Ok();
 }
 
+Status LeRobotDataset::AppendEpisodesV3(const sql::Table& t, const std::string& dir) {
+  for (size_t r = 0; r < t.rows(); ++r) {
+    if (t.IsNull(0, r) || t.IsNull(1, r))
+      return Status::Corrupt(dir + ": an episode row has a NULL episode_index or length");
+    Episode e;
+    e.index = t.Int(0, r);
+    e.length = t.Int(1, r);
+    if (e.length <= 0 || e.length > kMaxEpisodeFrames)
+      return Status::Corrupt(dir + ": episode " + std::to_string(e.index) + " has length " +
+                             std::to_string(e.length));
+    if (!t.IsNull(2, r)) e.tasks = t.StringList(2, r);
+    if (!e.tasks.empty()) e.task = e.tasks.front();
+    e.global_from = t.IsNull(3, r) ? -1 : t.Int(3, r);
+    EpisodeFiles files_row;
+    files_row.data_chunk = t.IsNull(4, r) ? 0 : t.Int(4, r);
+    files_row.data_file = t.IsNull(5, r) ? 0 : t.Int(5, r);
+    for (size_t c = 0; c < info_.cameras.size(); ++c) {
+      size_t base = 6 + 3 * c;
+      EpisodeFiles::VideoRef v;
+      v.known = !t.IsNull(base, r) && !t.IsNull(base + 1, r);
+      if (v.known) {
+        v.chunk = t.Int(base, r);
+        v.file = t.Int(base + 1, r);
+        v.from_timestamp = t.IsNull(base + 2, r) ? 0.0 : t.Double(base + 2, r);
+      }
+      files_row.videos.push_back(v);
+    }
+    episodes_.push_back(std::move(e));
+    files_.push_back(std::move(files_row));
+  }
+  return Status::Ok();
+}
+
 Status LeRobotDataset::LoadEpisodesV2(sql::Connection& con) {
   const std::string path = MetaPath("meta/episodes.jsonl");
   std::error_code ec;
@@ -556,6 +566,7 @@ Status LeRobotDataset::LoadEpisodesV2(sql::Connection& con) {
   // Explicit columns: no sampling-based type guess, unknown keys ignored. Streamed in file order
   // (so an error names the line) and sorted afterwards, as for v3.0.
   int64_t line = 0;
+  Status bad_row;  // the first line refused below: returned as it is, not as a DuckDB error
   Status read = con.QueryBlocks(
       "SELECT episode_index, length, tasks FROM read_json(" + sql::Quote(path) +
           ", format = 'newline_delimited', maximum_object_size = 16777216, "
@@ -564,13 +575,14 @@ Status LeRobotDataset::LoadEpisodesV2(sql::Connection& con) {
         for (size_t r = 0; r < t.rows(); ++r) {
           ++line;
           if (t.IsNull(0, r) || t.IsNull(1, r))
-            return Status::Corrupt(path + ": line " + std::to_string(line) + " lacks episode_index or length");
+            return bad_row =
+                       Status::Corrupt(path + ": line " + std::to_string(line) + " lacks episode_index or length");
           Episode e;
           e.index = t.Int(0, r);
           e.length = t.Int(1, r);
           if (e.index < 0 || e.length <= 0 || e.length > kMaxEpisodeFrames)
-            return Status::Corrupt(path + ": episode " + std::to_string(e.index) + " has length " +
-                                   std::to_string(e.length));
+            return bad_row = Status::Corrupt(path + ": episode " + std::to_string(e.index) + " has length " +
+                                             std::to_string(e.length));
           if (!t.IsNull(2, r)) e.tasks = t.StringList(2, r);
           // The first listed task is the instruction; GR00T appends a pseudo-task ("valid").
           if (!e.tasks.empty()) e.task = e.tasks.front();
@@ -582,6 +594,7 @@ Status LeRobotDataset::LoadEpisodesV2(sql::Connection& con) {
         }
         return Status::Ok();
       });
+  if (!bad_row.ok()) return bad_row;
   if (!read.ok()) return Annotate(read, StatusCode::kCorrupt, path);
   return SortEpisodes(path);
 }

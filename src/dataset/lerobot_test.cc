@@ -614,7 +614,7 @@ TEST(SyntheticV20, EpisodeLinesOutOfOrderAreSortedAndErrorsNameTheLine) {
   auto no_length = Dataset::Open(root.string());
   ASSERT_FALSE(no_length.ok());
   EXPECT_EQ(no_length.status().code(), StatusCode::kCorrupt);
-  EXPECT_THAT(no_length.status().message(), HasSubstr("line 3 lacks episode_index or length"));
+  EXPECT_EQ(no_length.status().message(), jsonl + ": line 3 lacks episode_index or length");
 }
 
 // A file inside a run that stores another episode's index never lends its rows to that
