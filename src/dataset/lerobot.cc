@@ -207,6 +207,8 @@ class LeRobotDataset final : public Dataset {
   // Appends one block of the v3.0 episode rows (LoadEpisodesV3's columns) to episodes_/files_;
   // kCorrupt naming `dir` for a row that cannot be an episode.
   Status AppendEpisodesV3(const sql::Table& t, const std::string& dir);
+  // The same for v2.0's episodes.jsonl (`path`); `line` counts the lines read so far.
+  Status AppendEpisodesV2(const sql::Table& t, const std::string& path, int64_t& line);
   // Orders episodes_ (and files_ with them) by episode index, keeping the read order of equal
   // ones; kCorrupt naming `where` when an index is listed twice.
   Status SortEpisodes(const std::string& where);
@@ -572,31 +574,35 @@ Status LeRobotDataset::LoadEpisodesV2(sql::Connection& con) {
           ", format = 'newline_delimited', maximum_object_size = 16777216, "
           "columns = {episode_index: 'BIGINT', length: 'BIGINT', tasks: 'VARCHAR[]'})",
       kEpisodeBlockRows, [&](const sql::Table& t) -> Status {
-        for (size_t r = 0; r < t.rows(); ++r) {
-          ++line;
-          if (t.IsNull(0, r) || t.IsNull(1, r))
-            return bad_row =
-                       Status::Corrupt(path + ": line " + std::to_string(line) + " lacks episode_index or length");
-          Episode e;
-          e.index = t.Int(0, r);
-          e.length = t.Int(1, r);
-          if (e.index < 0 || e.length <= 0 || e.length > kMaxEpisodeFrames)
-            return bad_row = Status::Corrupt(path + ": episode " + std::to_string(e.index) + " has length " +
-                                             std::to_string(e.length));
-          if (!t.IsNull(2, r)) e.tasks = t.StringList(2, r);
-          // The first listed task is the instruction; GR00T appends a pseudo-task ("valid").
-          if (!e.tasks.empty()) e.task = e.tasks.front();
-          EpisodeFiles f;
-          f.data_chunk = e.index / chunks_size_;
-          f.videos.resize(info_.cameras.size());
-          episodes_.push_back(std::move(e));
-          files_.push_back(std::move(f));
-        }
-        return Status::Ok();
+        bad_row = AppendEpisodesV2(t, path, line);
+        return bad_row;
       });
   if (!bad_row.ok()) return bad_row;
   if (!read.ok()) return Annotate(read, StatusCode::kCorrupt, path);
   return SortEpisodes(path);
+}
+
+Status LeRobotDataset::AppendEpisodesV2(const sql::Table& t, const std::string& path, int64_t& line) {
+  for (size_t r = 0; r < t.rows(); ++r) {
+    ++line;
+    if (t.IsNull(0, r) || t.IsNull(1, r))
+      return Status::Corrupt(path + ": line " + std::to_string(line) + " lacks episode_index or length");
+    Episode e;
+    e.index = t.Int(0, r);
+    e.length = t.Int(1, r);
+    if (e.index < 0 || e.length <= 0 || e.length > kMaxEpisodeFrames)
+      return Status::Corrupt(path + ": episode " + std::to_string(e.index) + " has length " +
+                             std::to_string(e.length));
+    if (!t.IsNull(2, r)) e.tasks = t.StringList(2, r);
+    // The first listed task is the instruction; GR00T appends a pseudo-task ("valid").
+    if (!e.tasks.empty()) e.task = e.tasks.front();
+    EpisodeFiles f;
+    f.data_chunk = e.index / chunks_size_;
+    f.videos.resize(info_.cameras.size());
+    episodes_.push_back(std::move(e));
+    files_.push_back(std::move(f));
+  }
+  return Status::Ok();
 }
 
 Status LeRobotDataset::SortEpisodes(const std::string& where) {
