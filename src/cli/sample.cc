@@ -27,6 +27,9 @@ int RunSample(int argc, char** argv) {
   app.add_option("--seed", o.seed, "Layout seed; the same seed gives the same numbers");
   app.add_option("--size", size, "Camera image size WxH (even numbers)");
   app.add_option("--fps", o.fps, "Frames per second")->check(CLI::Range(5, 60));
+  app.add_option("--noise", o.noise,
+                 "Noise-injected demonstrations (DART): perturb the executed target by this many metres (std)\n"
+                 "while recording the expert's command; default 0");
   app.add_flag("--force", o.force, "Replace a dataset already in --out");
   std::string format = "lerobot";
   app.add_option("--format", format,

@@ -5,11 +5,14 @@ namespace demian::learn {
 #define DEMIAN_LEARN_FIELDS(X) \
   X(image_size) X(image_grid) X(cameras) X(state_dim) X(action_dim) X(vocab_size) X(task_tokens) \
   X(caption_tokens) X(width) X(layers) X(heads) X(expert_width) X(horizon) X(euler_steps)
+// Added later: absent from older checkpoints, which then keep the struct's defaults.
+#define DEMIAN_LEARN_OPTIONAL_FIELDS(X) X(encoder) X(keypoints) X(history) X(history_stride) X(relative_dims)
 
 nlohmann::json ModelConfig::ToJson() const {
   nlohmann::json j;
 #define X(f) j[#f] = f;
   DEMIAN_LEARN_FIELDS(X)
+  DEMIAN_LEARN_OPTIONAL_FIELDS(X)
 #undef X
   return j;
 }
@@ -22,6 +25,14 @@ Result<ModelConfig> ModelConfig::FromJson(const nlohmann::json& j) {
     return Status::Corrupt("model config: field '" #f "' missing or not an integer"); \
   c.f = j[#f].get<int>();
   DEMIAN_LEARN_FIELDS(X)
+#undef X
+#define X(f)                                                                          \
+  if (j.contains(#f)) {                                                               \
+    if (!j[#f].is_number_integer())                                                   \
+      return Status::Corrupt("model config: field '" #f "' is not an integer");      \
+    c.f = j[#f].get<int>();                                                           \
+  }
+  DEMIAN_LEARN_OPTIONAL_FIELDS(X)
 #undef X
   Status s = c.Validate();
   if (!s.ok()) return Status::Corrupt("model config: " + s.message());
@@ -46,6 +57,11 @@ Status ModelConfig::Validate() const {
   if (expert_width != width) return bad("expert_width", expert_width);
   if (horizon < 1 || horizon > 256) return bad("horizon", horizon);
   if (euler_steps < 1 || euler_steps > 1000) return bad("euler_steps", euler_steps);
+  if (encoder != kGrid && encoder != kKeypoints) return bad("encoder", encoder);
+  if (keypoints < 1 || keypoints > 256) return bad("keypoints", keypoints);
+  if (history != 0 && history != 1) return bad("history", history);
+  if (history_stride < 1 || history_stride > 1000) return bad("history_stride", history_stride);
+  if (relative_dims < 0 || relative_dims > action_dim || relative_dims > state_dim) return bad("relative_dims", relative_dims);
   return Status::Ok();
 }
 

@@ -2,16 +2,25 @@
 // may include it), saved as JSON with every checkpoint.
 //
 // The model (learn/nn.h builds it):
-//   prefix  = per camera image_grid^2 image tokens (learn/nn.h ImageEncoder, shared by all
-//             cameras, plus a camera embedding), one proprioceptive state token, 1 + task_tokens
-//             task tokens (<bos> + the task's words) and caption_tokens annotation tokens, under
-//             a bidirectional transformer (layers x heads, width `width`);
+//   prefix  = per camera image_tokens() image tokens (learn/nn.h ImageEncoder, shared by all
+//             cameras, plus a camera embedding): image_grid^2 average-pooled cells (encoder
+//             kGrid) or `keypoints` spatial-softmax keypoints (encoder kKeypoints, robomimic's
+//             design: each token is a learned embedding of the keypoint's expected image
+//             coordinates); one proprioceptive state token (with history = 1 it also reads
+//             the state of history_stride frames earlier: the previous request's); 1 +
+//             task_tokens task tokens (<bos> + the task's words) and caption_tokens annotation
+//             tokens, under a bidirectional transformer (layers x heads, width `width`);
 //   suffix  = `horizon` action tokens (the noisy chunk + a sinusoidal flow-matching time
 //             embedding) through an action expert with its own weights whose layer-l attention
 //             reads the prefix's layer-l keys and values (pi0's blockwise attention: the prefix
 //             never sees the actions), then a linear map to the velocity.
 //   tied LM head over the annotation tokens' outputs for the auxiliary loss (seed, Training
 //   Details).
+// Actions: the first relative_dims action dimensions are predicted relative to the same state
+// dimensions at the observation (target - current end effector, as openpi's delta actions); the
+// rest (the gripper) stay absolute. Fields added after the first checkpoints (encoder,
+// keypoints, history, history_stride, relative_dims) default, when a config.json lacks them, to
+// what those checkpoints were: grid encoder, no history, absolute actions.
 //
 // Thread-safety: a value type.
 #pragma once
@@ -25,6 +34,7 @@
 namespace demian::learn {
 
 struct ModelConfig {
+  enum Encoder { kGrid = 0, kKeypoints = 1 };
   int image_size = 64;     // pixels per side the cameras are shrunk to
   int image_grid = 4;      // image tokens per camera = grid^2
   int cameras = 2;
@@ -39,8 +49,14 @@ struct ModelConfig {
   int expert_width = 128;  // = width (one attention space shared by prefix and expert)
   int horizon = 8;
   int euler_steps = 10;    // flow-matching integration steps at inference
+  int encoder = kGrid;     // Encoder
+  int keypoints = 16;      // per camera, encoder kKeypoints
+  int history = 0;         // 1: the state token also reads the state history_stride frames earlier
+  int history_stride = 8;  // = the client's replan interval (demian eval --replan-steps, default 8)
+  int relative_dims = 0;   // leading action dims predicted relative to the same state dims
 
-  int prefix_length() const { return cameras * image_grid * image_grid + 1 + 1 + task_tokens + caption_tokens; }
+  int image_tokens() const { return encoder == kKeypoints ? keypoints : image_grid * image_grid; }
+  int prefix_length() const { return cameras * image_tokens() + 1 + 1 + task_tokens + caption_tokens; }
   nlohmann::json ToJson() const;
   // Errors: Corrupt for a missing or out-of-range field.
   static Result<ModelConfig> FromJson(const nlohmann::json& j);

@@ -126,6 +126,8 @@ Result<Demos> LoadDemos(const std::string& root, const DemoOptions& o) {
   Demos d;
   d.image_size = o.image_size;
   d.fps = info.fps;
+  d.state_names = info.state_names;
+  d.action_names = info.action_names;
   for (const auto& c : info.cameras)
     if (c.present) d.cameras.push_back(c.key);
   if (d.cameras.empty()) return Status::InvalidArgument(root + ": no camera with video files");

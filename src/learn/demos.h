@@ -40,6 +40,7 @@ struct Demos {
   int action_dim = 0;
   double fps = 0;
   std::vector<std::string> cameras;        // dataset feature keys, in dataset order
+  std::vector<std::string> state_names, action_names;  // per dimension, when info.json names them
   std::vector<std::string> prompts;        // by prompt id (distinct prompt texts)
   std::vector<PromptParts> prompt_parts;   // by prompt id
   std::vector<std::string> tasks;          // distinct task texts (the parts' task)

@@ -1,5 +1,6 @@
 #include "learn/nn.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <random>
@@ -12,6 +13,18 @@ namespace F = torch::nn::functional;
 using torch::indexing::Slice;
 
 ImageEncoderImpl::ImageEncoderImpl(const ImageEncoderOptions& o) : o_(o) {
+  if (o.keypoints > 0) {
+    c1_ = register_module("c1", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, 32, 5).stride(2).padding(2)));
+    c2_ = register_module("c2", torch::nn::Conv2d(torch::nn::Conv2dOptions(32, 32, 3).stride(1).padding(1)));
+    c3_ = register_module("c3", torch::nn::Conv2d(torch::nn::Conv2dOptions(32, o.keypoints, 1)));
+    k1_ = register_module("k1", torch::nn::Linear(2, o.width));
+    k2_ = register_module("k2", torch::nn::Linear(o.width, o.width));
+    // Starts sharp (softmax of 10x the maps): near-uniform maps would put every keypoint at the
+    // image centre, whatever the image, and the coordinates would learn slowly.
+    log_temperature_ = register_parameter("log_temperature", torch::full({1}, -std::log(10.0)));
+    position_ = register_parameter("position", torch::randn({1, o.keypoints, o.width}) * 0.02);
+    return;
+  }
   c1_ = register_module("c1", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, 32, 5).stride(2).padding(2)));
   c2_ = register_module("c2", torch::nn::Conv2d(torch::nn::Conv2dOptions(32, 64, 3).stride(2).padding(1)));
   c3_ = register_module("c3", torch::nn::Conv2d(torch::nn::Conv2dOptions(64, o.width, 3).stride(2).padding(1)));
@@ -21,6 +34,17 @@ ImageEncoderImpl::ImageEncoderImpl(const ImageEncoderOptions& o) : o_(o) {
 
 torch::Tensor ImageEncoderImpl::forward(const torch::Tensor& images_u8) {
   auto x = images_u8.permute({0, 3, 1, 2}).to(torch::kFloat32).div(255.0).sub(0.5);
+  if (o_.keypoints > 0) {
+    x = torch::relu(c1_(x));
+    x = torch::relu(c2_(x));
+    x = c3_(x);                                           // [N, K, h, w]
+    const int64_t n = x.size(0), k = x.size(1), h = x.size(2), w = x.size(3);
+    auto p = torch::softmax(x.flatten(2) * torch::exp(-log_temperature_), -1).view({n, k, h, w});
+    auto xs = torch::linspace(-1.0, 1.0, w, torch::kFloat32), ys = torch::linspace(-1.0, 1.0, h, torch::kFloat32);
+    auto ex = (p.sum(2) * xs).sum(-1), ey = (p.sum(3) * ys).sum(-1);  // [N, K]
+    auto xy = torch::stack({ex, ey}, -1);                  // [N, K, 2]
+    return k2_(torch::gelu(k1_(xy))) + position_;
+  }
   x = torch::relu(c1_(x));
   x = torch::relu(c2_(x));
   x = c3_(x);
@@ -86,13 +110,14 @@ torch::Tensor LayerForward(LayerImpl& layer, const torch::Tensor& x, const torch
 
 VlaImpl::VlaImpl(const ModelConfig& c) : config_(c) {
   const int w = c.width;
-  encoder = register_module("encoder", ImageEncoder(ImageEncoderOptions{c.image_size, c.image_grid, w}));
+  encoder = register_module("encoder", ImageEncoder(ImageEncoderOptions{
+                                           c.image_size, c.image_grid, w, c.encoder == ModelConfig::kKeypoints ? c.keypoints : 0}));
   token_embedding_ = register_module("token_embedding", torch::nn::Embedding(c.vocab_size, w));
   torch::nn::init::normal_(token_embedding_->weight, 0.0, 0.02);
   camera_embedding_ = register_parameter("camera_embedding", torch::randn({c.cameras, w}) * 0.02);
   text_position_ = register_parameter("text_position", torch::randn({1 + c.task_tokens + c.caption_tokens, w}) * 0.02);
   segment_embedding_ = register_parameter("segment_embedding", torch::randn({4, w}) * 0.02);
-  state_in_ = register_module("state_in", torch::nn::Linear(c.state_dim, w));
+  state_in_ = register_module("state_in", torch::nn::Linear(c.state_dim * (1 + c.history), w));
   prefix_layers_ = register_module("prefix_layers", torch::nn::ModuleList());
   expert_layers_ = register_module("expert_layers", torch::nn::ModuleList());
   for (int l = 0; l < c.layers; ++l) {
@@ -110,7 +135,7 @@ VlaImpl::VlaImpl(const ModelConfig& c) : config_(c) {
 
 Prefix VlaImpl::EncodePrefix(const Batch& batch) {
   const auto& c = config_;
-  const int64_t b = batch.images.size(0), w = c.width, g2 = c.image_grid * c.image_grid;
+  const int64_t b = batch.images.size(0), w = c.width, g2 = c.image_tokens();
   auto images = encoder(batch.images.reshape({b * c.cameras, c.image_size, c.image_size, 3}));
   images = images.view({b, c.cameras, g2, w}) + camera_embedding_.view({1, c.cameras, 1, w});
   images = images.reshape({b, c.cameras * g2, w}) + segment_embedding_[0];
@@ -208,8 +233,25 @@ Losses ComputeLosses(Vla& model, const Batch& batch, double lambda_lm) {
   return out;
 }
 
-BatchBuilder::BatchBuilder(const Demos& demos, const CheckpointMeta& meta) : demos_(demos), meta_(meta) {
+BatchBuilder::BatchBuilder(const Demos& demos, const CheckpointMeta& meta, int shift)
+    : demos_(demos), meta_(meta), shift_(shift) {
   for (const auto& parts : demos.prompt_parts) tokens_.push_back(TokenizePrompt(meta.vocab, parts, meta.model));
+}
+
+void TargetRow(const Demos& d, int relative_dims, int64_t f, int64_t j, float* out) {
+  const int64_t ep = d.episode_of[static_cast<size_t>(f)];
+  const int64_t last = d.episode_start[static_cast<size_t>(ep)] + d.episode_length[static_cast<size_t>(ep)] - 1;
+  const int64_t g = std::min(f + j, last);
+  for (int k = 0; k < d.action_dim; ++k) {
+    float a = d.action[static_cast<size_t>(g * d.action_dim + k)];
+    if (k < relative_dims) a -= d.state[static_cast<size_t>(f * d.state_dim + k)];
+    out[k] = a;
+  }
+}
+
+int64_t HistoryFrame(const Demos& d, int64_t f, int stride) {
+  const int64_t first = d.episode_start[static_cast<size_t>(d.episode_of[static_cast<size_t>(f)])];
+  return std::max(first, f - stride);
 }
 
 Batch BatchBuilder::Sample(uint64_t seed, int64_t step, int batch) const {
@@ -217,17 +259,23 @@ Batch BatchBuilder::Sample(uint64_t seed, int64_t step, int batch) const {
   std::vector<int64_t> frames(static_cast<size_t>(batch));
   const uint64_t n = static_cast<uint64_t>(demos_.frames);
   for (auto& f : frames) f = static_cast<int64_t>(((rng() >> 32) * n) >> 32);
-  return Frames(frames);
+  if (shift_ <= 0) return Frames(frames);
+  // Drawn after the frames, so a run without augmentation samples the same frames.
+  std::vector<int> offsets(frames.size() * static_cast<size_t>(meta_.model.cameras) * 2);
+  const uint64_t span = static_cast<uint64_t>(2 * shift_ + 1);
+  for (auto& v : offsets) v = static_cast<int>(((rng() >> 32) * span) >> 32) - shift_;
+  return Frames(frames, &offsets);
 }
 
-Batch BatchBuilder::Frames(const std::vector<int64_t>& frames) const {
+Batch BatchBuilder::Frames(const std::vector<int64_t>& frames, const std::vector<int>* offsets) const {
   const auto& c = meta_.model;
   const int64_t b = static_cast<int64_t>(frames.size()), s = c.image_size, cams = c.cameras;
   const int64_t sd = c.state_dim, ad = c.action_dim, h = c.horizon;
   const size_t per_image = static_cast<size_t>(s * s * 3);
   Batch out;
+  const int64_t sw = sd * (1 + c.history);
   out.images = torch::empty({b, cams, s, s, 3}, torch::kUInt8);
-  out.state = torch::empty({b, sd}, torch::kFloat32);
+  out.state = torch::empty({b, sw}, torch::kFloat32);
   out.task = torch::empty({b, 1 + c.task_tokens}, torch::kInt64);
   out.caption = torch::empty({b, c.caption_tokens}, torch::kInt64);
   out.actions = torch::empty({b, h, ad}, torch::kFloat32);
@@ -237,17 +285,37 @@ Batch BatchBuilder::Frames(const std::vector<int64_t>& frames) const {
   int64_t* task = out.task.data_ptr<int64_t>();
   int64_t* cap = out.caption.data_ptr<int64_t>();
   const auto& norm = meta_.norm;
+  std::vector<float> row(static_cast<size_t>(ad));
   for (int64_t i = 0; i < b; ++i) {
     const int64_t f = frames[static_cast<size_t>(i)];
-    const int64_t ep = demos_.episode_of[static_cast<size_t>(f)];
-    const int64_t last = demos_.episode_start[static_cast<size_t>(ep)] + demos_.episode_length[static_cast<size_t>(ep)] - 1;
-    std::memcpy(img + i * cams * per_image, demos_.Pixels(f, 0), cams * per_image);
+    if (offsets == nullptr) {
+      std::memcpy(img + i * cams * per_image, demos_.Pixels(f, 0), cams * per_image);
+    } else {
+      for (int64_t cam = 0; cam < cams; ++cam) {
+        const int dx = (*offsets)[static_cast<size_t>((i * cams + cam) * 2)];
+        const int dy = (*offsets)[static_cast<size_t>((i * cams + cam) * 2 + 1)];
+        const uint8_t* src = demos_.Pixels(f, static_cast<int>(cam));
+        uint8_t* dst = img + (i * cams + cam) * per_image;
+        for (int64_t y = 0; y < s; ++y) {
+          const int64_t sy = std::clamp<int64_t>(y + dy, 0, s - 1);
+          for (int64_t x = 0; x < s; ++x) {
+            const int64_t sx = std::clamp<int64_t>(x + dx, 0, s - 1);
+            std::memcpy(dst + (y * s + x) * 3, src + (sy * s + sx) * 3, 3);
+          }
+        }
+      }
+    }
     for (int64_t k = 0; k < sd; ++k)
-      st[i * sd + k] = (demos_.state[static_cast<size_t>(f * sd + k)] - norm.state_mean[k]) / norm.state_std[k];
+      st[i * sw + k] = (demos_.state[static_cast<size_t>(f * sd + k)] - norm.state_mean[k]) / norm.state_std[k];
+    if (c.history) {
+      const int64_t p = HistoryFrame(demos_, f, c.history_stride);
+      for (int64_t k = 0; k < sd; ++k)
+        st[i * sw + sd + k] = (demos_.state[static_cast<size_t>(p * sd + k)] - norm.state_mean[k]) / norm.state_std[k];
+    }
     for (int64_t j = 0; j < h; ++j) {
-      const int64_t g = std::min(f + j, last);
+      TargetRow(demos_, c.relative_dims, f, j, row.data());
       for (int64_t k = 0; k < ad; ++k)
-        act[(i * h + j) * ad + k] = (demos_.action[static_cast<size_t>(g * ad + k)] - norm.action_mean[k]) / norm.action_std[k];
+        act[(i * h + j) * ad + k] = (row[static_cast<size_t>(k)] - norm.action_mean[k]) / norm.action_std[k];
     }
     const auto& t = tokens_[static_cast<size_t>(demos_.prompt[static_cast<size_t>(f)])];
     std::copy(t.task.begin(), t.task.end(), task + i * (1 + c.task_tokens));
@@ -257,17 +325,21 @@ Batch BatchBuilder::Frames(const std::vector<int64_t>& frames) const {
 }
 
 Batch ObservationBatch(const CheckpointMeta& meta, const std::vector<Image>& images, const std::vector<float>& state,
-                       const std::string& prompt, PromptTokens* tokens) {
+                       const std::vector<float>& previous_state, const std::string& prompt, PromptTokens* tokens) {
   const auto& c = meta.model;
   const int64_t s = c.image_size, cams = c.cameras, sd = c.state_dim;
+  const std::vector<float>& prev = previous_state.size() == static_cast<size_t>(sd) ? previous_state : state;
   Batch out;
   out.images = torch::empty({1, cams, s, s, 3}, torch::kUInt8);
   for (int64_t k = 0; k < cams; ++k)
     std::memcpy(out.images.data_ptr<uint8_t>() + k * s * s * 3, images[static_cast<size_t>(k)].rgb.data(),
                 static_cast<size_t>(s * s * 3));
-  out.state = torch::empty({1, sd}, torch::kFloat32);
-  for (int64_t k = 0; k < sd; ++k)
+  out.state = torch::empty({1, sd * (1 + c.history)}, torch::kFloat32);
+  for (int64_t k = 0; k < sd; ++k) {
     out.state.data_ptr<float>()[k] = (state[static_cast<size_t>(k)] - meta.norm.state_mean[k]) / meta.norm.state_std[k];
+    if (c.history)
+      out.state.data_ptr<float>()[sd + k] = (prev[static_cast<size_t>(k)] - meta.norm.state_mean[k]) / meta.norm.state_std[k];
+  }
   PromptTokens t = TokenizePrompt(meta.vocab, SplitPrompt(prompt, meta.tasks), c);
   out.task = torch::tensor(t.task, torch::kInt64).unsqueeze(0);
   out.caption = torch::tensor(t.caption, torch::kInt64).unsqueeze(0);

@@ -25,12 +25,19 @@ namespace demian::learn {
 
 struct ImageEncoderOptions {
   int image_size = 64;
-  int grid = 4;       // output tokens per image = grid^2
+  int grid = 4;       // output tokens per image = grid^2 (keypoints = 0)
   int width = 128;    // token width
+  int keypoints = 0;  // > 0: spatial-softmax keypoints instead of the pooled grid
 };
 
-// uint8 images [N, S, S, 3] -> tokens [N, grid^2, width]: three stride-2 convolutions (ReLU),
-// adaptive average pooling to grid x grid, a learned per-position embedding.
+// uint8 images [N, S, S, 3] -> tokens [N, T, width].
+// Grid (keypoints = 0; T = grid^2): three stride-2 convolutions (ReLU), adaptive average pooling
+// to grid x grid, a learned per-position embedding.
+// Keypoints (T = keypoints; robomimic's spatial softmax): a stride-2 5x5 and a stride-1 3x3
+// convolution (ReLU) at S/2, a 1x1 convolution to one map per keypoint, a softmax over each map's
+// positions (learned temperature), the expected (x, y) in [-1, 1]; each token is an MLP of those
+// coordinates plus a learned per-keypoint embedding. Coordinates survive where pooling averages
+// them away: at 64x64 a cube is a few pixels wide.
 class ImageEncoderImpl : public torch::nn::Module {
  public:
   explicit ImageEncoderImpl(const ImageEncoderOptions& o);
@@ -40,7 +47,8 @@ class ImageEncoderImpl : public torch::nn::Module {
   ImageEncoderOptions o_;
   torch::nn::Conv2d c1_{nullptr}, c2_{nullptr}, c3_{nullptr};
   torch::nn::AdaptiveAvgPool2d pool_{nullptr};
-  torch::Tensor position_;
+  torch::nn::Linear k1_{nullptr}, k2_{nullptr};
+  torch::Tensor position_, log_temperature_;
 };
 TORCH_MODULE(ImageEncoder);
 
@@ -63,7 +71,8 @@ torch::Tensor LayerForward(LayerImpl& layer, const torch::Tensor& x, const torch
 // One batch of model inputs (token ids already padded with Vocab::kPad).
 struct Batch {
   torch::Tensor images;    // uint8 [B, cameras, S, S, 3]
-  torch::Tensor state;     // float [B, state_dim], normalised
+  torch::Tensor state;     // float [B, state_dim * (1 + history)], normalised: now, then (history)
+                           // history_stride frames earlier
   torch::Tensor task;      // int64 [B, 1 + task_tokens]: <bos> + task words
   torch::Tensor caption;   // int64 [B, caption_tokens]: annotation words
   torch::Tensor actions;   // float [B, horizon, action_dim], normalised (training only)
@@ -125,28 +134,45 @@ struct Losses {
 Losses ComputeLosses(Vla& model, const Batch& batch, double lambda_lm);
 
 // Training batches from the in-memory demonstrations: `batch` frames drawn uniformly with a
-// generator seeded by (seed, step) alone, so a resumed run sees the same batches.
+// generator seeded by (seed, step) alone, so a resumed run sees the same batches. With
+// `shift` > 0 every image of the batch is translated by a random whole-pixel offset in
+// [-shift, shift] per axis (edge pixels repeated; DrQ's random shift), drawn from the same
+// generator: deterministic under (seed, step).
+// Targets: the chunk of `horizon` actions from the frame on (the last frame's action repeats
+// past the episode's end), the first relative_dims dimensions minus the frame's state.
 class BatchBuilder {
  public:
   // Both must outlive the builder.
-  BatchBuilder(const Demos& demos, const CheckpointMeta& meta);
+  BatchBuilder(const Demos& demos, const CheckpointMeta& meta, int shift = 0);
   Batch Sample(uint64_t seed, int64_t step, int batch) const;
-  Batch Frames(const std::vector<int64_t>& frames) const;
+  // `offsets`, when given, holds a (dx, dy) pair per frame and camera.
+  Batch Frames(const std::vector<int64_t>& frames, const std::vector<int>* offsets = nullptr) const;
 
  private:
   const Demos& demos_;
   const CheckpointMeta& meta_;
+  int shift_ = 0;
   std::vector<PromptTokens> tokens_;  // by prompt id
 };
 
-// A batch of one observation as a client sends it: images already shrunk to the model's size
-// (one per camera, in checkpoint order), the raw state (normalised here), the prompt split by
-// the checkpoint's tasks. `tokens`, when given, receives the prompt's tokens.
-Batch ObservationBatch(const CheckpointMeta& meta, const std::vector<Image>& images, const std::vector<float>& state,
-                       const std::string& prompt, PromptTokens* tokens = nullptr);
+// The unnormalised training target of frame `f`, row j of its chunk: action f + j (clamped to the
+// episode), its first `relative_dims` values minus frame f's state. `out` has action_dim values.
+void TargetRow(const Demos& demos, int relative_dims, int64_t f, int64_t j, float* out);
 
-// LibTorch's intra-op threads = ResolveThreads(threads), OpenBLAS's pool one thread
-// (learn/runtime.h). Process-wide.
+// The history frame of `f`: f - stride, clamped to the episode's first frame.
+int64_t HistoryFrame(const Demos& demos, int64_t f, int stride);
+
+// A batch of one observation as a client sends it: images already shrunk to the model's size
+// (one per camera, in checkpoint order), the raw state (normalised here) and, for a model with
+// history, the previous request's raw state (empty: the current one, as at an episode's first
+// frame), the prompt split by the checkpoint's tasks. `tokens`, when given, receives the
+// prompt's tokens.
+Batch ObservationBatch(const CheckpointMeta& meta, const std::vector<Image>& images, const std::vector<float>& state,
+                       const std::vector<float>& previous_state, const std::string& prompt,
+                       PromptTokens* tokens = nullptr);
+
+// LibTorch's intra-op threads = ResolveThreads(threads), OpenBLAS's pool one thread, and
+// KeepFreedMemory (learn/runtime.h). Process-wide.
 void ConfigureThreads(int threads);
 
 }  // namespace demian::learn

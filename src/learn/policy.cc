@@ -68,6 +68,9 @@ Result<PolicyOutput> Policy::Infer(const Observation& obs, bool want_attention) 
   if (static_cast<int>(obs.state.size()) != c.state_dim)
     return Status::InvalidArgument("'" + meta.state_key + "' has " + std::to_string(obs.state.size()) +
                                    " values, the policy was trained on " + std::to_string(c.state_dim));
+  if (!obs.previous_state.empty() && obs.previous_state.size() != obs.state.size())
+    return Status::InvalidArgument("the previous state has " + std::to_string(obs.previous_state.size()) +
+                                   " values, the state " + std::to_string(obs.state.size()));
   std::vector<Image> small;
   for (const auto& im : obs.images)
     small.push_back(im.width == c.image_size && im.height == c.image_size ? im : DownscaleImage(im, c.image_size));
@@ -79,7 +82,7 @@ Result<PolicyOutput> Policy::Infer(const Observation& obs, bool want_attention) 
   try {
     torch::NoGradGuard no_grad;
     PromptTokens tokens;
-    Batch batch = ObservationBatch(meta, small, obs.state, obs.prompt, &tokens);
+    Batch batch = ObservationBatch(meta, small, obs.state, obs.previous_state, obs.prompt, &tokens);
     Prefix prefix = impl_->model->EncodePrefix(batch);
     auto gen = at::detail::createCPUGenerator(impl_->options.seed);
     auto noise = torch::randn({1, c.horizon, c.action_dim}, gen, torch::kFloat32);
@@ -90,7 +93,8 @@ Result<PolicyOutput> Policy::Infer(const Observation& obs, bool want_attention) 
     for (int j = 0; j < c.horizon; ++j)
       for (int k = 0; k < c.action_dim; ++k)
         out.actions[static_cast<size_t>(j * c.action_dim + k)] =
-            a[j * c.action_dim + k] * meta.norm.action_std[static_cast<size_t>(k)] + meta.norm.action_mean[static_cast<size_t>(k)];
+            a[j * c.action_dim + k] * meta.norm.action_std[static_cast<size_t>(k)] + meta.norm.action_mean[static_cast<size_t>(k)] +
+            (k < c.relative_dims ? obs.state[static_cast<size_t>(k)] : 0.f);
     if (want_attention && !attention.empty()) {
       const int64_t p = prefix.valid.size(1);
       // [steps * layers] x [1, heads, H, P + H] -> mean over steps and action queries, prefix keys.
@@ -105,7 +109,7 @@ Result<PolicyOutput> Policy::Infer(const Observation& obs, bool want_attention) 
       m.layers = c.layers;
       m.heads = c.heads;
       std::vector<int64_t> keep;
-      const int g2 = c.image_grid * c.image_grid;
+      const int g2 = c.image_tokens();
       for (int64_t i = 0; i < p; ++i) {
         if (!v[i]) continue;
         keep.push_back(i);

@@ -5,7 +5,9 @@
 // observation — one image per checkpoint camera (any size; shrunk with DownscaleImage, as the
 // training frames were), the raw proprioceptive state, the prompt (task, optionally followed by an
 // annotation) — and returns an action chunk [horizon, action_dim] in the dataset's units, by
-// integrating the flow from Gaussian noise with config().euler_steps Euler steps. The noise comes
+// integrating the flow from Gaussian noise with config().euler_steps Euler steps; the first
+// relative_dims dimensions, predicted relative to the observation's state, are returned absolute
+// (the state added back). The noise comes
 // from a generator seeded with PolicyOptions::seed for every call, so the same observation
 // always gives the same actions (and two loads of one checkpoint agree).
 //
@@ -40,6 +42,10 @@ struct PolicyOptions {
 struct Observation {
   std::vector<Image> images;  // checkpoint camera order (meta().observation_keys)
   std::vector<float> state;
+  // For a model with history (config history = 1): the state of the previous request of this
+  // episode, which the model was trained to see as the state history_stride frames earlier;
+  // empty at an episode's first request (the current state stands in, as in training).
+  std::vector<float> previous_state;
   std::string prompt;
 };
 

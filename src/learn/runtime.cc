@@ -1,5 +1,9 @@
 #include "learn/runtime.h"
 
+#include <malloc.h>
+
+#include <limits>
+
 #include <unistd.h>
 
 #include <cstdlib>
@@ -23,6 +27,12 @@ void RelaunchWithPassiveOpenMp(int argc, char** argv, const char* prefix) {
   args.push_back(nullptr);
   execv("/proc/self/exe", args.data());
   // exec failed: carry on with the default wait policy.
+}
+
+void KeepFreedMemory() {
+  if (std::getenv("GLIBC_TUNABLES") != nullptr) return;
+  mallopt(M_MMAP_MAX, 0);
+  mallopt(M_TRIM_THRESHOLD, std::numeric_limits<int>::max());
 }
 
 }  // namespace demian::learn

@@ -12,7 +12,14 @@
 //     loaded, before main, so RelaunchWithPassiveOpenMp re-executes the program with it set when
 //     the environment does not say otherwise (an explicit OMP_WAIT_POLICY is respected).
 //
-// Thread-safety: call both before starting threads (they change process-wide settings).
+// And the allocator: LibTorch's CPU kernels allocate and free buffers of tens of megabytes every
+// step (im2col for the convolutions, activations and their gradients). glibc serves each with a
+// fresh mmap and unmaps it on free, so every step page-faults the same memory in again; on this
+// VM that tripled a training step (2.2 -> 6.0 steps/s with the recipe's model at one thread,
+// system time 3.1 -> 0.55 s in 30 steps). KeepFreedMemory serves every block from the heap and
+// keeps freed memory for reuse (peak RSS unchanged: the blocks are reused, not added).
+//
+// Thread-safety: call these before starting threads (they change process-wide settings).
 #pragma once
 
 namespace demian::learn {
@@ -24,5 +31,9 @@ int ResolveThreads(int threads);
 // OMP_WAIT_POLICY is already set. Returns (doing nothing) when it is set or the exec fails.
 // `prefix` is the argument before argv (the binary name for a subcommand's argv), or nullptr.
 void RelaunchWithPassiveOpenMp(int argc, char** argv, const char* prefix = nullptr);
+
+// mallopt: no mmap'ed blocks, no trimming of the heap's free top. A no-op when GLIBC_TUNABLES is
+// set (an experiment's own allocator settings win).
+void KeepFreedMemory();
 
 }  // namespace demian::learn

@@ -25,7 +25,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-Normaliser ComputeNormaliser(const Demos& d) {
+Normaliser ComputeNormaliser(const Demos& d, const ModelConfig& model) {
   Normaliser n;
   auto stats = [&](const std::vector<float>& v, int dim, std::vector<float>& mean, std::vector<float>& sd) {
     mean.assign(static_cast<size_t>(dim), 0.f);
@@ -47,8 +47,23 @@ Normaliser ComputeNormaliser(const Demos& d) {
     }
   };
   stats(d.state, d.state_dim, n.state_mean, n.state_std);
-  stats(d.action, d.action_dim, n.action_mean, n.action_std);
+  if (model.relative_dims == 0) {
+    stats(d.action, d.action_dim, n.action_mean, n.action_std);
+    return n;
+  }
+  // Relative targets: over every row of every frame's chunk, as the model sees them.
+  std::vector<float> rows(static_cast<size_t>(d.frames * model.horizon * d.action_dim));
+  for (int64_t f = 0; f < d.frames; ++f)
+    for (int64_t j = 0; j < model.horizon; ++j)
+      TargetRow(d, model.relative_dims, f, j, rows.data() + (f * model.horizon + j) * d.action_dim);
+  stats(rows, d.action_dim, n.action_mean, n.action_std);
   return n;
+}
+
+std::string AxisOf(const std::string& name) {
+  if (name.size() >= 2 && (name[name.size() - 2] == '.' || name[name.size() - 2] == '_'))
+    return name.substr(name.size() - 1);
+  return "";
 }
 
 double LearningRate(const TrainOptions& o, int64_t step) { return WarmupCosine(o.lr, o.warmup, o.steps, step); }
@@ -63,6 +78,8 @@ Status CheckOptions(const TrainOptions& o) {
   if (o.warmup < 0) return Status::InvalidArgument("--warmup must be >= 0");
   if (o.lambda_lm < 0) return Status::InvalidArgument("--lambda-lm must be >= 0");
   if (o.threads < 0) return Status::InvalidArgument("--threads must be >= 0");
+  if (o.shift < 0 || o.shift > 32) return Status::InvalidArgument("--shift must be in [0, 32]");
+  if (o.relative_actions < -1) return Status::InvalidArgument("--relative-actions must be >= 0 (or -1: auto)");
   if (o.stop_at < 0) return Status::InvalidArgument("--stop-at must be >= 0");
   if (o.checkpoint_every < 1 || o.log_every < 1) return Status::InvalidArgument("--checkpoint-every and --log-every must be >= 1");
   return Status::Ok();
@@ -70,7 +87,29 @@ Status CheckOptions(const TrainOptions& o) {
 
 }  // namespace
 
+ModelConfig RecipeModel() {
+  ModelConfig m;
+  m.encoder = ModelConfig::kKeypoints;
+  m.keypoints = 16;
+  m.history = 1;
+  return m;
+}
+
+int RelativeActionDims(const std::vector<std::string>& state_names, const std::vector<std::string>& action_names) {
+  int n = 0;
+  for (size_t i = 0; i < state_names.size() && i < action_names.size(); ++i) {
+    std::string s = state_names[i], a = action_names[i];
+    std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+    std::transform(a.begin(), a.end(), a.begin(), [](unsigned char c) { return std::tolower(c); });
+    if (s.find("grip") != std::string::npos || a.find("grip") != std::string::npos) break;
+    if (s != a && (AxisOf(s).empty() || AxisOf(s) != AxisOf(a))) break;
+    ++n;
+  }
+  return n;
+}
+
 void ConfigureThreads(int threads) {
+  KeepFreedMemory();  // learn/runtime.h: LibTorch's per-step buffers stay mapped
   torch::set_num_threads(ResolveThreads(threads));
   // OpenBLAS's own pool: one thread (learn/runtime.h). Looked up at run time, so any BLAS works.
   using SetThreads = void (*)(int);
@@ -92,11 +131,13 @@ Result<TrainSummary> Train(const TrainOptions& o) {
   meta.vocab = Vocab::Build(demos.prompts);
   meta.model.vocab_size = meta.vocab.size();
   meta.model.expert_width = meta.model.width;
+  meta.model.relative_dims = o.relative_actions >= 0 ? o.relative_actions
+                                                     : RelativeActionDims(demos.state_names, demos.action_names);
   DEMIAN_RETURN_IF_ERROR(meta.model.Validate());
   meta.tasks = demos.tasks;
   meta.cameras = demos.cameras;
   meta.observation_keys = CameraObservationKeys(demos.cameras);
-  meta.norm = ComputeNormaliser(demos);
+  meta.norm = ComputeNormaliser(demos, meta.model);
   meta.train = {{"dataset", fs::absolute(o.dataset).lexically_normal().string()},
                 {"frames", demos.frames},
                 {"episodes", demos.episode_start.size()},
@@ -107,6 +148,7 @@ Result<TrainSummary> Train(const TrainOptions& o) {
                 {"weight_decay", o.weight_decay},
                 {"warmup", o.warmup},
                 {"lambda_lm", o.lambda_lm},
+                {"shift", o.shift},
                 {"seed", o.seed},
                 {"threads", threads},
                 {"fixed_batch", o.fixed_batch},
@@ -139,7 +181,7 @@ Result<TrainSummary> Train(const TrainOptions& o) {
       sum.resumed_from = start;
       spdlog::info("resuming from {} (step {})", *latest, start);
     }
-    BatchBuilder builder(demos, meta);
+    BatchBuilder builder(demos, meta, o.shift);
     std::ofstream log(out / "train_log.jsonl", std::ios::app);
     double acc_loss = 0, acc_flow = 0, acc_cap = 0;
     int64_t acc_n = 0;

@@ -39,6 +39,17 @@
 
 namespace demian::learn {
 
+// The model `demian train` builds unless told otherwise: the one the one-task benchmark
+// (bench/run-recipe) was measured with — spatial-softmax keypoints, the previous request's state
+// beside the current one (docs/learn.md).
+ModelConfig RecipeModel();
+
+// How many leading action dimensions are end-effector/joint targets that can be predicted
+// relative to the same state dimensions: the leading run of dimensions whose action and state
+// names are equal or end in the same axis (".x", "_y", ...), stopping at a gripper ("grip" in
+// either name). 0 when the names are missing.
+int RelativeActionDims(const std::vector<std::string>& state_names, const std::vector<std::string>& action_names);
+
 struct TrainProgress {
   int64_t step = 0;        // steps done
   int64_t steps = 0;       // total
@@ -65,7 +76,11 @@ struct TrainOptions {
   bool fixed_batch = false;      // every step trains on step 0's batch (tests: the loss must fall)
   int64_t stop_at = 0;           // > 0: stop (checkpointed) once this many steps are done, as a kill
                                  // would, keeping the schedule of `steps`; rerun to continue
-  ModelConfig model;             // cameras/state/action/vocab sizes are taken from the data
+  int shift = 4;                 // random-shift augmentation: images move by up to this many pixels
+                                 // per axis (0 = none; learn/nn.h BatchBuilder)
+  int relative_actions = -1;     // leading action dims predicted relative to the state; -1 = auto
+                                 // (RelativeActionDims)
+  ModelConfig model = RecipeModel();  // cameras/state/action/vocab sizes are taken from the data
   std::function<void(const TrainProgress&)> on_progress;  // called every log_every steps
 };
 

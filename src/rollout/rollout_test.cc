@@ -10,6 +10,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "dataset/dataset.h"
 #include "rollout/harness.h"
 #include "rollout/protocol.h"
 #include "rollout/reference_policy.h"
@@ -22,6 +23,7 @@ namespace demian::rollout {
 namespace {
 namespace rollout_test {
 
+namespace fs = std::filesystem;
 using demian::testing::TempDir;
 
 const sample::TaskSuite& Suite() {
@@ -247,6 +249,55 @@ TEST(Eval, ExpertWithoutPrivilegedKeyFailsWithItsReason) {
 // demonstrations' own layouts (--training-layouts), must reproduce the demonstrations: this is
 // what ties the dataset's action space, control rate and gripper scale to what the harness
 // executes, and the layouts of --training-layouts to those of demian sample.
+// Noise-injected demonstrations (demian sample --noise, DART): the executed path is perturbed,
+// the recorded actions are still the expert's commands, so replaying them succeeds; the states
+// differ from the noise-free run's while the actions do not.
+TEST(Eval, NoiseInjectedDemonstrationsStillSucceedWhenReplayed) {
+  std::string error;
+  const std::string clean = demian::testing::SampleDataset({"--episodes", "3", "--size", "32x32"}, "ds", &error);
+  ASSERT_FALSE(clean.empty()) << error;
+  const std::string noisy =
+      demian::testing::SampleDataset({"--episodes", "3", "--size", "32x32", "--noise", "0.01"}, "ds-noise", &error);
+  ASSERT_FALSE(noisy.empty()) << error;
+  std::ifstream script(fs::path(noisy) / "meta/demian_script.jsonl");
+  std::string line;
+  int lines = 0;
+  while (std::getline(script, line)) {
+    auto j = nlohmann::json::parse(line);
+    EXPECT_DOUBLE_EQ(j.value("noise", -1.0), 0.01) << line;
+    EXPECT_GE(j.value("noise_draws", 0), 1) << line;
+    ++lines;
+  }
+  EXPECT_EQ(lines, 3);
+  auto a = LoadReplayEpisodes(Suite(), clean), b = LoadReplayEpisodes(Suite(), noisy);
+  ASSERT_TRUE(a.ok() && b.ok());
+  ASSERT_EQ(b->size(), 3u);
+  auto ca = dataset::Dataset::Open(clean), cb = dataset::Dataset::Open(noisy);
+  ASSERT_TRUE(ca.ok() && cb.ok());
+  auto fa = (*ca)->ReadFrames(0), fb = (*cb)->ReadFrames(0);
+  ASSERT_TRUE(fa.ok() && fb.ok());
+  ASSERT_EQ(fa->frames, fb->frames);
+  EXPECT_EQ(fa->action, fb->action) << "the recorded actions are the expert's commands";
+  double moved = 0;
+  for (size_t i = 0; i < fa->state.size(); ++i) moved = std::max(moved, std::abs(fa->state[i] - fb->state[i]));
+  EXPECT_GT(moved, 0.003) << "the executed path was perturbed";
+
+  const auto& replay = *b;
+  auto server = serve::OpenpiServer::Start(ReferenceServerOptions("demian-replay"), [&](int64_t) {
+    return MakeReplaySession(Suite(), replay, ExpertOptions{});
+  });
+  ASSERT_TRUE(server.ok()) << server.status().ToString();
+  TempDir dir("eval-noise");
+  EvalOptions o = Small((*server)->url(), dir);
+  o.tasks = {"pick_red_green", "open_drawer", "press_button"};
+  o.training_layouts = true;
+  o.retries = 0;
+  auto summary = RunEvaluation(o);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  for (const auto& l : ReadJsonl(summary->jsonl)) EXPECT_TRUE(l["success"].get<bool>()) << l.dump();
+  EXPECT_EQ(summary->episodes, 3);
+}
+
 TEST(Eval, ReplayedDemonstrationsSucceedOnTheirOwnLayouts) {
   std::string error;
   const std::string ds = demian::testing::SampleDataset({"--episodes", "3", "--size", "32x32"}, "ds", &error);

@@ -39,7 +39,28 @@ Status Validate(const SampleOptions& o) {
         fmt::format("--size {}x{}: width and height must be even and in [16, 1024]", o.width, o.height));
   }
   if (o.fps < 5 || o.fps > 60) return Status::InvalidArgument(fmt::format("--fps {} must be in [5, 60]", o.fps));
+  if (!(o.noise >= 0 && o.noise <= 0.05)) return Status::InvalidArgument(fmt::format("--noise {} must be in [0, 0.05] m", o.noise));
   return Status::Ok();
+}
+
+// DART's perturbation for one episode draw: an Ornstein-Uhlenbeck process per axis with
+// stationary standard deviation `sigma` and a 0.5 s time constant, starting at 0.
+std::vector<Vec3> Perturbation(uint64_t seed, int episode, int draw, int frames, int fps, double sigma) {
+  Rng rng(seed * 0x9E3779B97F4A7C15ull ^ (static_cast<uint64_t>(episode) << 20) ^ static_cast<uint64_t>(draw) ^
+          0xD1B54A32D192ED03ull);
+  const double rho = std::exp(-1.0 / (0.5 * fps)), kick = sigma * std::sqrt(1 - rho * rho);
+  std::vector<Vec3> out(static_cast<size_t>(frames));
+  Vec3 x{0, 0, 0};
+  for (auto& v : out) {
+    for (int k = 0; k < 3; ++k) {
+      // Box-Muller from two uniforms in (0, 1].
+      double u1 = 1.0 - rng.Uniform(0, 1), u2 = rng.Uniform(0, 1);
+      double g = std::sqrt(-2.0 * std::log(u1)) * std::cos(2 * M_PI * u2);
+      x[k] = rho * x[k] + kick * g;
+    }
+    v = x;
+  }
+  return out;
 }
 
 Status WriteText(const fs::path& path, const std::string& text) { return WriteFileAtomically(path, text); }
@@ -187,7 +208,7 @@ nlohmann::ordered_json EpisodeMetaJson(int episode, int task_index, const Atomic
 
 namespace {
 
-Json ScriptLine(int episode, int task_index, const AtomicTask& task, const Plan& plan) {
+Json ScriptLine(int episode, int task_index, const AtomicTask& task, const Plan& plan, double noise, int draws) {
   Json phases = Json::array();
   Vec3 at = plan.start;
   double gripper = 1.0;  // every episode starts open
@@ -217,6 +238,10 @@ Json ScriptLine(int episode, int task_index, const AtomicTask& task, const Plan&
   j["task_index"] = task_index;
   j["length"] = plan.frames();
   j["phases"] = phases;
+  if (draws > 0) {
+    j["noise"] = noise;
+    j["noise_draws"] = draws;
+  }
   return j;
 }
 
@@ -294,7 +319,8 @@ class Recorder {
   }
 
   // Simulates and records episode `e` (the task at suite index `task_index`).
-  Status Episode(int e, int task_index, const Layout& layout, const Plan& plan, Simulator& sim, Renderer& renderer) {
+  Status Episode(int e, int task_index, const Layout& layout, const Plan& plan, Simulator& sim, Renderer& renderer,
+                 const std::vector<Vec3>* perturbation) {
     EpisodeRow row;
     row.index = e;
     row.task_index = task_index;
@@ -307,7 +333,7 @@ class Recorder {
         DEMIAN_RETURN_IF_ERROR(writers_[c].Write(im));
       }
       return Row(r, e, task_index);
-    }));
+    }, perturbation));
     row.length = global_ - row.from_index;
     row.to_ts = static_cast<double>(global_) / fps_;
     episodes_.push_back(row);
@@ -483,11 +509,30 @@ Result<SampleSummary> WriteSampleDataset(const SampleOptions& o) {
     task_used[t] = true;
     const Layout layout = MakeLayout(o.seed, e, NeedsOf({&task}));
     const Plan plan = MakePlan(task.goal, layout, layout.home, 1.0, o.fps);
-    DEMIAN_RETURN_IF_ERROR(rec.Episode(e, t, layout, plan, sim, renderer));
+    std::vector<Vec3> perturbation;
+    int draws = 0;
+    double noise = 0;
+    if (o.noise > 0) {
+      // A dry run (physics only) per draw: keep the first perturbation whose run succeeds.
+      const auto ignore = [](const FrameRecord&, mjData*) { return Status::Ok(); };
+      for (draws = 1; draws <= 8; ++draws) {
+        perturbation = Perturbation(o.seed, e, draws - 1, plan.frames(), o.fps, o.noise);
+        DEMIAN_RETURN_IF_ERROR(sim.Run(layout, plan, o.fps, ignore, &perturbation));
+        if (Succeeded(task, sim.World())) break;
+      }
+      if (draws > 8) {
+        draws = 8;
+        perturbation.clear();
+        spdlog::warn("sample: episode {}: every perturbed run failed; recorded without noise", e);
+      } else {
+        noise = o.noise;
+      }
+    }
+    DEMIAN_RETURN_IF_ERROR(rec.Episode(e, t, layout, plan, sim, renderer, perturbation.empty() ? nullptr : &perturbation));
     fs::path extras = root / "extras" / fmt::format("episode_{:06d}", e);
     DEMIAN_RETURN_IF_ERROR(MakeDirs(extras));
     DEMIAN_RETURN_IF_ERROR(WriteText(extras / "ep_meta.json", EpisodeMetaJson(e, t, task, layout).dump(2) + "\n"));
-    script += ScriptLine(e, t, task, plan).dump() + "\n";
+    script += ScriptLine(e, t, task, plan, noise, draws).dump() + "\n";
     spdlog::info("sample: episode {}/{} \"{}\": {} frames", e + 1, o.episodes, task.text, rec.episodes().back().length);
   }
   DEMIAN_ASSIGN_OR_RETURN(std::string codec, rec.CloseVideos());

@@ -55,6 +55,8 @@
 //    "phases": [{"name": "approach", "from": 0, "to": 23, "motion": ["forward", "down"],
 //                "gripper": "none"|"close"|"open", "label": "move above the red cube",
 //                "target": [x,y,z]}, ...]}
+//   With --noise, each line also has "noise" (the perturbation's standard deviation the episode
+//   was recorded with, 0 when every draw failed) and "noise_draws".
 //   Phases are contiguous episode-relative frame ranges [from, to). "motion" lists, in x, y, z
 //   order, the words for the axes whose commanded displacement in the phase exceeds 2 cm
 //   (forward/backward, left/right, up/down); "gripper" is "close" or "open" when the phase
@@ -88,6 +90,14 @@ struct SampleOptions {
   int height = 128;       // even, [16, 1024]
   int fps = 20;           // [5, 60]
   bool force = false;     // replace a dataset already in `out`
+  // Noise-injected demonstrations (DART, Laskey et al. 2017): > 0 adds to the executed target a
+  // perturbation of this standard deviation (metres per axis; an Ornstein-Uhlenbeck process
+  // with a 0.5 s time constant, drawn per episode from the seed) while the recorded action
+  // stays the plan's command, so the demonstrations show the expert correcting from states off
+  // its path. An episode whose perturbed run fails the task is drawn again (up to 8 draws),
+  // then recorded unperturbed; meta/demian_script.jsonl gives each episode's "noise" and
+  // "noise_draws". [0, 0.05].
+  double noise = 0;
 };
 
 struct SampleSummary {

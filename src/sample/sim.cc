@@ -283,7 +283,8 @@ WorldState Simulator::World() const {
   return w;
 }
 
-Status Simulator::Run(const Layout& layout, const Plan& plan, int fps, const FrameFn& on_frame) {
+Status Simulator::Run(const Layout& layout, const Plan& plan, int fps, const FrameFn& on_frame,
+                      const std::vector<Vec3>* perturbation) {
   Reset(layout);
   const int frames = plan.frames();
   for (int f = 0; f < frames; ++f) {
@@ -292,7 +293,10 @@ Status Simulator::Run(const Layout& layout, const Plan& plan, int fps, const Fra
     // The command held over [f, f + 1): where the plan wants the gripper at the next frame.
     plan.CommandAt(static_cast<double>(f + 1), &r.target, &r.command);
     DEMIAN_RETURN_IF_ERROR(on_frame(r, data_));
-    StepFrame(r.target, r.command, fps);
+    Vec3 executed = r.target;
+    if (perturbation != nullptr && static_cast<size_t>(f) < perturbation->size())
+      for (int k = 0; k < 3; ++k) executed[k] += (*perturbation)[static_cast<size_t>(f)][k];
+    StepFrame(executed, r.command, fps);
   }
   return Status::Ok();
 }

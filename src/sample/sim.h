@@ -21,6 +21,7 @@
 
 #include <functional>
 #include <memory>
+#include <vector>
 
 #include <mujoco/mujoco.h>
 
@@ -78,8 +79,12 @@ class Simulator {
 
   using FrameFn = std::function<Status(const FrameRecord&, mjData*)>;
   // Runs `plan` in `layout` and calls `on_frame` for frames 0 .. plan.frames()-1; the record's
-  // target/command are what the plan commands for the step that follows the frame.
-  Status Run(const Layout& layout, const Plan& plan, int fps, const FrameFn& on_frame);
+  // target/command are what the plan commands for the step that follows the frame. With
+  // `perturbation`, the target executed after frame f is the plan's plus perturbation[f] (a
+  // Vec3 per frame; the record keeps the plan's target: DART's noise-injected demonstrations,
+  // whose recorded actions correct from the perturbed states).
+  Status Run(const Layout& layout, const Plan& plan, int fps, const FrameFn& on_frame,
+             const std::vector<Vec3>* perturbation = nullptr);
 
  private:
   Simulator(mjModel* model, mjData* data) : model_(model), data_(data) {}

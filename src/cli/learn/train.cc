@@ -44,6 +44,17 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--task-tokens", m.task_tokens, "task words kept")->capture_default_str();
   app.add_option("--caption-tokens", m.caption_tokens, "annotation words kept")->capture_default_str();
   app.add_option("--euler-steps", m.euler_steps, "flow integration steps at inference")->capture_default_str();
+  app.add_option("--encoder", m.encoder, "image encoder: 1 = spatial-softmax keypoints, 0 = pooled grid")
+      ->capture_default_str();
+  app.add_option("--keypoints", m.keypoints, "keypoints per camera (--encoder 1)")->capture_default_str();
+  app.add_option("--history", m.history, "1: the state token also reads the state --history-stride frames earlier")
+      ->capture_default_str();
+  app.add_option("--history-stride", m.history_stride, "frames between the two states (= the client's replan interval)")
+      ->capture_default_str();
+  app.add_option("--relative-actions", o.relative_actions,
+                 "leading action dims predicted relative to the state (-1 = from the feature names)")
+      ->capture_default_str();
+  app.add_option("--shift", o.shift, "random-shift augmentation, pixels per axis (0 = none)")->capture_default_str();
   DEMIAN_PARSE(app, argc, argv);
   learn::RelaunchWithPassiveOpenMp(argc, argv, "demian");  // see learn/runtime.h
   o.on_progress = [](const learn::TrainProgress& p) {

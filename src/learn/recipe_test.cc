@@ -1,0 +1,199 @@
+// The recipe's options (docs/learn.md "The recipe"): relative action targets, the previous
+// request's state, random-shift augmentation, spatial-softmax keypoints. What each one promises
+// a user: the training targets are what the header says, augmentation is a pure function of
+// (seed, step), the options are in config.json, older checkpoints keep their model, and the
+// policy server hands the previous request's state to a model with history.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "learn/demos.h"
+#include "learn/nn.h"
+#include "learn/policy.h"
+#include "learn/policy_server.h"
+#include "learn/train.h"
+#include "serve/openpi_client.h"
+#include "serve/openpi_codec.h"
+#include "testing/testing.h"
+
+namespace demian::learn {
+namespace {
+namespace recipe_test {
+
+namespace fs = std::filesystem;
+using demian::testing::MixedSampleDataset;
+using demian::testing::TempDir;
+
+TEST(RecipeTest, RelativeDimsComeFromTheFeatureNames) {
+  // The sample world: eef.x/y/z against target.x/y/z, then the gripper.
+  EXPECT_EQ(RelativeActionDims({"eef.x", "eef.y", "eef.z", "gripper.opening"},
+                               {"target.x", "target.y", "target.z", "gripper.command"}),
+            3);
+  // LeRobot arms name state and action joints alike; the gripper stays absolute.
+  EXPECT_EQ(RelativeActionDims({"shoulder_pan", "elbow_flex", "gripper"}, {"shoulder_pan", "elbow_flex", "gripper"}), 2);
+  EXPECT_EQ(RelativeActionDims({"a", "b"}, {"c", "d"}), 0);
+  EXPECT_EQ(RelativeActionDims({}, {}), 0);
+}
+
+TEST(RecipeTest, OlderConfigsKeepTheirModel) {
+  ModelConfig c;
+  c.vocab_size = 10;
+  nlohmann::json j = c.ToJson();
+  for (const char* f : {"encoder", "keypoints", "history", "history_stride", "relative_dims"}) j.erase(f);
+  auto back = ModelConfig::FromJson(j);
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_EQ(back->encoder, ModelConfig::kGrid);
+  EXPECT_EQ(back->history, 0);
+  EXPECT_EQ(back->relative_dims, 0);
+  EXPECT_EQ(back->image_tokens(), c.image_grid * c.image_grid);
+  j["history"] = "yes";
+  EXPECT_EQ(ModelConfig::FromJson(j).status().code(), StatusCode::kCorrupt);
+}
+
+// Identity normalisation, so the batch holds the raw targets.
+CheckpointMeta RawMeta(const Demos& d, int relative_dims, int history) {
+  CheckpointMeta m;
+  m.model.image_size = d.image_size;
+  m.model.cameras = static_cast<int>(d.cameras.size());
+  m.model.state_dim = d.state_dim;
+  m.model.action_dim = d.action_dim;
+  m.model.relative_dims = relative_dims;
+  m.model.history = history;
+  m.model.history_stride = 8;
+  m.vocab = Vocab::Build(d.prompts);
+  m.model.vocab_size = m.vocab.size();
+  m.tasks = d.tasks;
+  m.norm.state_mean.assign(static_cast<size_t>(d.state_dim), 0.f);
+  m.norm.state_std.assign(static_cast<size_t>(d.state_dim), 1.f);
+  m.norm.action_mean.assign(static_cast<size_t>(d.action_dim), 0.f);
+  m.norm.action_std.assign(static_cast<size_t>(d.action_dim), 1.f);
+  return m;
+}
+
+TEST(RecipeTest, TargetsAreRelativeAndTheStateCarriesItsHistory) {
+  auto d = LoadDemos(MixedSampleDataset(), DemoOptions{16, 0, 1});
+  ASSERT_TRUE(d.ok()) << d.status().ToString();
+  CheckpointMeta meta = RawMeta(*d, 3, 1);
+  BatchBuilder builder(*d, meta);
+  // Frame 2 of episode 0 (history clamps to the episode's first frame) and frame 20 (frame 12).
+  const int64_t f0 = d->episode_start[0] + 2, f1 = d->episode_start[0] + 20;
+  ASSERT_GT(d->episode_length[0], 30);
+  Batch b = builder.Frames({f0, f1});
+  ASSERT_EQ(b.state.size(1), 8);
+  const int sd = d->state_dim, ad = d->action_dim;
+  auto st = b.state.accessor<float, 2>();
+  auto act = b.actions.accessor<float, 3>();
+  for (int k = 0; k < sd; ++k) {
+    EXPECT_FLOAT_EQ(st[0][k], d->state[static_cast<size_t>(f0 * sd + k)]);
+    EXPECT_FLOAT_EQ(st[0][sd + k], d->state[static_cast<size_t>(d->episode_start[0] * sd + k)]);
+    EXPECT_FLOAT_EQ(st[1][sd + k], d->state[static_cast<size_t>((f1 - 8) * sd + k)]);
+  }
+  for (int j = 0; j < 8; ++j)
+    for (int k = 0; k < ad; ++k) {
+      const float a = d->action[static_cast<size_t>((f1 + j) * ad + k)];
+      const float want = k < 3 ? a - d->state[static_cast<size_t>(f1 * sd + k)] : a;
+      EXPECT_FLOAT_EQ(act[1][j][k], want) << "row " << j << " dim " << k;
+    }
+}
+
+TEST(RecipeTest, ShiftAugmentationIsDeterministicUnderTheSeed) {
+  auto d = LoadDemos(MixedSampleDataset(), DemoOptions{16, 0, 1});
+  ASSERT_TRUE(d.ok()) << d.status().ToString();
+  CheckpointMeta meta = RawMeta(*d, 0, 0);
+  BatchBuilder plain(*d, meta, 0), shifted(*d, meta, 3);
+  Batch a = shifted.Sample(5, 17, 16), b = shifted.Sample(5, 17, 16), c = shifted.Sample(6, 17, 16);
+  EXPECT_TRUE(torch::equal(a.images, b.images));
+  EXPECT_TRUE(torch::equal(a.actions, b.actions));
+  EXPECT_FALSE(torch::equal(a.images, c.images));
+  // The same frames as without augmentation, moved: the targets are unchanged, the pixels not all.
+  Batch p = plain.Sample(5, 17, 16);
+  EXPECT_TRUE(torch::equal(a.actions, p.actions));
+  EXPECT_FALSE(torch::equal(a.images, p.images));
+  // A shift of (dx, dy) = (1, 0) reads the neighbouring column (the last one repeats).
+  std::vector<int> offsets(2 * 2, 0);
+  offsets[0] = 1;
+  Batch one = plain.Frames({0}, &offsets), raw = plain.Frames({0});
+  auto o = one.images[0][0], r = raw.images[0][0];  // [S, S, 3]
+  EXPECT_TRUE(torch::equal(o.slice(1, 0, 15), r.slice(1, 1, 16)));
+  EXPECT_TRUE(torch::equal(o.select(1, 15), r.select(1, 15)));
+  EXPECT_TRUE(torch::equal(one.images[0][1], raw.images[0][1]));  // the other camera is not moved
+}
+
+TrainOptions Tiny(const std::string& out) {
+  TrainOptions o;  // the recipe's defaults: keypoints, history, relative targets, shift 4
+  o.dataset = MixedSampleDataset();
+  o.out = out;
+  o.steps = 6;
+  o.batch = 4;
+  o.warmup = 1;
+  o.threads = 1;
+  o.log_every = 3;
+  o.model.image_size = 16;
+  o.model.keypoints = 4;
+  o.model.width = 32;
+  o.model.heads = 2;
+  o.model.layers = 1;
+  o.model.task_tokens = 8;
+  o.model.caption_tokens = 24;
+  o.model.euler_steps = 2;
+  return o;
+}
+
+TEST(RecipeTest, TheOptionsAreInTheCheckpointAndTheServerHandsOverTheHistory) {
+  TempDir out("recipe");
+  ASSERT_TRUE(Train(Tiny(out / "ckpt")).ok());
+  std::ifstream in(out / "ckpt/config.json");
+  auto j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["model"]["encoder"], ModelConfig::kKeypoints);
+  EXPECT_EQ(j["model"]["history"], 1);
+  EXPECT_EQ(j["model"]["relative_dims"], 3);
+  EXPECT_EQ(j["train"]["shift"], 4);
+
+  auto policy = Policy::Load(out / "ckpt", PolicyOptions{1, 0});
+  ASSERT_TRUE(policy.ok()) << policy.status().ToString();
+  EXPECT_EQ((*policy)->meta().model.relative_dims, 3);
+  PolicyServerOptions so;
+  so.port = 0;
+  auto server = PolicyServer::Start(**policy, so);
+  ASSERT_TRUE(server.ok()) << server.status().ToString();
+  auto client = serve::OpenpiClient::Connect("ws://127.0.0.1:" + std::to_string((*server)->port()));
+  ASSERT_TRUE(client.ok()) << client.status().ToString();
+  // Two requests of one episode (MakeObservation's state is seeded by its last argument).
+  const std::string first = serve::MakeObservation("open the drawer", 2, 16, 4, 1);
+  const std::string second = serve::MakeObservation("open the drawer", 2, 16, 4, 2);
+  ASSERT_TRUE((*client)->Infer(first).ok());
+  auto reply = (*client)->Infer(second);
+  ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+  auto entries = serve::ScanMap(*reply);
+  ASSERT_TRUE(entries.ok());
+  auto actions = serve::DecodeNdArray((*entries)[static_cast<size_t>(serve::FindKey(*reply, *entries, "actions"))].value.In(*reply));
+  ASSERT_TRUE(actions.ok());
+
+  auto decode = [](const std::string& frame) {
+    Observation o;
+    auto e = *serve::ScanMap(frame);
+    for (const char* key : {"observation/image", "observation/wrist_image"})
+      o.images.push_back(*serve::ImageFromNdArray(*serve::DecodeNdArray(e[static_cast<size_t>(serve::FindKey(frame, e, key))].value.In(frame))));
+    auto st = *serve::DecodeNdArray(e[static_cast<size_t>(serve::FindKey(frame, e, "observation/state"))].value.In(frame));
+    for (int64_t k = 0; k < st.elements(); ++k) o.state.push_back(static_cast<float>(serve::NdArrayElement(st, k)));
+    o.prompt = "open the drawer";
+    return o;
+  };
+  Observation with_history = decode(second);
+  with_history.previous_state = decode(first).state;
+  ASSERT_NE(with_history.previous_state, with_history.state);
+  auto direct = (*policy)->Infer(with_history);
+  Observation without = decode(second);
+  auto fresh = (*policy)->Infer(without);
+  ASSERT_TRUE(direct.ok() && fresh.ok());
+  for (int64_t i = 0; i < actions->elements(); ++i)
+    EXPECT_FLOAT_EQ(static_cast<float>(serve::NdArrayElement(*actions, i)), direct->actions[static_cast<size_t>(i)]);
+  EXPECT_NE(direct->actions, fresh->actions) << "the previous state must reach the model";
+  without.previous_state = {1.f, 2.f};
+  EXPECT_EQ((*policy)->Infer(without).status().code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace recipe_test
+}  // namespace
+}  // namespace demian::learn
