@@ -142,7 +142,7 @@ class KinematicBackend final : public Backend {
         }
         r = Ok(DescribeReasoning(seg, req.episode_labels, known ? &events : nullptr, req.max_sentences, opt.object));
       } else if (aspect == "scene_composition") {
-        auto scene = DescribeScene(req.metadata, req.max_sentences);
+        auto scene = DescribeScene(req.metadata, req.max_sentences, options_);
         r = scene ? Ok(*scene)
                   : Unavailable(req.metadata == nullptr
                                     ? "the dataset has no scene metadata for this episode"

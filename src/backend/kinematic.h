@@ -17,7 +17,10 @@
 //                      retreat, chosen from primitive index, count and gripper events) and its
 //                      neighbours' labels. Structure only.
 //   scene_composition  objects, fixtures and scene from EpisodeMeta; `unavailable` without it.
-//                      Never invented.
+//                      With a recorded layout (EpisodeMeta::placed_objects/placed_fixtures, as
+//                      `demian sample` writes) every thing is named with its colour and place
+//                      ("near the robot on the left"); the other aspects then call the handled
+//                      object by colour ("the red cube"). Never invented.
 //
 // The pure functions below are what the backend runs; they are public so tests (and the
 // grounding check) can call them directly.
@@ -45,7 +48,7 @@
 namespace demian::backend {
 
 // Bump when the wording or the analysis changes, so stores keep old and new texts apart.
-inline constexpr const char* kKinematicModel = "kinematic-v1";
+inline constexpr const char* kKinematicModel = "kinematic-v2";
 
 // Knobs that are properties of the annotator rather than of a robot (robot thresholds live in
 // the embodiment preset: smoothing_seconds, motion_fraction, min_displacement, gripper
@@ -61,6 +64,12 @@ struct KinematicOptions {
   double empty_grip_below = 0.05;
   // Frame rate used when the timestamps do not give one (missing, constant or non-finite).
   double fallback_fps = 30.0;
+  // Scene layouts (EpisodeMeta::placed_*, robot base frame): a thing whose x is below this
+  // (metres) is "near the robot", else "far from the robot". The default lies between the sample
+  // world's two rows of cubes and pads (x 0.35-0.38 and 0.48-0.51, sample/scene.cc).
+  double near_far_x = 0.43;
+  // ... and within this distance of y = 0 it is "in the middle", else on the left (+y) or right.
+  double centre_band_y = 0.04;
 };
 
 // Where the motion facts come from.
@@ -135,11 +144,16 @@ std::string DescribeReasoning(const segment::Segment& segment, const std::vector
 
 // The scene caption from episode metadata, or nullopt when there is nothing to say (no
 // metadata, or metadata without objects, fixtures or a descriptive scene; identifiers like
-// "layout 0, style 0" are not descriptive).
-std::optional<std::string> DescribeScene(const dataset::EpisodeMeta* metadata, int max_sentences = 2);
+// "layout 0, style 0" are not descriptive). With a layout (placed_objects / placed_fixtures):
+// "The table holds a red cube near the robot on the left and a blue cube far from the robot on
+// the left. There are also a green pad near the robot on the right, ..." (near/far and
+// left/right from `options`); without one, the names alone ("a cube lies on it").
+std::optional<std::string> DescribeScene(const dataset::EpisodeMeta* metadata, int max_sentences = 2,
+                                         const KinematicOptions& options = {});
 
 // The metadata object that best matches the task text ("the cube" for "pick up the red cube"
-// when the objects include "cube"), or "the object" when none matches or there is no metadata.
+// when the objects include "cube"; "the red cube" when a layout gives the colours), or "the
+// object" when none matches or there is no metadata.
 std::string PickObject(const dataset::EpisodeMeta* metadata, const std::string& task);
 
 // The support surface named by the metadata fixtures ("the counter", "the table"), or "".

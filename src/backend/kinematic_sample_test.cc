@@ -310,6 +310,62 @@ TEST_F(SampleGroundTruth, BackendAnswersEverySegmentOfTheSample) {
   }
 }
 
+// The scene caption carries what a VLM would see: a pick-and-place episode's caption names its
+// cube's and its pad's colours (read from extras/episode_XXXXXX/ep_meta.json through
+// Dataset::Metadata, as `demian annotate` does), with a place for each; the same metadata
+// without the layout falls back to the names alone.
+TEST_F(SampleGroundTruth, PickAndPlaceSceneNamesTheColours) {
+  auto ds = dataset::Dataset::Open(root_);
+  ASSERT_TRUE(ds.ok()) << ds.status().ToString();
+  auto made = MakeKinematicBackend();
+  ASSERT_TRUE(made.ok());
+  int pick_episodes = 0;
+  for (const auto& ep : (*ds)->episodes()) {
+    // "pick up the red cube and place it on the green pad"
+    const std::string prefix = "pick up the ";
+    if (ep.task.rfind(prefix, 0) != 0) continue;
+    const std::string cube = ep.task.substr(prefix.size(), ep.task.find(" cube") - prefix.size()) + " cube";
+    const size_t on = ep.task.rfind("on the ") + 7;
+    const std::string pad = ep.task.substr(on, ep.task.find(" pad", on) - on) + " pad";
+    auto meta = (*ds)->Metadata(ep.index);
+    ASSERT_TRUE(meta.ok() && meta->has_value()) << "episode " << ep.index;
+    ASSERT_FALSE((*meta)->placed_objects.empty());
+    segment::Segment seg;
+    seg.id = "scene" + std::to_string(ep.index);
+    seg.episode = ep.index;
+    seg.to = ep.length;
+    seg.task = ep.task;
+    seg.label = ep.task;
+    AnnotationRequest req;
+    req.segment = &seg;
+    req.aspects = {"scene_composition", "reasoning"};
+    req.metadata = &**meta;
+    AnnotationReply reply;
+    (*made)->Submit(req, [&](AnnotationReply r) { reply = std::move(r); });
+    const std::string& scene = reply.results["scene_composition"].text;
+    SCOPED_TRACE("episode " + std::to_string(ep.index) + " '" + ep.task + "': " + scene);
+    EXPECT_EQ(reply.results["scene_composition"].status, AnnotationStatus::kOk);
+    EXPECT_TRUE(scene.find("a " + cube + " near the robot") != std::string::npos ||
+                scene.find("a " + cube + " far from the robot") != std::string::npos);
+    EXPECT_NE(scene.find(pad), std::string::npos);
+    EXPECT_NE(scene.find(" on the left"), std::string::npos);   // the cubes' slots are at +y
+    EXPECT_NE(scene.find(" on the right"), std::string::npos);  // the pads' at -y
+    EXPECT_LE(CountSentences(scene), 2);
+    // The reasoning caption calls the handled cube by its colour.
+    EXPECT_NE(reply.results["reasoning"].text.find("the " + cube), std::string::npos) << reply.results["reasoning"].text;
+
+    // Fallback: the same metadata without the layout says what it said before.
+    dataset::EpisodeMeta names_only = **meta;
+    names_only.placed_objects.clear();
+    names_only.placed_fixtures.clear();
+    std::string fallback = DescribeScene(&names_only).value_or("");
+    EXPECT_NE(fallback.find(" on it."), std::string::npos) << fallback;
+    EXPECT_EQ(fallback.find("near the robot"), std::string::npos) << fallback;
+    ++pick_episodes;
+  }
+  EXPECT_EQ(pick_episodes, 4);  // the sample suite's four pick-and-place tasks
+}
+
 TEST(KinematicFixtures, JointOnlyRebotArmUsesJointWords) {
   DEMIAN_FIXTURE_OR_SKIP(path, "lerobot/rebot_devarm_v30");
   auto ds = dataset::Dataset::Open(path);

@@ -504,6 +504,43 @@ TEST(KinematicScene, FromMetadataOnly) {
   EXPECT_FALSE(DescribeScene(&ids).has_value());
 }
 
+// demian sample's layout (ep_meta.json "objects" / "fixture_list"): every thing with its colour
+// and place in the robot base frame (+x forward, +y left); the handled cube named by colour.
+TEST(KinematicScene, LayoutNamesColoursAndPlaces) {
+  EpisodeMeta meta;
+  meta.objects = {"cube", "cube"};
+  meta.fixtures = {"button", "drawer", "pad", "table", "yellow_pad"};
+  meta.placed_objects = {{"cube", "cube", "red", std::array<double, 3>{0.36, 0.15, 0.02}},
+                         {"blue_cube", "cube", "blue", std::array<double, 3>{0.50, 0.20, 0.02}}};
+  meta.placed_fixtures = {{"table", "table", "brown", std::array<double, 3>{0.525, 0.0, 0.0}},
+                          {"pad", "pad", "green", std::array<double, 3>{0.49, -0.15, 0.005}},
+                          {"drawer", "drawer", "blue", std::array<double, 3>{0.63, 0.01, 0.08}},
+                          {"button", "button", "orange", std::nullopt}};
+  std::string two = DescribeScene(&meta, 2).value_or("");
+  EXPECT_EQ(two,
+            "The table holds a red cube near the robot on the left and a blue cube far from the robot on the left. "
+            "There are also a green pad far from the robot on the right, a blue drawer far from the robot in the "
+            "middle, and an orange button.");
+  ExpectCaption(two, 2);
+  std::string one = DescribeScene(&meta, 1).value_or("");
+  ExpectCaption(one, 1);
+  EXPECT_NE(one.find("green pad"), std::string::npos) << one;
+  KinematicOptions split;
+  split.near_far_x = 0.55;
+  EXPECT_NE(DescribeScene(&meta, 2, split).value_or("").find("a blue cube near the robot"), std::string::npos);
+
+  EXPECT_EQ(PickObject(&meta, "pick up the blue cube and place it on the green pad"), "the blue cube");
+  EXPECT_EQ(PickObject(&meta, "pick up the red cube and place it on the green pad"), "the red cube");
+  EXPECT_EQ(PickObject(&meta, "open the drawer"), "the blue drawer");
+  EXPECT_EQ(PickSurface(&meta), "the table");
+  // Without a layout the names alone, as before.
+  meta.placed_objects.clear();
+  meta.placed_fixtures.clear();
+  EXPECT_EQ(DescribeScene(&meta).value_or(""),
+            "The scene shows a table with a button, a drawer, a pad and a yellow pad; a cube lies on it.");
+  EXPECT_EQ(PickObject(&meta, "pick up the red cube"), "the cube");
+}
+
 TEST(KinematicScene, ObjectAndSurfaceChoice) {
   EpisodeMeta meta;
   meta.objects = {"plate", "red_cube", "sponge"};
@@ -582,11 +619,11 @@ TEST(KinematicBackend, AnswersAllFourAspects) {
   ASSERT_TRUE(made.ok());
   Backend& b = **made;
   EXPECT_EQ(b.name(), "kinematic");
-  EXPECT_EQ(b.model(), "kinematic-v1");
+  EXPECT_EQ(b.model(), "kinematic-v2");
   EXPECT_FALSE(b.needs_frames());
   Fixture fx;
   AnnotationReply reply = SubmitSync(b, fx.Request(AllAspects()));
-  EXPECT_EQ(reply.model, "kinematic-v1");
+  EXPECT_EQ(reply.model, "kinematic-v2");
   ASSERT_EQ(reply.results.size(), 4u);
   for (const auto& [aspect, r] : reply.results) {
     EXPECT_EQ(r.status, AnnotationStatus::kOk) << aspect << ": " << r.error;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <map>
 #include <optional>
 #include <set>
@@ -273,6 +274,37 @@ const std::set<std::string>& SurfaceWords() {
   return k;
 }
 
+bool IsSurfaceItem(const dataset::SceneItem& item) {
+  for (const std::string* text : {&item.category, &item.name})
+    for (const std::string& t : Tokens(*text))
+      if (SurfaceWords().count(t)) return true;
+  return false;
+}
+
+// A layout item as a noun without article: its colour and category (else its cleaned name),
+// "red cube"; the colour is not repeated when the name already says it ("blue cube").
+std::string ItemNoun(const dataset::SceneItem& item) {
+  std::string noun = NormaliseObjectName(item.category.empty() ? item.name : item.category);
+  if (noun.empty()) noun = NormaliseObjectName(item.name);
+  std::string color = NormaliseObjectName(item.color);
+  auto tokens = Tokens(noun);
+  if (!color.empty() && !noun.empty() && std::find(tokens.begin(), tokens.end(), color) == tokens.end())
+    noun = color + " " + noun;
+  return noun;
+}
+
+// Where a layout item is, seen from the robot: "near the robot on the left"; "" without a
+// position.
+std::string ItemPlace(const dataset::SceneItem& item, const KinematicOptions& options) {
+  if (!item.pos) return "";
+  const auto& p = *item.pos;
+  std::string depth = p[0] < options.near_far_x ? "near the robot" : "far from the robot";
+  std::string side = std::abs(p[1]) <= options.centre_band_y ? "in the middle" : p[1] > 0 ? "on the left" : "on the right";
+  return depth + " " + side;
+}
+
+bool HasLayout(const dataset::EpisodeMeta& m) { return !m.placed_objects.empty() || !m.placed_fixtures.empty(); }
+
 }  // namespace
 
 std::string PickObject(const dataset::EpisodeMeta* metadata, const std::string& task) {
@@ -304,6 +336,16 @@ std::string PickObject(const dataset::EpisodeMeta* metadata, const std::string& 
     }
     return best;
   };
+  if (HasLayout(*metadata)) {
+    // With colours known the caption can say which cube: "the red cube", not "the cube".
+    std::vector<std::string> objects, fixtures;
+    for (const auto& item : metadata->placed_objects) objects.push_back(ItemNoun(item));
+    for (const auto& item : metadata->placed_fixtures)
+      if (!IsSurfaceItem(item)) fixtures.push_back(ItemNoun(item));
+    std::string best = best_of(objects);
+    if (best.empty()) best = best_of(fixtures);
+    if (!best.empty()) return "the " + best;
+  }
   std::string best = best_of(DistinctNames(metadata->objects, 256));
   if (best.empty()) {
     // "open the drawer": the thing handled is a fixture. Support surfaces are never it.
@@ -329,8 +371,59 @@ std::string PickSurface(const dataset::EpisodeMeta* metadata) {
   return "";
 }
 
-std::optional<std::string> DescribeScene(const dataset::EpisodeMeta* metadata, int max_sentences) {
+namespace {
+
+// The layout caption (EpisodeMeta::placed_*): the objects on the surface with their colours and
+// places, then the other fixtures; one sentence each (folded into one when max_sentences is 1).
+std::optional<std::string> DescribeLayout(const dataset::EpisodeMeta& m, int max_sentences,
+                                          const KinematicOptions& options) {
+  constexpr size_t kMaxListed = 6;
+  std::string surface;
+  std::vector<std::string> objects, fixtures;
+  auto phrase = [&](const dataset::SceneItem& item) {
+    std::string noun = ItemNoun(item);
+    if (noun.empty()) return std::string();
+    std::string place = ItemPlace(item, options);
+    return WithArticle(noun) + (place.empty() ? "" : " " + place);
+  };
+  for (const auto& item : m.placed_fixtures) {
+    if (IsSurfaceItem(item) && surface.empty()) {
+      surface = NormaliseObjectName(item.category.empty() ? item.name : item.category);
+      if (surface == "countertop") surface = "counter";
+      continue;
+    }
+    if (std::string p = phrase(item); !p.empty()) fixtures.push_back(p);
+  }
+  for (const auto& item : m.placed_objects)
+    if (std::string p = phrase(item); !p.empty()) objects.push_back(p);
+  auto listed = [&](std::vector<std::string> items) {
+    if (items.size() > kMaxListed) {
+      size_t rest = items.size() - kMaxListed + 1;
+      items.resize(kMaxListed - 1);
+      items.push_back(std::to_string(rest) + " other items");
+    }
+    return JoinList(items, /*oxford=*/true);
+  };
+  const std::string lead = surface.empty() ? "The scene shows " : "The " + surface + " holds ";
+  if (objects.empty() && fixtures.empty()) {
+    if (surface.empty()) return std::nullopt;
+    return AsSentence("The scene shows " + WithArticle(surface));
+  }
+  if (objects.empty()) return AsSentence(lead + listed(fixtures));
+  std::string text = lead + listed(objects);
+  if (fixtures.empty()) return AsSentence(text);
+  if (max_sentences >= 2) return AsSentence(text) + " " + AsSentence("There are also " + listed(fixtures));
+  return AsSentence(text + "; there are also " + listed(fixtures));
+}
+
+}  // namespace
+
+std::optional<std::string> DescribeScene(const dataset::EpisodeMeta* metadata, int max_sentences,
+                                         const KinematicOptions& options) {
   if (metadata == nullptr) return std::nullopt;
+  if (HasLayout(*metadata)) {
+    if (auto layout = DescribeLayout(*metadata, max_sentences, options)) return layout;
+  }
   constexpr size_t kMaxListed = 6;
   std::vector<std::string> fixtures = DistinctNames(metadata->fixtures, 64);
   std::vector<std::string> objects = DistinctNames(metadata->objects, 64);

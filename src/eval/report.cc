@@ -97,6 +97,13 @@ void MarkBest(std::vector<ReportRow>& rows, size_t columns, Eligible eligible, S
     for (const auto& r : rows)
       if (eligible(r) && r.cells[c].value) best = std::max(best.value_or(INT64_MIN), r.cells[c].value->RoundedUnits(2));
     if (!best) continue;
+    size_t contenders = 0, at_best = 0;
+    for (const auto& r : rows)
+      if (eligible(r) && r.cells[c].value) {
+        ++contenders;
+        at_best += r.cells[c].value->RoundedUnits(2) == *best;
+      }
+    if (contenders >= 2 && at_best == contenders) continue;  // every cell ties: nothing stands out
     for (auto& r : rows)
       if (eligible(r) && r.cells[c].value && r.cells[c].value->RoundedUnits(2) == *best) set(r.cells[c]);
   }
@@ -160,7 +167,119 @@ void AddCounts(nlohmann::json& cell, int64_t successes, int64_t trials) {
   cell["wilson95"] = {lo, hi};
 }
 
+// ---- paired comparisons ----
+
+// log P(X = k), X ~ Binomial(n, q), 0 < q < 1.
+double LogBinomialPmf(int64_t n, int64_t k, double q) {
+  return std::lgamma(static_cast<double>(n) + 1) - std::lgamma(static_cast<double>(k) + 1) -
+         std::lgamma(static_cast<double>(n - k) + 1) + static_cast<double>(k) * std::log(q) +
+         static_cast<double>(n - k) * std::log1p(-q);
+}
+
+// P(X in [from, to]) for X ~ Binomial(n, q), summed in log space.
+double BinomialMass(int64_t n, int64_t from, int64_t to, double q) {
+  if (from > to) return 0;
+  if (q <= 0) return from == 0 ? 1.0 : 0.0;
+  if (q >= 1) return to == n ? 1.0 : 0.0;
+  double top = -INFINITY;
+  std::vector<double> logs;
+  for (int64_t k = from; k <= to; ++k) {
+    logs.push_back(LogBinomialPmf(n, k, q));
+    top = std::max(top, logs.back());
+  }
+  double sum = 0;
+  for (double l : logs) sum += std::exp(l - top);
+  return std::min(1.0, std::exp(top) * sum);
+}
+
+// The q in [0, 1] where the monotone `f` crosses `target` (bisection; f increasing if `rising`).
+template <typename F>
+double Solve(F f, double target, bool rising) {
+  double lo = 0, hi = 1;
+  for (int i = 0; i < 200 && hi - lo > 1e-12; ++i) {
+    double mid = 0.5 * (lo + hi);
+    if ((f(mid) < target) == rising) lo = mid; else hi = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+struct PairCounts {
+  int64_t pairs = 0, better = 0, worse = 0;
+};
+
+// The row's episodes of one task key paired with the baseline's by "<seed>/<episode>".
+std::optional<PairCounts> PairTask(const Results& results, const std::string& arch, const std::string& key,
+                                   const std::string& condition) {
+  const Record* base = results.Find(arch, key, "baseline");
+  const Record* row = results.Find(arch, key, condition);
+  if (!base || !row || base->episodes.empty() || row->episodes.empty()) return std::nullopt;
+  std::map<std::string, bool> by_id;
+  for (const auto& e : base->episodes)
+    if (!e.id.empty()) by_id[e.id] = e.success;
+  PairCounts pc;
+  for (const auto& e : row->episodes) {
+    auto it = e.id.empty() ? by_id.end() : by_id.find(e.id);
+    if (it == by_id.end()) continue;
+    ++pc.pairs;
+    if (e.success && !it->second) ++pc.better;
+    if (!e.success && it->second) ++pc.worse;
+  }
+  if (pc.pairs == 0) return std::nullopt;
+  return pc;
+}
+
+// Pair counts per column for a row whose task column c takes condition_of[c] ("" = none); task
+// columns pool their task keys, summary columns their constituents; a missing part leaves the
+// column without pairs.
+std::vector<std::optional<PairCounts>> RowPairs(const Results& results, const std::string& arch,
+                                                const std::vector<std::string>& condition_of,
+                                                const std::vector<SuiteColumn>& cols) {
+  std::vector<std::optional<PairCounts>> out(cols.size());
+  for (size_t c = 0; c < cols.size(); ++c) {
+    PairCounts sum;
+    bool all = true;
+    auto add = [&](const std::optional<PairCounts>& part) {
+      if (!part) { all = false; return; }
+      sum.pairs += part->pairs;
+      sum.better += part->better;
+      sum.worse += part->worse;
+    };
+    if (cols[c].IsSummary()) {
+      for (const auto& name : cols[c].summary_of) add(out[ColumnIndex(cols, name)]);
+    } else if (condition_of[c].empty()) {
+      all = false;
+    } else {
+      for (const auto& key : cols[c].from) add(PairTask(results, arch, key, condition_of[c]));
+    }
+    if (all && sum.pairs > 0) out[c] = sum;
+  }
+  return out;
+}
+
 }  // namespace
+
+PairedComparison PairedMcNemar(int64_t pairs, int64_t better, int64_t worse, double confidence) {
+  PairedComparison pc;
+  pc.pairs = pairs;
+  pc.better = better;
+  pc.worse = worse;
+  if (pairs <= 0) return pc;
+  pc.difference = Ratio(better - worse, pairs);
+  const int64_t m = better + worse;
+  if (m == 0) return pc;  // no discordant pair: difference 0, interval [0, 0], p = 1
+  const double alpha = 1 - confidence;
+  // Clopper-Pearson for q = P(better | discordant).
+  const double q_lo = better == 0 ? 0.0
+                                  : Solve([&](double q) { return BinomialMass(m, better, m, q); }, alpha / 2, true);
+  const double q_hi = better == m ? 1.0
+                                  : Solve([&](double q) { return BinomialMass(m, 0, better, q); }, alpha / 2, false);
+  const double scale = static_cast<double>(m) / static_cast<double>(pairs);
+  pc.low = scale * (2 * q_lo - 1);
+  pc.high = scale * (2 * q_hi - 1);
+  const double tail = std::min(BinomialMass(m, 0, better, 0.5), BinomialMass(m, better, m, 0.5));
+  pc.p_value = std::min(1.0, 2 * tail);
+  return pc;
+}
 
 std::pair<double, double> WilsonInterval(int64_t successes, int64_t trials, double z) {
   if (trials <= 0) return {0.0, 1.0};
@@ -239,6 +358,7 @@ Result<Report> BuildReport(const Results& results, const Suite& suite, const Rep
     block.oracle.condition = "oracle";
     block.oracle.label = DisplayCondition("oracle");
     block.oracle.cells.resize(cols.size());
+    block.oracle_sources.assign(cols.size(), "");
     for (size_t c = 0; c < cols.size(); ++c) {
       std::optional<Ratio> v;
       if (cols[c].IsSummary()) {
@@ -247,7 +367,10 @@ Result<Report> BuildReport(const Results& results, const Suite& suite, const Rep
         v = Mean(parts);
       } else {
         for (const auto& r : block.rows)
-          if (training(r) && r.cells[c].value && (!v || *r.cells[c].value > *v)) v = r.cells[c].value;
+          if (training(r) && r.cells[c].value && (!v || *r.cells[c].value > *v)) {
+            v = r.cells[c].value;
+            block.oracle_sources[c] = r.condition;  // the first of tied rows, in row order
+          }
       }
       block.oracle.cells[c].value = v;
     }
@@ -270,6 +393,15 @@ Result<Report> BuildReport(const Results& results, const Suite& suite, const Rep
         if (r.condition != "baseline")
           for (size_t c = 0; c < cols.size(); ++c) r.cells[c].delta = diff(baseline, r, c);
       for (size_t c = 0; c < cols.size(); ++c) block.oracle.cells[c].delta = diff(baseline, block.oracle, c);
+      // Paired on the same episodes: the rows, then the oracle through the rows it took.
+      auto set_paired = [&](ReportRow& row, const std::vector<std::string>& condition_of) {
+        auto pairs = RowPairs(results, arch, condition_of, cols);
+        for (size_t c = 0; c < cols.size(); ++c)
+          if (pairs[c]) row.cells[c].paired = PairedMcNemar(pairs[c]->pairs, pairs[c]->better, pairs[c]->worse);
+      };
+      for (auto& r : block.rows)
+        if (r.condition != "baseline") set_paired(r, std::vector<std::string>(cols.size(), r.condition));
+      set_paired(block.oracle, block.oracle_sources);
     }
     if (instructor && random) {
       ReportComparison cmp{"instructor - random", {}};
@@ -341,6 +473,66 @@ std::string Marked(const ReportCell& cell, const char* u_open, const char* u_clo
   return s;
 }
 
+// A double as the report prints signed values: "+.47", "-.05", "+1.00".
+std::string SignedShort(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%+.2f", std::abs(v) < 0.005 ? 0.0 : v);
+  std::string s = buf;
+  if (s.size() > 2 && s[1] == '0' && s[2] == '.') s.erase(1, 1);
+  return s;
+}
+
+// "+.80 [+.47, +.80]": the paired difference and its 95% interval.
+std::string PairedText(const PairedComparison& p) {
+  return FormatSigned(p.difference) + " [" + SignedShort(p.low) + ", " + SignedShort(p.high) + "]";
+}
+
+// What may be said of a paired difference: only an interval that excludes 0 is a difference.
+std::string PairedVerdict(const PairedComparison& p) {
+  if (!p.Detectable()) return "no detectable difference";
+  return p.low > 0 ? "higher than Baseline" : "lower than Baseline";
+}
+
+std::string PValue(double p) {
+  char buf[32];
+  if (p < 0.001) std::snprintf(buf, sizeof buf, "p < 0.001");
+  else std::snprintf(buf, sizeof buf, "p = %.3f", p);
+  return buf;
+}
+
+bool AnyPaired(const Report& report) {
+  for (const auto& b : report.blocks) {
+    for (const auto& r : b.rows)
+      for (const auto& cell : r.cells) if (cell.paired) return true;
+    for (const auto& cell : b.oracle.cells) if (cell.paired) return true;
+  }
+  return false;
+}
+
+// The headline column whose paired difference Table 1 shows beside each row, or -1.
+int PairedHeadline(const Report& report) {
+  for (const auto& b : report.blocks) {
+    if (b.headline < 0) continue;
+    for (const auto& r : b.rows)
+      if (r.cells[b.headline].paired) return b.headline;
+  }
+  return -1;
+}
+
+// The short names the tables use and the texts they stand for, one line; "" when none is used.
+std::string LegendLine(const std::vector<std::pair<std::string, std::string>>& named) {
+  std::string out;
+  for (const auto& [name, text] : named) out += std::string(out.empty() ? "" : "; ") + "`" + name + "` = " + MdEscape(text);
+  return out.empty() ? out : "\nTasks: " + out + ".\n";
+}
+
+std::string Legend(const Report& report) {
+  std::vector<std::pair<std::string, std::string>> named;
+  for (const auto& c : report.columns)
+    if (c.from.size() == 1 && c.header != c.name) named.push_back({c.header, c.name});
+  return LegendLine(named);
+}
+
 bool HasGroups(const std::vector<SuiteColumn>& cols) {
   for (const auto& c : cols)
     if (!c.group.empty()) return true;
@@ -358,27 +550,41 @@ std::string ReportToMarkdown(const Report& report) {
   const auto& cols = report.columns;
   std::ostringstream out;
   if (!report.suite.title.empty()) out << "### " << report.suite.title << "\n\n";
+  const int beside = PairedHeadline(report);  // a column of paired differences beside the rows
   out << "| Condition |";
   for (const auto& c : cols) out << " " << MdEscape(ColumnLabel(c)) << " |";
+  if (beside >= 0) out << " " << MdEscape(ColumnLabel(cols[beside])) << " vs Baseline, paired [95%] |";
   out << "\n|---|";
   for (size_t i = 0; i < cols.size(); ++i) out << "---:|";
+  if (beside >= 0) out << "---|";
   out << "\n";
   auto row_line = [&](const ReportRow& r, bool marks) {
     out << "| " << MdEscape(r.label) << " |";
     for (const auto& cell : r.cells) out << " " << (marks ? Marked(cell, "_", "_", "**", "**") : Display(cell.value)) << " |";
+    if (beside >= 0) {
+      const auto& p = r.cells[beside].paired;
+      out << " " << (p ? PairedText(*p) + ", " + PairedVerdict(*p) : std::string("—")) << " |";
+    }
     out << "\n";
   };
   for (const auto& b : report.blocks) {
     if (report.blocks.size() > 1 || !b.architecture.empty()) {
       out << "| **" << MdEscape(ArchLabel(b.architecture)) << "** |";
-      for (size_t i = 0; i < cols.size(); ++i) out << " |";
+      for (size_t i = 0; i < cols.size() + (beside >= 0 ? 1 : 0); ++i) out << " |";
       out << "\n";
     }
     for (const auto& r : b.rows) row_line(r, true);
     row_line(b.oracle, false);
   }
   out << "\n_underline_ = per-column best among the five training-time rows; **bold** = best including "
-         "w/ instructor; the oracle row is the column-wise max over the five training-time rows.\n";
+         "w/ instructor (a column where every contender prints the same value is not marked); the oracle row is "
+         "the column-wise max over the five training-time rows.";
+  if (beside >= 0)
+    out << " The last column is each row's paired difference from Baseline on the same episodes (same task, "
+           "layout seed and episode) with its 95% interval, by an "
+        << kPairedMethod << "; \"no detectable difference\" = the interval covers 0.";
+  out << "\n";
+  out << Legend(report);
 
   // Deltas and comparisons.
   out << "\n#### Differences\n\n| Block | Comparison |";
@@ -411,6 +617,45 @@ std::string ReportToMarkdown(const Report& report) {
     out << "- " << ArchLabel(b.architecture) << " (" << cols[b.headline].header << "): best fixed aspect "
         << (names.empty() ? "—" : Join(names, " = ")) << " " << Display(b.best_fixed_value) << "; oracle "
         << Display(b.oracle.cells[b.headline].value) << "; oracle - best fixed " << DisplaySigned(b.oracle_gap) << "\n";
+  }
+  if (AnyPaired(report)) {
+    out << "\n#### Paired differences from Baseline (95%)\n\nEach cell: the row's success rate minus "
+           "Baseline's on the episodes both ran (same task, layout seed and episode), and its 95% interval, by an "
+        << kPairedMethod
+        << ". n.d. = no detectable difference: the interval covers 0, so the data do not tell the two apart. "
+           "Summary columns pool their tasks' episode pairs; the oracle's cells use the episodes of the row it "
+           "took, chosen on these same episodes (optimistic by construction).\n\n| Block | Row |";
+    for (const auto& c : cols) out << " " << MdEscape(ColumnLabel(c)) << " |";
+    out << "\n|---|---|";
+    for (size_t i = 0; i < cols.size(); ++i) out << "---:|";
+    out << "\n";
+    for (const auto& b : report.blocks) {
+      auto line = [&](const ReportRow& r) {
+        out << "| " << MdEscape(ArchLabel(b.architecture)) << " | " << MdEscape(r.label) << " |";
+        for (const auto& cell : r.cells) {
+          if (!cell.paired) { out << " — |"; continue; }
+          out << " " << PairedText(*cell.paired) << (cell.paired->Detectable() ? "" : " n.d.") << " |";
+        }
+        out << "\n";
+      };
+      for (const auto& r : b.rows)
+        if (r.condition != "baseline") line(r);
+      line(b.oracle);
+    }
+    out << "\n";
+    for (const auto& b : report.blocks) {
+      int h = b.headline >= 0 ? b.headline : static_cast<int>(cols.size()) - 1;
+      auto verdict = [&](const ReportRow& r) {
+        const auto& p = r.cells[h].paired;
+        if (!p) return;
+        out << "- " << ArchLabel(b.architecture) << ", " << r.label << " vs Baseline (" << ColumnLabel(cols[h])
+            << "): " << PairedText(*p) << " over " << p->pairs << " paired episodes (" << p->better
+            << " better, " << p->worse << " worse; " << PValue(p->p_value) << "): " << PairedVerdict(*p) << "\n";
+      };
+      for (const auto& r : b.rows)
+        if (r.condition != "baseline") verdict(r);
+      verdict(b.oracle);
+    }
   }
   bool any_counts = false;
   for (const auto& b : report.blocks)
@@ -522,6 +767,12 @@ nlohmann::json ReportToJson(const Report& report) {
     cols.push_back(cj);
   }
   j["columns"] = cols;
+  if (!report.suite.legend.empty()) {
+    nlohmann::json legend = nlohmann::json::array();
+    for (const auto& t : report.suite.legend) legend.push_back({{"name", t.name}, {"text", t.text}});
+    j["legend"] = legend;
+  }
+  j["paired_method"] = kPairedMethod;
   auto cell_json = [](const ReportCell& cell) {
     nlohmann::json cj;
     cj["value"] = cell.value ? nlohmann::json(cell.value->ToDouble()) : nlohmann::json(nullptr);
@@ -530,6 +781,17 @@ nlohmann::json ReportToJson(const Report& report) {
     cj["bold"] = cell.bold;
     cj["delta_vs_baseline"] = cell.delta ? nlohmann::json(cell.delta->ToDouble()) : nlohmann::json(nullptr);
     if (cell.trials) AddCounts(cj, *cell.successes, *cell.trials);
+    if (const auto& p = cell.paired) {
+      cj["paired"] = {{"difference", p->difference.ToDouble()},
+                      {"display", PairedText(*p)},
+                      {"ci95", {p->low, p->high}},
+                      {"p_value", p->p_value},
+                      {"pairs", p->pairs},
+                      {"better", p->better},
+                      {"worse", p->worse},
+                      {"detectable", p->Detectable()},
+                      {"verdict", PairedVerdict(*p)}};
+    }
     return cj;
   };
   nlohmann::json blocks = nlohmann::json::array();
@@ -546,6 +808,7 @@ nlohmann::json ReportToJson(const Report& report) {
     nlohmann::json oj = {{"condition", "oracle"}, {"label", b.oracle.label}};
     for (const auto& cell : b.oracle.cells) oj["cells"].push_back(cell_json(cell));
     bj["oracle"] = oj;
+    bj["oracle_sources"] = b.oracle_sources;
     nlohmann::json cmps = nlohmann::json::object();
     for (const auto& cmp : b.comparisons) {
       nlohmann::json v = nlohmann::json::array();
@@ -645,7 +908,13 @@ Result<CompositeReport> BuildCompositeReport(const Results& results, const Suite
       for (const auto& v : row)
         if (v) best = std::max(best.value_or(INT64_MIN), v->RoundedUnits(2));
       std::vector<bool> bold;
-      for (const auto& v : row) bold.push_back(v && v->RoundedUnits(2) == best);
+      size_t present = 0, at_best = 0;
+      for (const auto& v : row) {
+        present += v.has_value();
+        at_best += v && v->RoundedUnits(2) == best;
+      }
+      const bool all_tie = present >= 2 && at_best == present;  // nothing stands out: mark none
+      for (const auto& v : row) bold.push_back(!all_tie && v && v->RoundedUnits(2) == best);
       b.values.push_back(row);
       b.bold.push_back(bold);
     }
@@ -705,11 +974,15 @@ std::string CompositeToMarkdown(const CompositeReport& report) {
     }
     out << "\nFull-task success per task (" << b.tasks.size() << " tasks):\n\n";
     header("Task");
+    std::vector<std::pair<std::string, std::string>> named;
     for (size_t t = 0; t < b.tasks.size(); ++t) {
-      out << "| " << MdEscape(b.tasks[t]) << " |";
+      const std::string label = TaskLabel(report.suite, b.tasks[t]);
+      if (label != b.tasks[t]) named.push_back({label, b.tasks[t]});
+      out << "| " << MdEscape(label) << " |";
       for (const auto& v : b.full_by_task[t]) out << " " << Display(v) << " |";
       out << "\n";
     }
+    out << LegendLine(named);
     out << "\n";
     bool any_counts = false;
     for (const auto& row : b.counts)
@@ -727,7 +1000,7 @@ std::string CompositeToMarkdown(const CompositeReport& report) {
         out << "\n";
       }
       for (size_t t = 0; t < b.tasks.size(); ++t) {
-        out << "| " << MdEscape(b.tasks[t]) << " (full task) |";
+        out << "| " << MdEscape(TaskLabel(report.suite, b.tasks[t])) << " (full task) |";
         for (const auto& v : b.full_counts_by_task[t]) out << cell(v);
         out << "\n";
       }

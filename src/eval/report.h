@@ -26,6 +26,17 @@
 // Intervals: when cells carry episode counts, the Markdown and JSON outputs add k/n and the 95%
 // Wilson score interval of each cell (WilsonInterval), so differences can be read against noise.
 //
+// Paired differences: when the results are per-episode rows with seed and episode columns, every
+// row's cell (the learned and embedded instructors, random and the oracle included) is compared
+// with the baseline cell of its block on the same episodes (same task key, seed and episode: the
+// same layout) by an exact McNemar test (PairedMcNemar): the difference is (better - worse) /
+// pairs over the paired episodes, its 95% interval the exact conditional one, and an interval
+// that covers 0 is reported as "no detectable difference". Summary columns pool their tasks'
+// pairs; the oracle's task cells use the episodes of the row the oracle took.
+//
+// Markers: where every contender of a column prints the same value (two or more cells, all
+// tied), none is marked.
+//
 // Composite suites make a CompositeReport instead: per configuration, mean over tasks of
 // phase-k success and of full-task success, with the per-row best bold.
 //
@@ -47,6 +58,29 @@
 
 namespace demian::eval {
 
+// An exact McNemar comparison of a row with the baseline on paired episodes.
+struct PairedComparison {
+  int64_t pairs = 0;   // episodes run under both conditions
+  int64_t better = 0;  // the row succeeded, the baseline failed
+  int64_t worse = 0;   // the baseline succeeded, the row failed
+  Ratio difference;    // (better - worse) / pairs: the paired success-rate difference
+  double low = 0, high = 0;  // its 95% interval
+  double p_value = 1;        // two-sided exact binomial test on the better + worse discordant pairs
+  // The interval excludes 0 (equivalently p_value < 0.05).
+  bool Detectable() const { return low > 0 || high < 0; }
+};
+
+// The exact McNemar test and interval of a paired difference: conditional on m = better + worse
+// discordant pairs, better ~ Binomial(m, q) with q = 1/2 under no difference; the Clopper-Pearson
+// interval [q_lo, q_hi] of q maps to the difference interval (m / pairs) (2 q - 1). With m = 0
+// the interval is [0, 0] and p = 1. `confidence` in (0, 1). Requires better + worse <= pairs.
+PairedComparison PairedMcNemar(int64_t pairs, int64_t better, int64_t worse, double confidence = 0.95);
+
+// How the paired differences are computed, as printed in the report.
+inline constexpr const char* kPairedMethod =
+    "exact McNemar test (two-sided binomial test on the discordant episode pairs; exact conditional 95% "
+    "interval of the paired difference)";
+
 struct ReportCell {
   std::optional<Ratio> value;
   // Episode counts behind the value, when every constituent record has them (per-episode or
@@ -56,6 +90,9 @@ struct ReportCell {
   bool underline = false;
   bool bold = false;
   std::optional<Ratio> delta;  // value - baseline, when both exist (not for the baseline row)
+  // vs the baseline on the same episodes, when both cells have per-episode rows that pair up
+  // (not for the baseline row).
+  std::optional<PairedComparison> paired;
 };
 
 struct ReportRow {
@@ -74,6 +111,7 @@ struct ReportBlock {
   std::string architecture;
   std::vector<ReportRow> rows;  // condition rows
   ReportRow oracle;
+  std::vector<std::string> oracle_sources;  // per task column: the condition the oracle took ("" otherwise)
   std::vector<ReportComparison> comparisons;
   // Headline (last summary column, if any):
   int headline = -1;                    // column index or -1

@@ -345,6 +345,7 @@ class Aggregator {
         }
         acc.successes += ok ? 1 : 0;
         acc.trials += 1;
+        acc.record.episodes.push_back({episode.empty() ? std::string() : seed + "/" + episode, ok});
         break;
       }
     }

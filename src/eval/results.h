@@ -67,6 +67,14 @@ struct LoadOptions {
   size_t max_bytes = 256u << 20;  // refuse larger files (untrusted input)
 };
 
+// One per-episode row's outcome, kept so that conditions can be compared episode by episode.
+// `id` is "<seed>/<episode>" as written (the layout: the harness gives every condition the same
+// layout for the same task, seed and episode), "" when the row has no episode column.
+struct EpisodeOutcome {
+  std::string id;
+  bool success = false;
+};
+
 // One aggregated (architecture, task, split, condition) cell.
 struct Record {
   std::string architecture;  // "" when the file has none
@@ -77,6 +85,7 @@ struct Record {
   std::optional<int64_t> successes;  // known for per-episode and count rows
   std::optional<int64_t> trials;
   std::vector<Ratio> phase_sr;  // phase_sr[k-1] = phase-k success; empty unless composite
+  std::vector<EpisodeOutcome> episodes;  // per-episode rows only, in file order
   std::string source;           // "path:line" of the first row, for messages
 
   // "task" or "task/split": the key a suite file refers to.

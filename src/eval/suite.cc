@@ -65,6 +65,16 @@ Result<Suite> ParseSuite(const nlohmann::json& j, const std::string& name) {
       s.columns.push_back(std::move(col));
     }
   }
+  for (const char* list : {"tasks", "composites"}) {
+    auto it = j.find(list);
+    if (it == j.end()) continue;
+    if (!it->is_array()) return Status::InvalidArgument(name + ": " + list + " must be a list");
+    for (const auto& t : *it) {
+      if (!t.is_object() || !t.contains("name") || !t["name"].is_string() || !t.contains("text") || !t["text"].is_string())
+        return Status::InvalidArgument(name + ": every entry of " + list + " needs a \"name\" and a \"text\"");
+      s.legend.push_back({t["name"].get<std::string>(), t["text"].get<std::string>()});
+    }
+  }
   if (s.kind == "table" && !s.all_tasks && s.columns.empty())
     return Status::InvalidArgument(name + ": a table suite needs \"columns\" or \"all_tasks\": true");
   return s;
@@ -85,7 +95,28 @@ Result<Suite> LoadSuite(const std::string& name_or_path) {
   ss << in.rdbuf();
   nlohmann::json j = nlohmann::json::parse(ss.str(), nullptr, false);
   if (j.is_discarded()) return Status::Corrupt(path + ": not valid JSON");
-  return ParseSuite(j, path);
+  DEMIAN_ASSIGN_OR_RETURN(Suite suite, ParseSuite(j, path));
+  if (auto from = j.find("tasks_from"); from != j.end() && from->is_string() && from->get<std::string>() != name_or_path) {
+    std::string other = from->get<std::string>();
+    // A relative path is relative to this suite file.
+    if (other.find('/') != std::string::npos && !std::filesystem::path(other).is_absolute())
+      other = (std::filesystem::path(path).parent_path() / other).string();
+    DEMIAN_ASSIGN_OR_RETURN(Suite borrowed, LoadSuite(other));
+    for (auto& t : borrowed.legend) suite.legend.push_back(std::move(t));
+  }
+  return suite;
+}
+
+std::string TaskLabel(const Suite& suite, const std::string& task_key) {
+  auto find = [&](const std::string& text) -> const SuiteTask* {
+    for (const auto& t : suite.legend)
+      if (t.text == text) return &t;
+    return nullptr;
+  };
+  if (const SuiteTask* t = find(task_key)) return t->name;
+  if (size_t slash = task_key.rfind('/'); slash != std::string::npos)
+    if (const SuiteTask* t = find(task_key.substr(0, slash))) return t->name + task_key.substr(slash);
+  return task_key;
 }
 
 Result<std::vector<SuiteColumn>> ResolveColumns(const Suite& suite, const std::vector<std::string>& task_keys) {
@@ -94,7 +125,8 @@ Result<std::vector<SuiteColumn>> ResolveColumns(const Suite& suite, const std::v
   if (suite.all_tasks) {
     for (const auto& k : task_keys) {
       SuiteColumn c;
-      c.name = c.header = k;
+      c.name = k;
+      c.header = TaskLabel(suite, k);
       c.from = {k};
       cols.push_back(c);
       names.insert(k);

@@ -17,6 +17,9 @@
 // the paper). "all_tasks": true adds one task column per task key of the results (in order),
 // before the listed columns; "average": "Avg." appends a summary of every task column.
 // "group" labels a header group (the detail table's "Pick" over Std/Hard/OOD/Avg.).
+// "tasks" / "composites" ([{"name", "text"}], as suites/sample.json) give short names: a task
+// column whose key is a task's text is headed by its name, and reports print the legend;
+// "tasks_from": "sample" borrows another suite's (sample-composite.json).
 // "kind": "composite" makes a composite report: "configurations" lists the condition names in
 // column order (baseline-fix, ours-fix, ...).
 //
@@ -33,6 +36,13 @@
 #include "common/status.h"
 
 namespace demian::eval {
+
+// A task's short name and full text (the texts of a legend): suites/sample.json's "tasks" and
+// "composites" entries {"name", "text", ...}.
+struct SuiteTask {
+  std::string name;  // "pick_red_green"
+  std::string text;  // "pick up the red cube and place it on the green pad"
+};
 
 struct SuiteColumn {
   std::string name;
@@ -51,7 +61,14 @@ struct Suite {
   std::string average;  // "" = none
   std::vector<SuiteColumn> columns;
   std::vector<std::string> configurations;  // composite column order (canonical names)
+  // Short names of the tasks the results call by their text: "tasks" and "composites" of this
+  // file, then those of the suite named by "tasks_from" (LoadSuite only).
+  std::vector<SuiteTask> legend;
 };
+
+// The label tables and plots use for a task key: the legend's short name when the key (or, for
+// "task/split", its task) is a legend text ("pick_red_green", "pick_red_green/Std"), else the key.
+std::string TaskLabel(const Suite& suite, const std::string& task_key);
 
 // The suite used without --suite: every task a column, plus "Avg.".
 Suite DefaultSuite();

@@ -1,6 +1,7 @@
 #include "eval/svg.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
@@ -47,9 +48,28 @@ std::string ColumnTitle(const SuiteColumn& c) {
   return c.header.empty() ? c.group : c.group + " " + c.header;
 }
 
+constexpr int kHeaderFont = 11;
+constexpr double kSin60 = 0.8660254037844386;
+
 const char* kPalette[] = {"#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c"};
 
 }  // namespace
+
+double TextWidthEstimate(const std::string& text, double font_size) {
+  // Advance widths of DejaVu Sans (the widest of the fonts the SVGs name) in em, rounded up:
+  // capitals and m/w up to 0.87 em, other letters and digits up to 0.64, narrow marks 0.35.
+  double em = 0;
+  for (unsigned char c : text) {
+    if ((c & 0xC0) == 0x80) continue;  // UTF-8 continuation byte: counted with its lead byte
+    if (c >= 0x80) em += 1.0;
+    else if (std::isupper(c) || c == 'm' || c == 'w' || c == '%' || c == '@') em += 0.87;
+    else if (c == ' ' || c == '.' || c == ',' || c == ':' || c == ';' || c == '\'' || c == '|' || c == 'i' ||
+             c == 'l' || c == 'j' || c == '!')
+      em += 0.35;
+    else em += 0.64;
+  }
+  return em * font_size;
+}
 
 std::string XmlEscape(const std::string& text) {
   std::string out;
@@ -76,11 +96,20 @@ std::string HeatmapSvg(const Report& report, size_t block_index) {
   for (const auto& r : b.rows) rows.push_back(&r);
   rows.push_back(&b.oracle);
 
-  const double cell_w = 46, cell_h = 26, left = 170, top = 150, pad = 20;
-  size_t longest = 0;
-  for (const auto& c : cols) longest = std::max(longest, ColumnTitle(c).size());
-  const double header_h = std::min(top, 30.0 + 6.5 * static_cast<double>(longest));
-  const double width = left + cell_w * static_cast<double>(cols.size()) + pad;
+  const double cell_w = 46, cell_h = 26, pad = 20;
+  double left = 170;
+  for (const auto* r : rows) left = std::max(left, TextWidthEstimate(r->label, 12) + 18);
+  // Column headers are rotated by -60 degrees about (x + 4, y0 - 6): a header of length L rises
+  // L sin 60 (plus half its ascent) and leans L cos 60 to the right. The header band and the width
+  // are made to hold the longest, so no header leaves the viewBox.
+  double longest = 0, right = left + cell_w * static_cast<double>(cols.size()) + pad;
+  for (size_t c = 0; c < cols.size(); ++c) {
+    const double l = TextWidthEstimate(ColumnTitle(cols[c]), kHeaderFont);
+    longest = std::max(longest, l);
+    right = std::max(right, left + cell_w * (static_cast<double>(c) + 0.5) + 4 + l * 0.5 + kHeaderFont + pad / 2);
+  }
+  const double header_h = std::max(30.0, longest * kSin60 + kHeaderFont + 2);
+  const double width = right;
   const double height = 40 + header_h + cell_h * static_cast<double>(rows.size()) + 60;
   std::ostringstream out;
   std::string title = "Success rate by task and condition" + (b.architecture.empty() ? "" : " — " + b.architecture);
@@ -90,7 +119,8 @@ std::string HeatmapSvg(const Report& report, size_t block_index) {
 
   for (size_t c = 0; c < cols.size(); ++c) {
     double x = left + cell_w * (static_cast<double>(c) + 0.5);
-    out << "<text transform=\"translate(" << Num(x + 4) << "," << Num(y0 - 6) << ") rotate(-60)\" font-size=\"11\">"
+    out << "<text class=\"column-header\" transform=\"translate(" << Num(x + 4) << "," << Num(y0 - 6)
+        << ") rotate(-60)\" font-size=\"" << kHeaderFont << "\">"
         << XmlEscape(ColumnTitle(cols[c])) << "</text>\n";
   }
   for (size_t c = 0; c < cols.size(); ++c) {

@@ -7,6 +7,8 @@
 //                 value is printed in every cell, the per-column best among the five
 //                 training-time rows has a thick black frame and a triangle, the best including
 //                 the instructor a dashed orange frame; the oracle row is shown last, unframed.
+//                 Columns are headed by the suite's short task names (suite.h TaskLabel); the
+//                 rotated headers are kept inside the viewBox however long they are.
 //   AveragesSvg   bar chart of every row's headline value (the suite's last summary column,
 //                 e.g. Avg.), one group of bars per architecture.
 //   CompositeSvg  grouped bars of one composite block: per metric (phase-1 .. phase-k,
@@ -29,6 +31,11 @@ std::string HeatmapSvg(const Report& report, size_t block_index);
 std::string AveragesSvg(const Report& report);
 std::string CompositeSvg(const CompositeReport& report, size_t block_index);
 std::string FrontierSvg(const FrontierResult& result);
+
+// An upper estimate of the width in px of `text` set at `font_size` px in the plots' font (no
+// font is measured: plain SVG has no text metrics); layouts use it so that labels, the heatmap's
+// rotated column headers included, stay inside the viewBox.
+double TextWidthEstimate(const std::string& text, double font_size);
 
 // Text with &, <, >, " and ' replaced by entities.
 std::string XmlEscape(const std::string& text);
