@@ -17,7 +17,7 @@
 //                      retreat, chosen from primitive index, count and gripper events) and its
 //                      neighbours' labels. Structure only.
 //   scene_composition  objects, fixtures and scene from EpisodeMeta; `unavailable` without it.
-//                      With a recorded layout (EpisodeMeta::placed_objects/placed_fixtures, as
+//                      With a recorded layout (EpisodeMeta::raw "objects" / "fixture_list", as
 //                      `demian sample` writes) every thing is named with its colour and place
 //                      ("near the robot on the left"); the other aspects then call the handled
 //                      object by colour ("the red cube"). Never invented.
@@ -64,7 +64,7 @@ struct KinematicOptions {
   double empty_grip_below = 0.05;
   // Frame rate used when the timestamps do not give one (missing, constant or non-finite).
   double fallback_fps = 30.0;
-  // Scene layouts (EpisodeMeta::placed_*, robot base frame): a thing whose x is below this
+  // Scene layouts (EpisodeMeta::raw "objects" / "fixture_list", robot base frame): a thing whose x is below this
   // (metres) is "near the robot", else "far from the robot". The default lies between the sample
   // world's two rows of cubes and pads (x 0.35-0.38 and 0.48-0.51, sample/scene.cc).
   double near_far_x = 0.43;
@@ -144,7 +144,8 @@ std::string DescribeReasoning(const segment::Segment& segment, const std::vector
 
 // The scene caption from episode metadata, or nullopt when there is nothing to say (no
 // metadata, or metadata without objects, fixtures or a descriptive scene; identifiers like
-// "layout 0, style 0" are not descriptive). With a layout (placed_objects / placed_fixtures):
+// "layout 0, style 0" are not descriptive). With a layout (raw "objects" / "fixture_list":
+// [{"name", "category", "color", "pos": [x, y, z]}], robot base frame):
 // "The table holds a red cube near the robot on the left and a blue cube far from the robot on
 // the left. There are also a green pad near the robot on the right, ..." (near/far and
 // left/right from `options`); without one, the names alone ("a cube lies on it").

@@ -329,7 +329,7 @@ TEST_F(SampleGroundTruth, PickAndPlaceSceneNamesTheColours) {
     const std::string pad = ep.task.substr(on, ep.task.find(" pad", on) - on) + " pad";
     auto meta = (*ds)->Metadata(ep.index);
     ASSERT_TRUE(meta.ok() && meta->has_value()) << "episode " << ep.index;
-    ASSERT_FALSE((*meta)->placed_objects.empty());
+    ASSERT_TRUE((*meta)->raw.contains("objects") && (*meta)->raw.contains("fixture_list"));
     segment::Segment seg;
     seg.id = "scene" + std::to_string(ep.index);
     seg.episode = ep.index;
@@ -356,8 +356,8 @@ TEST_F(SampleGroundTruth, PickAndPlaceSceneNamesTheColours) {
 
     // Fallback: the same metadata without the layout says what it said before.
     dataset::EpisodeMeta names_only = **meta;
-    names_only.placed_objects.clear();
-    names_only.placed_fixtures.clear();
+    names_only.raw.erase("objects");
+    names_only.raw.erase("fixture_list");
     std::string fallback = DescribeScene(&names_only).value_or("");
     EXPECT_NE(fallback.find(" on it."), std::string::npos) << fallback;
     EXPECT_EQ(fallback.find("near the robot"), std::string::npos) << fallback;

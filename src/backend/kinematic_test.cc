@@ -510,12 +510,13 @@ TEST(KinematicScene, LayoutNamesColoursAndPlaces) {
   EpisodeMeta meta;
   meta.objects = {"cube", "cube"};
   meta.fixtures = {"button", "drawer", "pad", "table", "yellow_pad"};
-  meta.placed_objects = {{"cube", "cube", "red", std::array<double, 3>{0.36, 0.15, 0.02}},
-                         {"blue_cube", "cube", "blue", std::array<double, 3>{0.50, 0.20, 0.02}}};
-  meta.placed_fixtures = {{"table", "table", "brown", std::array<double, 3>{0.525, 0.0, 0.0}},
-                          {"pad", "pad", "green", std::array<double, 3>{0.49, -0.15, 0.005}},
-                          {"drawer", "drawer", "blue", std::array<double, 3>{0.63, 0.01, 0.08}},
-                          {"button", "button", "orange", std::nullopt}};
+  meta.raw = nlohmann::json::parse(R"({
+    "objects": [{"name": "cube", "category": "cube", "color": "red", "pos": [0.36, 0.15, 0.02]},
+                {"name": "blue_cube", "category": "cube", "color": "blue", "pos": [0.50, 0.20, 0.02]}],
+    "fixture_list": [{"name": "table", "category": "table", "color": "brown", "pos": [0.525, 0.0, 0.0]},
+                     {"name": "pad", "category": "pad", "color": "green", "pos": [0.49, -0.15, 0.005]},
+                     {"name": "drawer", "category": "drawer", "color": "blue", "pos": [0.63, 0.01, 0.08]},
+                     {"name": "button", "category": "button", "color": "orange"}]})");
   std::string two = DescribeScene(&meta, 2).value_or("");
   EXPECT_EQ(two,
             "The table holds a red cube near the robot on the left and a blue cube far from the robot on the left. "
@@ -534,8 +535,8 @@ TEST(KinematicScene, LayoutNamesColoursAndPlaces) {
   EXPECT_EQ(PickObject(&meta, "open the drawer"), "the blue drawer");
   EXPECT_EQ(PickSurface(&meta), "the table");
   // Without a layout the names alone, as before.
-  meta.placed_objects.clear();
-  meta.placed_fixtures.clear();
+  meta.raw.erase("objects");
+  meta.raw.erase("fixture_list");
   EXPECT_EQ(DescribeScene(&meta).value_or(""),
             "The scene shows a table with a button, a drawer, a pad and a yellow pad; a cube lies on it.");
   EXPECT_EQ(PickObject(&meta, "pick up the red cube"), "the cube");

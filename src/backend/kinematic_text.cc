@@ -1,6 +1,7 @@
 // kinematic_text.cc — wording: phrase hygiene, reasoning from structure, scene from metadata.
 
 #include <algorithm>
+#include <array>
 #include <cctype>
 #include <cmath>
 #include <map>
@@ -274,7 +275,43 @@ const std::set<std::string>& SurfaceWords() {
   return k;
 }
 
-bool IsSurfaceItem(const dataset::SceneItem& item) {
+// One thing of a recorded layout: demian sample's ep_meta.json "objects" / "fixture_list"
+// entries {"name", "category", "color", "pos": [x, y, z]} (metres, robot base frame).
+struct SceneItem {
+  std::string name, category, color;
+  std::optional<std::array<double, 3>> pos;
+};
+
+std::vector<SceneItem> LayoutItems(const nlohmann::json& raw, const char* key) {
+  std::vector<SceneItem> out;
+  if (!raw.is_object()) return out;
+  auto it = raw.find(key);
+  if (it == raw.end() || !it->is_array()) return out;
+  auto text = [](const nlohmann::json& e, const char* k) {
+    auto v = e.find(k);
+    return v != e.end() && v->is_string() ? v->get<std::string>() : std::string();
+  };
+  for (const auto& e : *it) {
+    if (!e.is_object()) continue;
+    SceneItem item{text(e, "name"), text(e, "category"), text(e, "color"), std::nullopt};
+    if (item.name.empty() && item.category.empty()) continue;
+    if (auto p = e.find("pos"); p != e.end() && p->is_array() && p->size() == 3 &&
+                                std::all_of(p->begin(), p->end(), [](const nlohmann::json& v) { return v.is_number(); })) {
+      item.pos = std::array<double, 3>{(*p)[0].get<double>(), (*p)[1].get<double>(), (*p)[2].get<double>()};
+    }
+    out.push_back(std::move(item));
+  }
+  return out;
+}
+
+struct SceneLayout {
+  std::vector<SceneItem> objects, fixtures;
+  bool empty() const { return objects.empty() && fixtures.empty(); }
+};
+
+SceneLayout LayoutOf(const dataset::EpisodeMeta& m) { return {LayoutItems(m.raw, "objects"), LayoutItems(m.raw, "fixture_list")}; }
+
+bool IsSurfaceItem(const SceneItem& item) {
   for (const std::string* text : {&item.category, &item.name})
     for (const std::string& t : Tokens(*text))
       if (SurfaceWords().count(t)) return true;
@@ -283,7 +320,7 @@ bool IsSurfaceItem(const dataset::SceneItem& item) {
 
 // A layout item as a noun without article: its colour and category (else its cleaned name),
 // "red cube"; the colour is not repeated when the name already says it ("blue cube").
-std::string ItemNoun(const dataset::SceneItem& item) {
+std::string ItemNoun(const SceneItem& item) {
   std::string noun = NormaliseObjectName(item.category.empty() ? item.name : item.category);
   if (noun.empty()) noun = NormaliseObjectName(item.name);
   std::string color = NormaliseObjectName(item.color);
@@ -295,15 +332,13 @@ std::string ItemNoun(const dataset::SceneItem& item) {
 
 // Where a layout item is, seen from the robot: "near the robot on the left"; "" without a
 // position.
-std::string ItemPlace(const dataset::SceneItem& item, const KinematicOptions& options) {
+std::string ItemPlace(const SceneItem& item, const KinematicOptions& options) {
   if (!item.pos) return "";
   const auto& p = *item.pos;
   std::string depth = p[0] < options.near_far_x ? "near the robot" : "far from the robot";
   std::string side = std::abs(p[1]) <= options.centre_band_y ? "in the middle" : p[1] > 0 ? "on the left" : "on the right";
   return depth + " " + side;
 }
-
-bool HasLayout(const dataset::EpisodeMeta& m) { return !m.placed_objects.empty() || !m.placed_fixtures.empty(); }
 
 }  // namespace
 
@@ -336,11 +371,11 @@ std::string PickObject(const dataset::EpisodeMeta* metadata, const std::string& 
     }
     return best;
   };
-  if (HasLayout(*metadata)) {
+  if (const SceneLayout layout = LayoutOf(*metadata); !layout.empty()) {
     // With colours known the caption can say which cube: "the red cube", not "the cube".
     std::vector<std::string> objects, fixtures;
-    for (const auto& item : metadata->placed_objects) objects.push_back(ItemNoun(item));
-    for (const auto& item : metadata->placed_fixtures)
+    for (const auto& item : layout.objects) objects.push_back(ItemNoun(item));
+    for (const auto& item : layout.fixtures)
       if (!IsSurfaceItem(item)) fixtures.push_back(ItemNoun(item));
     std::string best = best_of(objects);
     if (best.empty()) best = best_of(fixtures);
@@ -373,20 +408,19 @@ std::string PickSurface(const dataset::EpisodeMeta* metadata) {
 
 namespace {
 
-// The layout caption (EpisodeMeta::placed_*): the objects on the surface with their colours and
+// The layout caption (EpisodeMeta::raw "objects" / "fixture_list"): the objects with their colours and
 // places, then the other fixtures; one sentence each (folded into one when max_sentences is 1).
-std::optional<std::string> DescribeLayout(const dataset::EpisodeMeta& m, int max_sentences,
-                                          const KinematicOptions& options) {
+std::optional<std::string> DescribeLayout(const SceneLayout& m, int max_sentences, const KinematicOptions& options) {
   constexpr size_t kMaxListed = 6;
   std::string surface;
   std::vector<std::string> objects, fixtures;
-  auto phrase = [&](const dataset::SceneItem& item) {
+  auto phrase = [&](const SceneItem& item) {
     std::string noun = ItemNoun(item);
     if (noun.empty()) return std::string();
     std::string place = ItemPlace(item, options);
     return WithArticle(noun) + (place.empty() ? "" : " " + place);
   };
-  for (const auto& item : m.placed_fixtures) {
+  for (const auto& item : m.fixtures) {
     if (IsSurfaceItem(item) && surface.empty()) {
       surface = NormaliseObjectName(item.category.empty() ? item.name : item.category);
       if (surface == "countertop") surface = "counter";
@@ -394,7 +428,7 @@ std::optional<std::string> DescribeLayout(const dataset::EpisodeMeta& m, int max
     }
     if (std::string p = phrase(item); !p.empty()) fixtures.push_back(p);
   }
-  for (const auto& item : m.placed_objects)
+  for (const auto& item : m.objects)
     if (std::string p = phrase(item); !p.empty()) objects.push_back(p);
   auto listed = [&](std::vector<std::string> items) {
     if (items.size() > kMaxListed) {
@@ -421,8 +455,8 @@ std::optional<std::string> DescribeLayout(const dataset::EpisodeMeta& m, int max
 std::optional<std::string> DescribeScene(const dataset::EpisodeMeta* metadata, int max_sentences,
                                          const KinematicOptions& options) {
   if (metadata == nullptr) return std::nullopt;
-  if (HasLayout(*metadata)) {
-    if (auto layout = DescribeLayout(*metadata, max_sentences, options)) return layout;
+  if (const SceneLayout layout = LayoutOf(*metadata); !layout.empty()) {
+    if (auto text = DescribeLayout(layout, max_sentences, options)) return text;
   }
   constexpr size_t kMaxListed = 6;
   std::vector<std::string> fixtures = DistinctNames(metadata->fixtures, 64);

@@ -21,7 +21,6 @@
 // dataset of any known format.
 #pragma once
 
-#include <array>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -117,25 +116,11 @@ struct LabelSpan {
   std::string label;
 };
 
-// One thing of an episode's scene with its colour and place, when the metadata records them
-// (`demian sample`'s ep_meta.json "objects" and "fixture_list"). Positions are metres in the
-// robot base frame: +x forward (away from the robot), +y left, +z up.
-struct SceneItem {
-  std::string name;      // e.g. "blue_cube"
-  std::string category;  // e.g. "cube"; "" when not given
-  std::string color;     // e.g. "blue"; "" when not given
-  std::optional<std::array<double, 3>> pos;
-};
-
 // Scene facts about an episode (RoboCasa ep_meta.json, MolmoBot obs_scene, ...).
 struct EpisodeMeta {
   std::string scene;                 // e.g. layout/style or room description; may be empty
   std::vector<std::string> objects;  // object names/categories
   std::vector<std::string> fixtures; // fixture names (counter, cabinet, ...)
-  // The layout, when the metadata gives it (empty otherwise, e.g. RoboCasa's own ep_meta):
-  // movable objects and fixtures (the support surface among them), in the metadata's order.
-  std::vector<SceneItem> placed_objects;
-  std::vector<SceneItem> placed_fixtures;
   nlohmann::json raw;                // the sidecar as read
 };
 

@@ -1,6 +1,5 @@
 #include "dataset/ep_meta.h"
 
-#include <algorithm>
 #include <set>
 #include <string>
 
@@ -44,28 +43,6 @@ EpisodeMeta ParseRoboCasaEpMeta(nlohmann::json j) {
       if (!name.empty()) m.objects.push_back(name);
     }
   }
-  // demian sample's layout lists: [{"name", "category", "color", "pos": [x, y, z]}].
-  auto items = [&j](const char* key) {
-    std::vector<SceneItem> out;
-    auto it = j.find(key);
-    if (it == j.end() || !it->is_array()) return out;
-    for (const auto& e : *it) {
-      if (!e.is_object()) continue;
-      SceneItem item;
-      item.name = StringAt(e, "name");
-      item.category = StringAt(e, "category");
-      item.color = StringAt(e, "color");
-      if (item.name.empty() && item.category.empty()) continue;
-      if (auto p = e.find("pos"); p != e.end() && p->is_array() && p->size() == 3 &&
-                                  std::all_of(p->begin(), p->end(), [](const nlohmann::json& v) { return v.is_number(); })) {
-        item.pos = std::array<double, 3>{(*p)[0].get<double>(), (*p)[1].get<double>(), (*p)[2].get<double>()};
-      }
-      out.push_back(std::move(item));
-    }
-    return out;
-  };
-  m.placed_objects = items("objects");
-  m.placed_fixtures = items("fixture_list");
   std::set<std::string> seen;
   auto add = [&](const std::string& f) {
     if (!f.empty() && seen.insert(f).second) m.fixtures.push_back(f);

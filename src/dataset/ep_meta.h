@@ -5,8 +5,7 @@
 // Lenient: collects what is there. scene = `scene` when a string, else "layout <layout_id>,
 // style <style_id>"; objects = object_cfgs[].info.cat (else .cat, .obj_groups, .name);
 // fixtures = fixture_refs values, then fixtures' keys (an object) or entries (strings, or
-// objects' `name`), distinct, in that order; placed_objects / placed_fixtures = the entries of
-// `objects` / `fixture_list` (demian sample's layout: name, category, color, pos), when present. A JSON string holding JSON (double-encoded by some
+// objects' `name`), distinct, in that order. A JSON string holding JSON (double-encoded by some
 // exporters) is decoded first. raw = the document as given. Never throws.
 //
 // Thread-safety: a pure function.

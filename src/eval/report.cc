@@ -482,9 +482,11 @@ std::string SignedShort(double v) {
   return s;
 }
 
-// "+.80 [+.47, +.80]": the paired difference and its 95% interval.
+// "+.80 [+.47, +.80]": the paired difference (rounded half up, as every value) and its 95%
+// interval rounded outwards, so the printed interval holds the printed difference.
 std::string PairedText(const PairedComparison& p) {
-  return FormatSigned(p.difference) + " [" + SignedShort(p.low) + ", " + SignedShort(p.high) + "]";
+  const double low = std::floor(p.low * 100 + 1e-9) / 100, high = std::ceil(p.high * 100 - 1e-9) / 100;
+  return FormatSigned(p.difference) + " [" + SignedShort(low) + ", " + SignedShort(high) + "]";
 }
 
 // What may be said of a paired difference: only an interval that excludes 0 is a difference.

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <map>
 #include <set>
 #include <tuple>
@@ -318,6 +319,180 @@ TEST(Report, WilsonIntervalsOfEpisodeCounts) {
   EXPECT_NE(md.find("Wilson"), std::string::npos);
   EXPECT_NE(md.find("| (all) | Baseline | 1/4 [0.05, 0.70] | 3/4 [0.30, 0.95] | 4/8 [0.22, 0.78] |"), std::string::npos) << md;
   EXPECT_EQ(ReportToJson(*report)["blocks"][0]["rows"][0]["cells"][2]["trials"], 8);
+}
+
+// Per-episode results on the sample suite's layouts (seeds 0-1 x episodes 0-9 = 20 per task and
+// condition): on pick_red_green the baseline succeeds on 2 layouts and Physical Motion on 18
+// (the same 2 among them), on open_drawer 10 vs 11 (the same 10 among them); the learned
+// instructor does what the baseline does.
+std::string PairedCsv() {
+  const std::string pick = "pick up the red cube and place it on the green pad", drawer = "open the drawer";
+  std::string csv = "task,condition,seed,episode,success\n";
+  auto rows = [&](const std::string& task, const std::string& condition, int successes) {
+    for (int i = 0; i < 20; ++i)
+      csv += "\"" + task + "\"," + condition + "," + std::to_string(i / 10) + "," + std::to_string(i % 10) + "," +
+             (i < successes ? "1" : "0") + "\n";
+  };
+  rows(pick, "baseline", 2);
+  rows(pick, "physical_motion", 18);
+  rows(pick, "learned_instructor", 2);
+  rows(drawer, "baseline", 10);
+  rows(drawer, "physical_motion", 11);
+  rows(drawer, "learned_instructor", 10);
+  return csv;
+}
+
+TEST(Report, PairedDifferencesFromBaselineOnTheSameLayouts) {
+  auto results = ParseResultsCsv(PairedCsv(), "paired.csv");
+  ASSERT_TRUE(results.ok()) << results.status().ToString();
+  auto report = BuildReport(*results, BuiltIn("sample"));
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  const ReportBlock& b = report->blocks[0];
+  ASSERT_EQ(report->columns.size(), 3u);  // pick_red_green, open_drawer, Avg.
+  ASSERT_EQ(b.rows.size(), 3u);
+  const ReportRow& pm = b.rows[1];
+  ASSERT_EQ(pm.condition, "physical_motion");
+  EXPECT_FALSE(b.rows[0].cells[0].paired.has_value());  // the baseline is not compared with itself
+
+  // 18/20 vs 2/20 on the same layouts: 16 discordant pairs, all in favour: detectable. The exact
+  // interval: q_lo = 0.025^(1/16), difference in (16/20) (2 q - 1) = [.47, .80].
+  ASSERT_TRUE(pm.cells[0].paired.has_value());
+  const PairedComparison& clear = *pm.cells[0].paired;
+  EXPECT_EQ(clear.pairs, 20);
+  EXPECT_EQ(clear.better, 16);
+  EXPECT_EQ(clear.worse, 0);
+  EXPECT_EQ(clear.difference, Ratio(16, 20));
+  EXPECT_NEAR(clear.low, 0.8 * (2 * std::pow(0.025, 1.0 / 16) - 1), 1e-6);
+  EXPECT_NEAR(clear.high, 0.8, 1e-6);
+  EXPECT_NEAR(clear.p_value, 2 * std::pow(0.5, 16), 1e-9);
+  EXPECT_TRUE(clear.Detectable());
+
+  // 11/20 vs 10/20: one discordant pair: the interval [-.0475, .05] covers 0.
+  const PairedComparison& none = *pm.cells[1].paired;
+  EXPECT_EQ(none.better, 1);
+  EXPECT_EQ(none.worse, 0);
+  EXPECT_EQ(none.difference, Ratio(1, 20));
+  EXPECT_NEAR(none.low, (2 * 0.025 - 1) / 20, 1e-6);
+  EXPECT_NEAR(none.high, 0.05, 1e-6);
+  EXPECT_NEAR(none.p_value, 1.0, 1e-12);
+  EXPECT_FALSE(none.Detectable());
+
+  // Avg. pools the 40 pairs (17 better, 0 worse).
+  EXPECT_EQ(pm.cells[2].paired->pairs, 40);
+  EXPECT_EQ(pm.cells[2].paired->better, 17);
+  EXPECT_TRUE(pm.cells[2].paired->Detectable());
+  // The learned instructor does what the baseline does: no discordant pair, no difference.
+  const ReportRow& learned = b.rows[2];
+  ASSERT_EQ(learned.condition, "learned_instructor");
+  EXPECT_EQ(learned.cells[2].paired->better + learned.cells[2].paired->worse, 0);
+  EXPECT_FALSE(learned.cells[2].paired->Detectable());
+  // The oracle is compared through the rows it took (Physical Motion on both tasks).
+  EXPECT_EQ(b.oracle_sources[0], "physical_motion");
+  EXPECT_EQ(b.oracle.cells[2].paired->better, 17);
+
+  const std::string md = ReportToMarkdown(*report);
+  EXPECT_NE(md.find("exact McNemar"), std::string::npos) << md;
+  // Beside every row of Table 1: its Avg. difference, interval and verdict.
+  EXPECT_NE(md.find("| Physical Motion | **_.90_** | **_.55_** | **_.73_** | +.43 [+.25, +.43], higher than Baseline |"),
+            std::string::npos)
+      << md;
+  EXPECT_NE(md.find("| w/ learned instructor | .10 | .50 | .30 | +.00 [+.00, +.00], no detectable difference |"),
+            std::string::npos)
+      << md;
+  EXPECT_NE(md.find("| (all) | Physical Motion | +.80 [+.47, +.80] | +.05 [-.05, +.05] n.d. | +.43 [+.25, +.43] |"), std::string::npos) << md;
+  EXPECT_NE(md.find("- (all), Physical Motion vs Baseline (Avg.): +.43 [+.25, +.43] over 40 paired episodes (17 better, "
+                    "0 worse; p < 0.001): higher than Baseline"),
+            std::string::npos)
+      << md;
+  // A difference whose interval covers 0 is never called an effect.
+  EXPECT_EQ(md.find("effect"), std::string::npos) << md;
+
+  const auto j = ReportToJson(*report);
+  EXPECT_NE(j["paired_method"].get<std::string>().find("McNemar"), std::string::npos);
+  const auto& cell = j["blocks"][0]["rows"][1]["cells"][1]["paired"];
+  EXPECT_EQ(cell["verdict"], "no detectable difference");
+  EXPECT_EQ(cell["detectable"], false);
+  EXPECT_EQ(cell["pairs"], 20);
+  EXPECT_EQ(j["blocks"][0]["rows"][1]["cells"][0]["paired"]["verdict"], "higher than Baseline");
+  EXPECT_TRUE(j["blocks"][0]["oracle"]["cells"][0].contains("paired"));
+}
+
+TEST(Report, PairedMcNemarEdgeCases) {
+  PairedComparison none = PairedMcNemar(10, 0, 0);
+  EXPECT_EQ(none.difference, Ratio(0, 1));
+  EXPECT_FALSE(none.Detectable());
+  EXPECT_EQ(none.p_value, 1.0);
+  // Symmetric: swapping better and worse mirrors the interval.
+  PairedComparison up = PairedMcNemar(30, 9, 2), down = PairedMcNemar(30, 2, 9);
+  EXPECT_NEAR(up.low, -down.high, 1e-9);
+  EXPECT_NEAR(up.high, -down.low, 1e-9);
+  EXPECT_NEAR(up.p_value, down.p_value, 1e-12);
+  // 9 vs 2 of 11 discordant: two-sided exact p = 2 P(X <= 2 | 11, 1/2) = 2 * 67/2048.
+  EXPECT_NEAR(up.p_value, 2 * 67.0 / 2048, 1e-9);
+  EXPECT_EQ(up.Detectable(), up.p_value < 0.05);
+  // Rows without seed/episode columns cannot be paired.
+  auto results = ParseResultsCsv("task,condition,successes,trials\nT,baseline,2,20\nT,arm_pose,18,20\n", "c.csv");
+  ASSERT_TRUE(results.ok());
+  auto report = BuildReport(*results, DefaultSuite());
+  ASSERT_TRUE(report.ok());
+  EXPECT_FALSE(report->blocks[0].rows[1].cells[0].paired.has_value());
+  EXPECT_EQ(ReportToMarkdown(*report).find("Paired differences"), std::string::npos);
+}
+
+TEST(Report, AColumnWhereEveryContenderTiesIsNotMarked) {
+  // T: every row 0/4 (all tie: no marker); U: arm_pose alone best.
+  std::string csv = "task,condition,seed,episode,success\n";
+  for (const char* c : {"baseline", "physical_motion", "arm_pose", "instructor"})
+    for (int e = 0; e < 4; ++e) {
+      csv += std::string("T,") + c + ",0," + std::to_string(e) + ",0\n";
+      csv += std::string("U,") + c + ",0," + std::to_string(e) + "," + (std::string(c) == "arm_pose" && e < 2 ? "1" : "0") + "\n";
+    }
+  auto results = ParseResultsCsv(csv, "t.csv");
+  ASSERT_TRUE(results.ok()) << results.status().ToString();
+  auto report = BuildReport(*results, DefaultSuite());
+  ASSERT_TRUE(report.ok());
+  for (const auto& r : report->blocks[0].rows) {
+    EXPECT_FALSE(r.cells[0].underline || r.cells[0].bold) << r.condition;
+    EXPECT_EQ(r.cells[1].underline, r.condition == "arm_pose") << r.condition;
+    EXPECT_EQ(r.cells[1].bold, r.condition == "arm_pose") << r.condition;
+  }
+  // Composite: a metric where every configuration ties is not bold either.
+  auto comp = ParseResultsCsv("task,condition,sr,phase1\nT1,ours-fix,0.5,0.75\nT1,baseline-fix,0.5,0.25\n", "c.csv");
+  ASSERT_TRUE(comp.ok());
+  auto creport = BuildCompositeReport(*comp, BuiltIn("composite"));
+  ASSERT_TRUE(creport.ok());
+  const CompositeBlock& cb = creport->blocks[0];
+  EXPECT_EQ(cb.metrics.back(), "full-task");
+  for (bool bold : cb.bold.back()) EXPECT_FALSE(bold);
+  EXPECT_TRUE(cb.bold[0][0] != cb.bold[0][1]);
+}
+
+TEST(Report, SampleSuiteNamesTasksShortAndKeepsTheLegend) {
+  auto results = ParseResultsCsv(PairedCsv(), "paired.csv");
+  ASSERT_TRUE(results.ok());
+  auto report = BuildReport(*results, BuiltIn("sample"));
+  ASSERT_TRUE(report.ok());
+  EXPECT_EQ(report->columns[0].header, "pick_red_green");
+  EXPECT_EQ(report->columns[0].name, "pick up the red cube and place it on the green pad");
+  EXPECT_EQ(report->columns[1].header, "open_drawer");
+  const std::string md = ReportToMarkdown(*report);
+  EXPECT_NE(md.find("| Condition | pick\\_red\\_green | open\\_drawer | Avg. |"), std::string::npos) << md;
+  // The full texts appear once, in the legend, not in the tables' headers.
+  EXPECT_NE(md.find("Tasks: `pick_red_green` = pick up the red cube and place it on the green pad; `open_drawer` = "
+                    "open the drawer."),
+            std::string::npos)
+      << md;
+  size_t first = md.find("pick up the red cube");
+  EXPECT_EQ(md.find("pick up the red cube", first + 1), std::string::npos) << md;
+  const auto j = ReportToJson(*report);
+  EXPECT_EQ(j["columns"][0]["header"], "pick_red_green");
+  EXPECT_EQ(j["legend"][0]["name"], "pick_red_green");
+  // Composite suites borrow the sample suite's names (tasks_from).
+  auto comp = LoadSuite("sample-composite");
+  ASSERT_TRUE(comp.ok()) << comp.status().ToString();
+  EXPECT_EQ(TaskLabel(*comp, "open the drawer, then press the button"), "drawer_then_button");
+  EXPECT_EQ(TaskLabel(*comp, "open the drawer/Std"), "open_drawer/Std");
+  EXPECT_EQ(TaskLabel(*comp, "unknown task"), "unknown task");
 }
 
 TEST(Suite, BadSuitesAreRejected) {

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <cstring>
 
@@ -82,6 +83,82 @@ TEST(Svg, HeatmapIsWellFormedAndHoldsTheData) {
   testing::TempDir dir;
   testing::WriteFile(dir / "h.svg", svg);
   ParsesWithPython(dir / "h.svg");
+}
+
+// The root's width and height attributes.
+std::pair<double, double> SvgSize(const std::string& svg) {
+  auto attr = [&](const std::string& name) {
+    size_t at = svg.find(" " + name + "=\"", svg.find("<svg"));
+    return at == std::string::npos ? 0.0 : std::stod(svg.substr(at + name.size() + 3));
+  };
+  return {attr("width"), attr("height")};
+}
+
+std::string Unescape(std::string s) {
+  for (auto [entity, c] : std::vector<std::pair<std::string, std::string>>{
+           {"&lt;", "<"}, {"&gt;", ">"}, {"&quot;", "\""}, {"&apos;", "'"}, {"&amp;", "&"}})
+    for (size_t at = s.find(entity); at != std::string::npos; at = s.find(entity, at + 1)) s.replace(at, entity.size(), c);
+  return s;
+}
+
+// Every rotated column header of a heatmap lies inside the viewBox: a header set at (x, y) rotated
+// by -60 degrees with estimated length L reaches up to y - L sin 60 - ascent cos 60 and right to
+// x + L cos 60 + descent sin 60. Returns how many headers were checked.
+size_t ExpectHeadersInside(const std::string& svg) {
+  auto [width, height] = SvgSize(svg);
+  EXPECT_GT(width, 0);
+  EXPECT_GT(height, 0);
+  size_t checked = 0;
+  const std::string open = "<text class=\"column-header\" transform=\"translate(";
+  for (size_t at = svg.find(open); at != std::string::npos; at = svg.find(open, at + 1)) {
+    size_t p = at + open.size();
+    double x = std::stod(svg.substr(p));
+    double y = std::stod(svg.substr(svg.find(',', p) + 1));
+    EXPECT_NE(svg.substr(p, svg.find('>', p) - p).find("rotate(-60)"), std::string::npos);
+    size_t text_from = svg.find('>', p) + 1;
+    std::string text = Unescape(svg.substr(text_from, svg.find("</text>", text_from) - text_from));
+    const double font = 11, length = TextWidthEstimate(text, font);
+    const double top = y - length * std::sin(M_PI / 3) - 0.8 * font * std::cos(M_PI / 3);
+    const double right = x + length * std::cos(M_PI / 3) + 0.25 * font * std::sin(M_PI / 3);
+    EXPECT_GE(top, 0) << "'" << text << "' leaves the top of the SVG";
+    EXPECT_LE(right, width) << "'" << text << "' leaves the right of the SVG";
+    EXPECT_GE(x - 0.8 * font, 0);
+    ++checked;
+  }
+  return checked;
+}
+
+TEST(Svg, HeatmapHeadersFitInsideTheViewBox) {
+  // Full-sentence task names without a legend (the default suite): the longest header, 56
+  // characters (about 340 px high once rotated; the old layout capped the band at 150 px), must
+  // still fit; under the sample suite the headers are the short names.
+  const std::vector<std::string> tasks = {"pick up the blue cube and place it on the yellow pad",
+                                          "open the drawer, press the button, then close the drawer", "open the drawer"};
+  std::string csv = "task,condition,seed,episode,success\n";
+  for (const auto& t : tasks)
+    for (const char* c : {"baseline", "physical_motion", "w/ learned instructor"})
+      for (int e = 0; e < 3; ++e) csv += "\"" + t + "\"," + c + ",0," + std::to_string(e) + "," + (e == 0 ? "1" : "0") + "\n";
+  auto results = ParseResultsCsv(csv, "r.csv");
+  ASSERT_TRUE(results.ok()) << results.status().ToString();
+  auto report = BuildReport(*results, DefaultSuite());
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  std::string svg = HeatmapSvg(*report, 0);
+  EXPECT_TRUE(WellFormed(svg));
+  EXPECT_EQ(ExpectHeadersInside(svg), 4u);  // three tasks and Avg.
+  EXPECT_GT(SvgSize(svg).second, 56 * 6.0 * std::sin(M_PI / 3));  // tall enough for the sentence
+
+  auto suite = LoadSuite(testing::SourceDir() + "/suites/sample.json");
+  ASSERT_TRUE(suite.ok());
+  auto named = BuildReport(*results, *suite);
+  ASSERT_TRUE(named.ok());
+  std::string short_svg = HeatmapSvg(*named, 0);
+  EXPECT_EQ(ExpectHeadersInside(short_svg), 4u);
+  EXPECT_NE(short_svg.find(">pick_blue_yellow</text>"), std::string::npos);
+  EXPECT_NE(short_svg.find(">open_press_close</text>"), std::string::npos);
+  EXPECT_EQ(short_svg.find(">pick up the blue cube"), std::string::npos);
+  EXPECT_LT(SvgSize(short_svg).second, SvgSize(svg).second);
+  // The paper's CamelCase names too.
+  EXPECT_EQ(ExpectHeadersInside(HeatmapSvg(PaperReport(), 0)), PaperReport().columns.size());
 }
 
 TEST(Svg, AveragesBarChart) {
