@@ -10,9 +10,15 @@
 
 #include <nlohmann/json.hpp>
 
+#include "backend/kinematic.h"
+#include "dataset/ep_meta.h"
+#include "rollout/ground_truth.h"
 #include "rollout/harness.h"
 #include "rollout/protocol.h"
 #include "rollout/reference_policy.h"
+#include "sample/sample.h"
+#include "sample/scene.h"
+#include "sample/sim.h"
 #include "sample/tasks.h"
 #include "serve/openpi_codec.h"
 #include "serve/proxy.h"
@@ -156,7 +162,10 @@ TEST(Eval, ScriptedExpertSolvesEveryAtomicTask) {
   // The CSV is the per-episode shape `demian report` reads.
   auto report = demian::testing::RunDemian({"report", summary->csv, "--suite", "sample", "--format", "md"});
   EXPECT_EQ(report.exit_code, 0) << report.err;
-  EXPECT_NE(report.out.find("pick up the blue cube and place it on the yellow pad"), std::string::npos) << report.out;
+  // Columns are the suite's short names; the legend keeps the full text.
+  EXPECT_NE(report.out.substr(0, report.out.find("\n|---")).find(" pick\\_blue\\_yellow |"), std::string::npos) << report.out;
+  EXPECT_NE(report.out.find("`pick_blue_yellow` = pick up the blue cube and place it on the yellow pad"), std::string::npos)
+      << report.out;
   EXPECT_NE(report.out.find("| Baseline | **_1.00_** |"), std::string::npos) << report.out;
 }
 
@@ -399,6 +408,35 @@ TEST(Eval, GroundTruthInjectionAppendsTheKinematicAnnotation) {
   EXPECT_TRUE(p.starts_with("press the button ")) << p;
   EXPECT_GT(p.size(), std::string("press the button ").size() + 10) << p;
   EXPECT_TRUE(lines[0]["success"].get<bool>());
+}
+
+// Eval-time annotations are worded as training-time ones: the scene caption of the expert's run
+// on a test layout equals the caption of the ep_meta.json `demian sample` writes for that layout
+// (read back as the LeRobot reader does), and names the cube's and the pad's colours.
+TEST(GroundTruth, SceneCaptionOfTheTestLayoutMatchesTheSampleMetadata) {
+  auto gt = GroundTruth::Create();
+  ASSERT_TRUE(gt.ok()) << gt.status().ToString();
+  auto sim = sample::Simulator::Create(32, 32);
+  ASSERT_TRUE(sim.ok()) << sim.status().ToString();
+  const auto& suite = Suite();
+  int k = -1;
+  for (size_t i = 0; i < suite.atomic.size(); ++i)
+    if (suite.atomic[i].name == "pick_blue_yellow") k = static_cast<int>(i);
+  ASSERT_GE(k, 0);
+  const sample::AtomicTask& task = suite.atomic[k];
+  const sample::Layout layout = sample::MakeLayout(7, 3, sample::NeedsOf({&task}));
+  auto caption = gt->Annotate(*sim, task, k, layout, 10, "scene_composition");
+  ASSERT_TRUE(caption.ok()) << caption.status().ToString();
+  EXPECT_NE(caption->find("blue cube"), std::string::npos) << *caption;
+  EXPECT_NE(caption->find("yellow pad"), std::string::npos) << *caption;
+  EXPECT_NE(caption->find("near the robot"), std::string::npos) << *caption;
+  // What `demian sample` writes for the same layout, parsed from its text as the reader does.
+  const auto written = nlohmann::json::parse(sample::EpisodeMetaJson(3, k, task, layout).dump(2));
+  const dataset::EpisodeMeta meta = dataset::ParseRoboCasaEpMeta(written);
+  EXPECT_EQ(*caption, backend::DescribeScene(&meta, 2).value_or("")) << *caption;
+  auto reasoning = gt->Annotate(*sim, task, k, layout, 10, "reasoning");
+  ASSERT_TRUE(reasoning.ok()) << reasoning.status().ToString();
+  EXPECT_NE(reasoning->find("the blue cube"), std::string::npos) << *reasoning;
 }
 
 TEST(Eval, SlowPolicyFailsTheEpisodeAfterOneRetryWithoutStalling) {
