@@ -7,7 +7,9 @@
 //             kGrid) or `keypoints` spatial-softmax keypoints (encoder kKeypoints, robomimic's
 //             design: each token is a learned embedding of the keypoint's expected image
 //             coordinates); one proprioceptive state token (with history = 1 it also reads
-//             the state of history_stride frames earlier: the previous request's); 1 +
+//             the state of history_stride frames earlier: the previous request's; with
+//             action_history = 1 also the previous request's action chunk, relative to the
+//             current state like the targets, and a flag that is 0 when there is none); 1 +
 //             task_tokens task tokens (<bos> + the task's words) and caption_tokens annotation
 //             tokens, under a bidirectional transformer (layers x heads, width `width`);
 //   suffix  = `horizon` action tokens (the noisy chunk + a sinusoidal flow-matching time
@@ -19,7 +21,7 @@
 // Actions: the first relative_dims action dimensions are predicted relative to the same state
 // dimensions at the observation (target - current end effector, as openpi's delta actions); the
 // rest (the gripper) stay absolute. Fields added after the first checkpoints (encoder,
-// keypoints, history, history_stride, relative_dims) default, when a config.json lacks them, to
+// keypoints, history, history_stride, action_history, relative_dims) default, when a config.json lacks them, to
 // what those checkpoints were: grid encoder, no history, absolute actions.
 //
 // Thread-safety: a value type.
@@ -53,8 +55,11 @@ struct ModelConfig {
   int keypoints = 16;      // per camera, encoder kKeypoints
   int history = 0;         // 1: the state token also reads the state history_stride frames earlier
   int history_stride = 8;  // = the client's replan interval (demian eval --replan-steps, default 8)
+  int action_history = 0;  // 1: the state token also reads the previous request's action chunk
   int relative_dims = 0;   // leading action dims predicted relative to the same state dims
 
+  // Width of the state token's input: the state, its history, the previous chunk and its flag.
+  int state_input() const { return state_dim * (1 + history) + action_history * (horizon * action_dim + 1); }
   int image_tokens() const { return encoder == kKeypoints ? keypoints : image_grid * image_grid; }
   int prefix_length() const { return cameras * image_tokens() + 1 + 1 + task_tokens + caption_tokens; }
   nlohmann::json ToJson() const;

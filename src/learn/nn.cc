@@ -117,7 +117,7 @@ VlaImpl::VlaImpl(const ModelConfig& c) : config_(c) {
   camera_embedding_ = register_parameter("camera_embedding", torch::randn({c.cameras, w}) * 0.02);
   text_position_ = register_parameter("text_position", torch::randn({1 + c.task_tokens + c.caption_tokens, w}) * 0.02);
   segment_embedding_ = register_parameter("segment_embedding", torch::randn({4, w}) * 0.02);
-  state_in_ = register_module("state_in", torch::nn::Linear(c.state_dim * (1 + c.history), w));
+  state_in_ = register_module("state_in", torch::nn::Linear(c.state_input(), w));
   prefix_layers_ = register_module("prefix_layers", torch::nn::ModuleList());
   expert_layers_ = register_module("expert_layers", torch::nn::ModuleList());
   for (int l = 0; l < c.layers; ++l) {
@@ -254,6 +254,26 @@ int64_t HistoryFrame(const Demos& d, int64_t f, int stride) {
   return std::max(first, f - stride);
 }
 
+void PreviousChunk(const Demos& d, const CheckpointMeta& meta, int64_t f, float* out) {
+  const auto& c = meta.model;
+  const int64_t n = static_cast<int64_t>(c.horizon) * c.action_dim;
+  std::fill(out, out + n + 1, 0.f);
+  const int64_t ep = d.episode_of[static_cast<size_t>(f)];
+  const int64_t first = d.episode_start[static_cast<size_t>(ep)];
+  const int64_t last = first + d.episode_length[static_cast<size_t>(ep)] - 1;
+  const int64_t p = f - c.history_stride;
+  if (p < first) return;
+  for (int64_t j = 0; j < c.horizon; ++j) {
+    const int64_t g = std::min(p + j, last);
+    for (int k = 0; k < c.action_dim; ++k) {
+      float a = d.action[static_cast<size_t>(g * d.action_dim + k)];
+      if (k < c.relative_dims) a -= d.state[static_cast<size_t>(f * d.state_dim + k)];
+      out[j * c.action_dim + k] = (a - meta.norm.action_mean[static_cast<size_t>(k)]) / meta.norm.action_std[static_cast<size_t>(k)];
+    }
+  }
+  out[n] = 1.f;
+}
+
 Batch BatchBuilder::Sample(uint64_t seed, int64_t step, int batch) const {
   std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + static_cast<uint64_t>(step) * 0xBF58476D1CE4E5B9ull + 1);
   std::vector<int64_t> frames(static_cast<size_t>(batch));
@@ -273,7 +293,7 @@ Batch BatchBuilder::Frames(const std::vector<int64_t>& frames, const std::vector
   const int64_t sd = c.state_dim, ad = c.action_dim, h = c.horizon;
   const size_t per_image = static_cast<size_t>(s * s * 3);
   Batch out;
-  const int64_t sw = sd * (1 + c.history);
+  const int64_t sw = c.state_input();
   out.images = torch::empty({b, cams, s, s, 3}, torch::kUInt8);
   out.state = torch::empty({b, sw}, torch::kFloat32);
   out.task = torch::empty({b, 1 + c.task_tokens}, torch::kInt64);
@@ -312,6 +332,7 @@ Batch BatchBuilder::Frames(const std::vector<int64_t>& frames, const std::vector
       for (int64_t k = 0; k < sd; ++k)
         st[i * sw + sd + k] = (demos_.state[static_cast<size_t>(p * sd + k)] - norm.state_mean[k]) / norm.state_std[k];
     }
+    if (c.action_history) PreviousChunk(demos_, meta_, f, st + i * sw + sd * (1 + c.history));
     for (int64_t j = 0; j < h; ++j) {
       TargetRow(demos_, c.relative_dims, f, j, row.data());
       for (int64_t k = 0; k < ad; ++k)
@@ -325,7 +346,8 @@ Batch BatchBuilder::Frames(const std::vector<int64_t>& frames, const std::vector
 }
 
 Batch ObservationBatch(const CheckpointMeta& meta, const std::vector<Image>& images, const std::vector<float>& state,
-                       const std::vector<float>& previous_state, const std::string& prompt, PromptTokens* tokens) {
+                       const std::vector<float>& previous_state, const std::vector<float>& previous_actions,
+                       const std::string& prompt, PromptTokens* tokens) {
   const auto& c = meta.model;
   const int64_t s = c.image_size, cams = c.cameras, sd = c.state_dim;
   const std::vector<float>& prev = previous_state.size() == static_cast<size_t>(sd) ? previous_state : state;
@@ -334,11 +356,22 @@ Batch ObservationBatch(const CheckpointMeta& meta, const std::vector<Image>& ima
   for (int64_t k = 0; k < cams; ++k)
     std::memcpy(out.images.data_ptr<uint8_t>() + k * s * s * 3, images[static_cast<size_t>(k)].rgb.data(),
                 static_cast<size_t>(s * s * 3));
-  out.state = torch::empty({1, sd * (1 + c.history)}, torch::kFloat32);
+  out.state = torch::zeros({1, c.state_input()}, torch::kFloat32);
+  float* st = out.state.data_ptr<float>();
   for (int64_t k = 0; k < sd; ++k) {
-    out.state.data_ptr<float>()[k] = (state[static_cast<size_t>(k)] - meta.norm.state_mean[k]) / meta.norm.state_std[k];
-    if (c.history)
-      out.state.data_ptr<float>()[sd + k] = (prev[static_cast<size_t>(k)] - meta.norm.state_mean[k]) / meta.norm.state_std[k];
+    st[k] = (state[static_cast<size_t>(k)] - meta.norm.state_mean[k]) / meta.norm.state_std[k];
+    if (c.history) st[sd + k] = (prev[static_cast<size_t>(k)] - meta.norm.state_mean[k]) / meta.norm.state_std[k];
+  }
+  const size_t chunk = static_cast<size_t>(c.horizon) * c.action_dim;
+  if (c.action_history && previous_actions.size() == chunk) {
+    float* pa = st + sd * (1 + c.history);
+    for (size_t i = 0; i < chunk; ++i) {
+      const size_t k = i % static_cast<size_t>(c.action_dim);
+      float a = previous_actions[i];
+      if (static_cast<int>(k) < c.relative_dims) a -= state[k];
+      pa[i] = (a - meta.norm.action_mean[k]) / meta.norm.action_std[k];
+    }
+    pa[chunk] = 1.f;
   }
   PromptTokens t = TokenizePrompt(meta.vocab, SplitPrompt(prompt, meta.tasks), c);
   out.task = torch::tensor(t.task, torch::kInt64).unsqueeze(0);

@@ -71,8 +71,9 @@ torch::Tensor LayerForward(LayerImpl& layer, const torch::Tensor& x, const torch
 // One batch of model inputs (token ids already padded with Vocab::kPad).
 struct Batch {
   torch::Tensor images;    // uint8 [B, cameras, S, S, 3]
-  torch::Tensor state;     // float [B, state_dim * (1 + history)], normalised: now, then (history)
-                           // history_stride frames earlier
+  torch::Tensor state;     // float [B, config.state_input()], normalised: now, then (history)
+                           // history_stride frames earlier, then (action_history) the previous
+                           // chunk (horizon x action_dim, normalised as targets) and its flag
   torch::Tensor task;      // int64 [B, 1 + task_tokens]: <bos> + task words
   torch::Tensor caption;   // int64 [B, caption_tokens]: annotation words
   torch::Tensor actions;   // float [B, horizon, action_dim], normalised (training only)
@@ -162,14 +163,22 @@ void TargetRow(const Demos& demos, int relative_dims, int64_t f, int64_t j, floa
 // The history frame of `f`: f - stride, clamped to the episode's first frame.
 int64_t HistoryFrame(const Demos& demos, int64_t f, int stride);
 
+// The previous request's chunk as the model sees it at frame f: the demonstration's actions
+// f - stride .. f - stride + horizon - 1 (clamped to the episode), relative to frame f's state
+// and normalised like the targets, then a flag of 1; all zeros (flag 0) when f - stride is
+// before the episode's first frame (a client's first request has no previous chunk).
+// `out` has horizon * action_dim + 1 values.
+void PreviousChunk(const Demos& demos, const CheckpointMeta& meta, int64_t f, float* out);
+
 // A batch of one observation as a client sends it: images already shrunk to the model's size
 // (one per camera, in checkpoint order), the raw state (normalised here) and, for a model with
 // history, the previous request's raw state (empty: the current one, as at an episode's first
-// frame), the prompt split by the checkpoint's tasks. `tokens`, when given, receives the
-// prompt's tokens.
+// frame), for a model with action history the previous reply's chunk in absolute units
+// (horizon x action_dim; empty: none), the prompt split by the checkpoint's tasks. `tokens`, when
+// given, receives the prompt's tokens.
 Batch ObservationBatch(const CheckpointMeta& meta, const std::vector<Image>& images, const std::vector<float>& state,
-                       const std::vector<float>& previous_state, const std::string& prompt,
-                       PromptTokens* tokens = nullptr);
+                       const std::vector<float>& previous_state, const std::vector<float>& previous_actions,
+                       const std::string& prompt, PromptTokens* tokens = nullptr);
 
 // LibTorch's intra-op threads = ResolveThreads(threads), OpenBLAS's pool one thread, and
 // KeepFreedMemory (learn/runtime.h). Process-wide.

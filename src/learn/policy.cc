@@ -71,6 +71,9 @@ Result<PolicyOutput> Policy::Infer(const Observation& obs, bool want_attention) 
   if (!obs.previous_state.empty() && obs.previous_state.size() != obs.state.size())
     return Status::InvalidArgument("the previous state has " + std::to_string(obs.previous_state.size()) +
                                    " values, the state " + std::to_string(obs.state.size()));
+  if (!obs.previous_actions.empty() && obs.previous_actions.size() != static_cast<size_t>(c.horizon * c.action_dim))
+    return Status::InvalidArgument("the previous actions have " + std::to_string(obs.previous_actions.size()) +
+                                   " values, a chunk " + std::to_string(c.horizon * c.action_dim));
   std::vector<Image> small;
   for (const auto& im : obs.images)
     small.push_back(im.width == c.image_size && im.height == c.image_size ? im : DownscaleImage(im, c.image_size));
@@ -82,7 +85,7 @@ Result<PolicyOutput> Policy::Infer(const Observation& obs, bool want_attention) 
   try {
     torch::NoGradGuard no_grad;
     PromptTokens tokens;
-    Batch batch = ObservationBatch(meta, small, obs.state, obs.previous_state, obs.prompt, &tokens);
+    Batch batch = ObservationBatch(meta, small, obs.state, obs.previous_state, obs.previous_actions, obs.prompt, &tokens);
     Prefix prefix = impl_->model->EncodePrefix(batch);
     auto gen = at::detail::createCPUGenerator(impl_->options.seed);
     auto noise = torch::randn({1, c.horizon, c.action_dim}, gen, torch::kFloat32);

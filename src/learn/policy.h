@@ -46,6 +46,9 @@ struct Observation {
   // episode, which the model was trained to see as the state history_stride frames earlier;
   // empty at an episode's first request (the current state stands in, as in training).
   std::vector<float> previous_state;
+  // For a model with action history (config action_history = 1): the previous reply's actions
+  // (horizon x action_dim, absolute, as returned); empty at an episode's first request.
+  std::vector<float> previous_actions;
   std::string prompt;
 };
 

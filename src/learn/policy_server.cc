@@ -125,17 +125,20 @@ class VlaSession : public serve::OpenpiSession {
   explicit VlaSession(Policy& policy) : policy_(policy) {}
   Result<std::string> Answer(std::string_view request) override {
     DEMIAN_ASSIGN_OR_RETURN(auto parsed, ParseObservation(request, policy_.meta()));
-    // A model with history sees the previous request's state: one connection is one episode
-    // (demian eval and demian serve open one per episode).
+    // A model with history sees the previous request's state and reply: one connection is one
+    // episode (demian eval and demian serve open one per episode).
     parsed.observation.previous_state = previous_state_;
+    parsed.observation.previous_actions = previous_actions_;
     DEMIAN_ASSIGN_OR_RETURN(auto out, policy_.Infer(parsed.observation, parsed.attention));
     previous_state_ = parsed.observation.state;
+    previous_actions_ = out.actions;
     return Reply(out, parsed.observation.prompt);
   }
 
  private:
   Policy& policy_;
-  std::vector<float> previous_state_;  // empty before the first answered request
+  std::vector<float> previous_state_;    // empty before the first answered request
+  std::vector<float> previous_actions_;  // the last reply's chunk
 };
 
 }  // namespace

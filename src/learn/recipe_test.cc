@@ -52,7 +52,7 @@ TEST(RecipeTest, OlderConfigsKeepTheirModel) {
 }
 
 // Identity normalisation, so the batch holds the raw targets.
-CheckpointMeta RawMeta(const Demos& d, int relative_dims, int history) {
+CheckpointMeta RawMeta(const Demos& d, int relative_dims, int history, int action_history = 0) {
   CheckpointMeta m;
   m.model.image_size = d.image_size;
   m.model.cameras = static_cast<int>(d.cameras.size());
@@ -61,6 +61,7 @@ CheckpointMeta RawMeta(const Demos& d, int relative_dims, int history) {
   m.model.relative_dims = relative_dims;
   m.model.history = history;
   m.model.history_stride = 8;
+  m.model.action_history = action_history;
   m.vocab = Vocab::Build(d.prompts);
   m.model.vocab_size = m.vocab.size();
   m.tasks = d.tasks;
@@ -74,13 +75,13 @@ CheckpointMeta RawMeta(const Demos& d, int relative_dims, int history) {
 TEST(RecipeTest, TargetsAreRelativeAndTheStateCarriesItsHistory) {
   auto d = LoadDemos(MixedSampleDataset(), DemoOptions{16, 0, 1});
   ASSERT_TRUE(d.ok()) << d.status().ToString();
-  CheckpointMeta meta = RawMeta(*d, 3, 1);
+  CheckpointMeta meta = RawMeta(*d, 3, 1, 1);
   BatchBuilder builder(*d, meta);
   // Frame 2 of episode 0 (history clamps to the episode's first frame) and frame 20 (frame 12).
   const int64_t f0 = d->episode_start[0] + 2, f1 = d->episode_start[0] + 20;
   ASSERT_GT(d->episode_length[0], 30);
   Batch b = builder.Frames({f0, f1});
-  ASSERT_EQ(b.state.size(1), 8);
+  ASSERT_EQ(b.state.size(1), 8 + 8 * 4 + 1);
   const int sd = d->state_dim, ad = d->action_dim;
   auto st = b.state.accessor<float, 2>();
   auto act = b.actions.accessor<float, 3>();
@@ -94,7 +95,13 @@ TEST(RecipeTest, TargetsAreRelativeAndTheStateCarriesItsHistory) {
       const float a = d->action[static_cast<size_t>((f1 + j) * ad + k)];
       const float want = k < 3 ? a - d->state[static_cast<size_t>(f1 * sd + k)] : a;
       EXPECT_FLOAT_EQ(act[1][j][k], want) << "row " << j << " dim " << k;
+      // The previous request's chunk: the actions of frames f - 8 .. f - 1, relative to frame f.
+      const float p = d->action[static_cast<size_t>((f1 - 8 + j) * ad + k)];
+      EXPECT_FLOAT_EQ(st[1][8 + j * ad + k], k < 3 ? p - d->state[static_cast<size_t>(f1 * sd + k)] : p);
+      EXPECT_EQ(st[0][8 + j * ad + k], 0.f) << "frame 2 has no previous request";
     }
+  EXPECT_EQ(st[1][8 + 8 * ad], 1.f);
+  EXPECT_EQ(st[0][8 + 8 * ad], 0.f);
 }
 
 TEST(RecipeTest, ShiftAugmentationIsDeterministicUnderTheSeed) {
@@ -142,13 +149,19 @@ TrainOptions Tiny(const std::string& out) {
 
 TEST(RecipeTest, TheOptionsAreInTheCheckpointAndTheServerHandsOverTheHistory) {
   TempDir out("recipe");
-  ASSERT_TRUE(Train(Tiny(out / "ckpt")).ok());
+  TrainOptions o = Tiny(out / "ckpt");
+  o.model.action_history = 1;  // off by default (docs/learn.md); on here to test its handover
+  ASSERT_TRUE(Train(o).ok());
   std::ifstream in(out / "ckpt/config.json");
   auto j = nlohmann::json::parse(in);
   EXPECT_EQ(j["model"]["encoder"], ModelConfig::kKeypoints);
   EXPECT_EQ(j["model"]["history"], 1);
   EXPECT_EQ(j["model"]["relative_dims"], 3);
+  EXPECT_EQ(j["model"]["action_history"], 1);
   EXPECT_EQ(j["train"]["shift"], 4);
+  // The mixed sample was recorded without noise injection (demian sample --noise).
+  ASSERT_TRUE(j["train"]["demonstrations"].is_object()) << j["train"].dump();
+  EXPECT_EQ(j["train"]["demonstrations"]["noise_episodes"], 0) << j["train"].dump();
 
   auto policy = Policy::Load(out / "ckpt", PolicyOptions{1, 0});
   ASSERT_TRUE(policy.ok()) << policy.status().ToString();
@@ -162,7 +175,8 @@ TEST(RecipeTest, TheOptionsAreInTheCheckpointAndTheServerHandsOverTheHistory) {
   // Two requests of one episode (MakeObservation's state is seeded by its last argument).
   const std::string first = serve::MakeObservation("open the drawer", 2, 16, 4, 1);
   const std::string second = serve::MakeObservation("open the drawer", 2, 16, 4, 2);
-  ASSERT_TRUE((*client)->Infer(first).ok());
+  auto first_reply = (*client)->Infer(first);
+  ASSERT_TRUE(first_reply.ok()) << first_reply.status().ToString();
   auto reply = (*client)->Infer(second);
   ASSERT_TRUE(reply.ok()) << reply.status().ToString();
   auto entries = serve::ScanMap(*reply);
@@ -180,8 +194,15 @@ TEST(RecipeTest, TheOptionsAreInTheCheckpointAndTheServerHandsOverTheHistory) {
     o.prompt = "open the drawer";
     return o;
   };
+  auto first_entries = serve::ScanMap(*first_reply);
+  ASSERT_TRUE(first_entries.ok());
+  auto first_actions = serve::DecodeNdArray(
+      (*first_entries)[static_cast<size_t>(serve::FindKey(*first_reply, *first_entries, "actions"))].value.In(*first_reply));
+  ASSERT_TRUE(first_actions.ok());
   Observation with_history = decode(second);
   with_history.previous_state = decode(first).state;
+  for (int64_t i = 0; i < first_actions->elements(); ++i)
+    with_history.previous_actions.push_back(static_cast<float>(serve::NdArrayElement(*first_actions, i)));
   ASSERT_NE(with_history.previous_state, with_history.state);
   auto direct = (*policy)->Infer(with_history);
   Observation without = decode(second);
@@ -190,8 +211,15 @@ TEST(RecipeTest, TheOptionsAreInTheCheckpointAndTheServerHandsOverTheHistory) {
   for (int64_t i = 0; i < actions->elements(); ++i)
     EXPECT_FLOAT_EQ(static_cast<float>(serve::NdArrayElement(*actions, i)), direct->actions[static_cast<size_t>(i)]);
   EXPECT_NE(direct->actions, fresh->actions) << "the previous state must reach the model";
+  Observation only_state = with_history;
+  only_state.previous_actions.clear();
+  auto no_chunk = (*policy)->Infer(only_state);
+  ASSERT_TRUE(no_chunk.ok());
+  EXPECT_NE(direct->actions, no_chunk->actions) << "the previous chunk must reach the model";
   without.previous_state = {1.f, 2.f};
   EXPECT_EQ((*policy)->Infer(without).status().code(), StatusCode::kInvalidArgument);
+  only_state.previous_actions = {1.f};
+  EXPECT_EQ((*policy)->Infer(only_state).status().code(), StatusCode::kInvalidArgument);
 }
 
 }  // namespace recipe_test

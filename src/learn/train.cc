@@ -66,6 +66,25 @@ std::string AxisOf(const std::string& name) {
   return "";
 }
 
+// What meta/demian_script.jsonl (demian sample's ground truth, copied by demian mix) says of the
+// demonstrations' noise injection (demian sample --noise): {"noise": the largest standard
+// deviation, "noise_episodes": episodes recorded with noise}; null when the file is absent.
+nlohmann::json DemonstrationNoise(const std::string& dataset) {
+  std::ifstream in(fs::path(dataset) / "meta/demian_script.jsonl");
+  if (!in) return nullptr;
+  double noise = 0;
+  int64_t episodes = 0;
+  std::string line;
+  while (std::getline(in, line)) {
+    auto j = nlohmann::json::parse(line, nullptr, false);
+    if (!j.is_object() || !j.contains("noise") || !j["noise"].is_number()) continue;
+    const double n = j["noise"].get<double>();
+    if (n > 0) ++episodes;
+    noise = std::max(noise, n);
+  }
+  return {{"noise", noise}, {"noise_episodes", episodes}};
+}
+
 double LearningRate(const TrainOptions& o, int64_t step) { return WarmupCosine(o.lr, o.warmup, o.steps, step); }
 
 Status CheckOptions(const TrainOptions& o) {
@@ -149,6 +168,7 @@ Result<TrainSummary> Train(const TrainOptions& o) {
                 {"warmup", o.warmup},
                 {"lambda_lm", o.lambda_lm},
                 {"shift", o.shift},
+                {"demonstrations", DemonstrationNoise(o.dataset)},
                 {"seed", o.seed},
                 {"threads", threads},
                 {"fixed_batch", o.fixed_batch},

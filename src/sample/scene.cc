@@ -195,7 +195,11 @@ Plan MakePlan(const Goal& goal, const Layout& l, const Vec3& start, double start
     }
     case Skill::kPressButton: {
       const double above = 0.12;
-      const double press_z = kButtonTopRest - 0.01 + kFingerTipBelowEef;  // pushes the cap 1 cm down
+      // Presses firmly: the fingertips aim 3 mm past the cap's end of travel (12 mm), so the cap
+      // reaches the stop although the gripper trails its target by a few millimetres at the
+      // turn. (Aiming at 1 cm down left 1-2 mm of margin over the 8 mm success depth: a policy
+      // imitating it had to be exact to the millimetre in z.)
+      const double press_z = kButtonTopRest - kButtonTravel - 0.003 + kFingerTipBelowEef;
       b.Gripper("close", "close the gripper", 0.0);
       b.Move("approach", "move above the button", {l.button[0], l.button[1], above});
       b.Move("press", "press the button down", {l.button[0], l.button[1], press_z});

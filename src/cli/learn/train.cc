@@ -51,6 +51,8 @@ int RunTrain(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--history-stride", m.history_stride, "frames between the two states (= the client's replan interval)")
       ->capture_default_str();
+  app.add_option("--action-history", m.action_history, "1: the state token also reads the previous request's chunk")
+      ->capture_default_str();
   app.add_option("--relative-actions", o.relative_actions,
                  "leading action dims predicted relative to the state (-1 = from the feature names)")
       ->capture_default_str();
