@@ -365,6 +365,7 @@ class Worker {
   void Run() {
     Status s = Init();
     if (!s.ok()) {
+      Release();
       std::lock_guard lock(shared_->mu);
       if (shared_->worker_error.ok()) shared_->worker_error = s;
       shared_->failed = true;
@@ -378,14 +379,19 @@ class Worker {
       timing_.steps += out.steps;
       shared_->sink->Add(std::move(out));
     }
-    // OpenGL contexts die on the thread that made them.
-    renderer_.reset();
-    sim_.reset();
+    Release();
   }
 
   const EvalTiming& timing() const { return timing_; }
 
  private:
+  // The renderer (an OpenGL context) is created, used and destroyed on this worker's thread
+  // only, whichever way Run() ends.
+  void Release() {
+    renderer_.reset();
+    sim_.reset();
+  }
+
   Status Init() {
     DEMIAN_ASSIGN_OR_RETURN(sim_, sample::Simulator::Create(o_.width, o_.height));
     DEMIAN_ASSIGN_OR_RETURN(renderer_, sample::Renderer::Create(sim_->model(), o_.width, o_.height));

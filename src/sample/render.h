@@ -5,8 +5,12 @@
 // top row first (OpenGL reads bottom-up; the rows are flipped).
 //
 // Ownership: borrows the mjModel, which must outlive the Renderer. Movable, not copyable.
-// Thread-safety: an OpenGL context is current on one thread; create, use and destroy a Renderer
-// on the same thread, and have at most one alive per thread.
+// Thread-safety: a Renderer belongs to the thread that created it: Render() on another thread is
+// an Internal error, and it is destroyed on that thread too. Several Renderers may live on one
+// thread (Render() makes its own context current first) and on several threads at once: every
+// call into OSMesa/MuJoCo's GL renderer, of any Renderer, takes one process-wide lock, so Mesa
+// never runs for two contexts at the same time (two OSMesa contexts of a process share
+// llvmpipe's screen; see docs/eval.md, "Rendering from several threads").
 //
 // Errors: kUnavailable when OSMesa cannot create a context (e.g. the library lacks the
 // requested format); kInvalidArgument for an unknown camera or a size above the model's
