@@ -32,7 +32,9 @@ struct OsMesa {
 // (one pipe_screen for every OSMesa context: its JIT, shader and resource state) and MuJoCo's
 // GL function table; `demian eval --jobs 2` crashed inside libOSMesa (SIGSEGV, a read, in an
 // episode thread, about once per 1,000-2,000 episodes) with two such contexts rendering at
-// once, and not since they take turns (docs/eval.md, "Rendering from several threads").
+// once. Which Mesa code faulted is not known; with the lock, Mesa's shared state is never used
+// by two contexts at once (docs/eval.md, "Rendering from several threads", with the stress
+// benchmark's figures).
 // The cost is small: llvmpipe rasterises with its own threads, so one render already uses
 // every core, and the other episode's physics and policy round trip still run meanwhile.
 std::mutex& GlLock() {
