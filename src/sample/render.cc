@@ -35,8 +35,8 @@ struct OsMesa {
 // once. Which Mesa code faulted is not known; with the lock, Mesa's shared state is never used
 // by two contexts at once (docs/eval.md, "Rendering from several threads", with the stress
 // benchmark's figures).
-// The cost is small: llvmpipe rasterises with its own threads, so one render already uses
-// every core, and the other episode's physics and policy round trip still run meanwhile.
+// The cost should be small (not measured yet): llvmpipe rasterises with its own threads, so one render uses
+// every core already, and the other episode's physics and policy round trip still run meanwhile.
 std::mutex& GlLock() {
   static std::mutex mu;
   return mu;
