@@ -218,6 +218,17 @@ void CheckEpisode(const ScriptEpisode& ep, const MotionSummary& m, bool all_word
 // gripper events are exact and nothing is invented; an axis moving less than motion_fraction of
 // its range over the episode may go unnamed (the preset's relative threshold is meant for
 // single-primitive segments, where it drops drift).
+// One segment spanning episode `ep`, labelled with its task.
+segment::Segment WholeEpisode(const dataset::Episode& ep, const std::string& id_prefix) {
+  segment::Segment seg;
+  seg.id = id_prefix + std::to_string(ep.index);
+  seg.episode = ep.index;
+  seg.to = ep.length;
+  seg.task = ep.task;
+  seg.label = ep.task;
+  return seg;
+}
+
 TEST_F(SampleGroundTruth, ShippedPresetInventsNothing) {
   auto ds = dataset::Dataset::Open(root_);
   ASSERT_TRUE(ds.ok()) << ds.status().ToString();
@@ -278,12 +289,7 @@ TEST_F(SampleGroundTruth, BackendAnswersEverySegmentOfTheSample) {
     ASSERT_TRUE(frames.ok()) << frames.status().ToString();
     auto meta = (*ds)->Metadata(ep.index);
     ASSERT_TRUE(meta.ok()) << meta.status().ToString();
-    segment::Segment seg;
-    seg.id = "sample" + std::to_string(ep.index);
-    seg.episode = ep.index;
-    seg.to = ep.length;
-    seg.task = ep.task;
-    seg.label = ep.task;
+    const segment::Segment seg = WholeEpisode(ep, "sample");
     AnnotationRequest req;
     req.segment = &seg;
     req.aspects = AllAspects();
@@ -330,12 +336,7 @@ TEST_F(SampleGroundTruth, PickAndPlaceSceneNamesTheColours) {
     auto meta = (*ds)->Metadata(ep.index);
     ASSERT_TRUE(meta.ok() && meta->has_value()) << "episode " << ep.index;
     ASSERT_TRUE((*meta)->raw.contains("objects") && (*meta)->raw.contains("fixture_list"));
-    segment::Segment seg;
-    seg.id = "scene" + std::to_string(ep.index);
-    seg.episode = ep.index;
-    seg.to = ep.length;
-    seg.task = ep.task;
-    seg.label = ep.task;
+    const segment::Segment seg = WholeEpisode(ep, "scene");
     AnnotationRequest req;
     req.segment = &seg;
     req.aspects = {"scene_composition", "reasoning"};

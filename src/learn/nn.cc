@@ -258,18 +258,14 @@ void PreviousChunk(const Demos& d, const CheckpointMeta& meta, int64_t f, float*
   const auto& c = meta.model;
   const int64_t n = static_cast<int64_t>(c.horizon) * c.action_dim;
   std::fill(out, out + n + 1, 0.f);
-  const int64_t ep = d.episode_of[static_cast<size_t>(f)];
-  const int64_t first = d.episode_start[static_cast<size_t>(ep)];
-  const int64_t last = first + d.episode_length[static_cast<size_t>(ep)] - 1;
-  const int64_t p = f - c.history_stride;
-  if (p < first) return;
+  const int64_t first = d.episode_start[static_cast<size_t>(d.episode_of[static_cast<size_t>(f)])];
+  if (f - c.history_stride < first) return;
+  // Row j of the previous chunk is the target row j - stride of frame f's own chunk.
   for (int64_t j = 0; j < c.horizon; ++j) {
-    const int64_t g = std::min(p + j, last);
-    for (int k = 0; k < c.action_dim; ++k) {
-      float a = d.action[static_cast<size_t>(g * d.action_dim + k)];
-      if (k < c.relative_dims) a -= d.state[static_cast<size_t>(f * d.state_dim + k)];
-      out[j * c.action_dim + k] = (a - meta.norm.action_mean[static_cast<size_t>(k)]) / meta.norm.action_std[static_cast<size_t>(k)];
-    }
+    float* row = out + j * c.action_dim;
+    TargetRow(d, c.relative_dims, f, j - c.history_stride, row);
+    for (int k = 0; k < c.action_dim; ++k)
+      row[k] = (row[k] - meta.norm.action_mean[static_cast<size_t>(k)]) / meta.norm.action_std[static_cast<size_t>(k)];
   }
   out[n] = 1.f;
 }

@@ -157,7 +157,8 @@ class BatchBuilder {
 };
 
 // The unnormalised training target of frame `f`, row j of its chunk: action f + j (clamped to the
-// episode), its first `relative_dims` values minus frame f's state. `out` has action_dim values.
+// episode's last frame; j may be negative down to the episode's first frame), its first
+// `relative_dims` values minus frame f's state. `out` has action_dim values.
 void TargetRow(const Demos& demos, int relative_dims, int64_t f, int64_t j, float* out);
 
 // The history frame of `f`: f - stride, clamped to the episode's first frame.

@@ -258,6 +258,28 @@ TEST(Eval, ExpertWithoutPrivilegedKeyFailsWithItsReason) {
 // demonstrations' own layouts (--training-layouts), must reproduce the demonstrations: this is
 // what ties the dataset's action space, control rate and gripper scale to what the harness
 // executes, and the layouts of --training-layouts to those of demian sample.
+// Serves `replay` (demian sample's episodes 0, 1, 2 of a 3-episode sample) with the replay
+// policy and evaluates it on the demonstrations' own layouts: every episode must succeed without
+// an error. Those episodes do the suite's first three tasks, so with these --tasks the k-th
+// task's episode 0 of seed 0 is sample episode k.
+void ExpectReplaysSucceed(const std::vector<ReplayEpisode>& replay, const TempDir& dir) {
+  auto server = serve::OpenpiServer::Start(ReferenceServerOptions("demian-replay"), [&](int64_t) {
+    return MakeReplaySession(Suite(), replay, ExpertOptions{});
+  });
+  ASSERT_TRUE(server.ok()) << server.status().ToString();
+  EvalOptions o = Small((*server)->url(), dir);
+  o.tasks = {"pick_red_green", "open_drawer", "press_button"};
+  o.training_layouts = true;
+  o.retries = 0;
+  auto summary = RunEvaluation(o);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  for (const auto& l : ReadJsonl(summary->jsonl)) {
+    EXPECT_TRUE(l["success"].get<bool>()) << l.dump();
+    EXPECT_TRUE(l["error"].is_null()) << l.dump();
+  }
+  EXPECT_EQ(summary->episodes, 3);
+}
+
 // Noise-injected demonstrations (demian sample --noise, DART): the executed path is perturbed,
 // the recorded actions are still the expert's commands, so replaying them succeeds; the states
 // differ from the noise-free run's while the actions do not.
@@ -291,20 +313,8 @@ TEST(Eval, NoiseInjectedDemonstrationsStillSucceedWhenReplayed) {
   for (size_t i = 0; i < fa->state.size(); ++i) moved = std::max(moved, std::abs(fa->state[i] - fb->state[i]));
   EXPECT_GT(moved, 0.003) << "the executed path was perturbed";
 
-  const auto& replay = *b;
-  auto server = serve::OpenpiServer::Start(ReferenceServerOptions("demian-replay"), [&](int64_t) {
-    return MakeReplaySession(Suite(), replay, ExpertOptions{});
-  });
-  ASSERT_TRUE(server.ok()) << server.status().ToString();
   TempDir dir("eval-noise");
-  EvalOptions o = Small((*server)->url(), dir);
-  o.tasks = {"pick_red_green", "open_drawer", "press_button"};
-  o.training_layouts = true;
-  o.retries = 0;
-  auto summary = RunEvaluation(o);
-  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
-  for (const auto& l : ReadJsonl(summary->jsonl)) EXPECT_TRUE(l["success"].get<bool>()) << l.dump();
-  EXPECT_EQ(summary->episodes, 3);
+  ExpectReplaysSucceed(*b, dir);
 }
 
 TEST(Eval, ReplayedDemonstrationsSucceedOnTheirOwnLayouts) {
@@ -320,24 +330,13 @@ TEST(Eval, ReplayedDemonstrationsSucceedOnTheirOwnLayouts) {
   });
   ASSERT_TRUE(server.ok()) << server.status().ToString();
   TempDir dir("eval");
-  // demian sample's episodes 0, 1, 2 do the suite's first three tasks, so with these --tasks the
-  // k-th task's episode 0 of seed 0 is sample episode k.
-  EvalOptions o = Small((*server)->url(), dir);
-  o.tasks = {"pick_red_green", "open_drawer", "press_button"};
-  o.training_layouts = true;
-  o.retries = 0;
-  auto summary = RunEvaluation(o);
-  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
-  for (const auto& l : ReadJsonl(summary->jsonl)) {
-    EXPECT_TRUE(l["success"].get<bool>()) << l.dump();
-    EXPECT_TRUE(l["error"].is_null()) << l.dump();
-  }
-  EXPECT_EQ(summary->episodes, 3);
+  ExpectReplaysSucceed(replay, dir);
   // On the evaluation layouts no demonstration starts where the gripper is: the replay says so.
-  o.training_layouts = false;
+  EvalOptions o = Small((*server)->url(), dir);
+  o.retries = 0;
   o.tasks = {"press_button"};
   o.out = dir / "test-layouts.csv";
-  summary = RunEvaluation(o);
+  auto summary = RunEvaluation(o);
   ASSERT_TRUE(summary.ok()) << summary.status().ToString();
   auto lines = ReadJsonl(summary->jsonl);
   ASSERT_EQ(lines.size(), 1u);
