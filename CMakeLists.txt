@@ -72,8 +72,8 @@ pkg_check_modules(HDF5 REQUIRED IMPORTED_TARGET hdf5)
 pkg_check_modules(LZF REQUIRED IMPORTED_TARGET liblzf)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
-# LibTorch (Debian's libtorch-dev 1.13, CPU): used by src/learn/ only. A GPU build of LibTorch
-# is found the same way with -DTorch_DIR=<libtorch>/share/cmake/Torch.
+# LibTorch (Debian's libtorch-dev 1.13, CPU): used by src/learn/ and src/learned_instructor/ only.
+# A GPU build of LibTorch is found the same way with -DTorch_DIR=<libtorch>/share/cmake/Torch.
 find_package(Torch REQUIRED)
 
 set(DEMIAN_DUCKDB_DIR ${CMAKE_SOURCE_DIR}/third_party/duckdb)
@@ -185,9 +185,9 @@ demian_module(backend  DEPS common dataset segment video LIBS PkgConfig::TURBOJP
 target_include_directories(demian_backend PUBLIC ${CURL_INCLUDE_DIRS})
 demian_module(annotate DEPS common dataset video segment store backend)
 demian_module(export   DEPS common sql dataset store)
-demian_module(instruct DEPS common sql dataset video store backend eval)
+demian_module(instruct DEPS common sql dataset video store backend results)
 demian_module(serve    DEPS common video backend instruct LIBS Boost::boost msgpackc-cxx)
-demian_module(eval     DEPS common sql store annotate)
+demian_module(results  DEPS common sql store annotate)
 demian_module(view     DEPS common sql dataset video segment store)
 # The viewer's page style and script: data files compiled into demian_view (cmake/embed.cmake).
 add_custom_command(OUTPUT ${CMAKE_BINARY_DIR}/generated/view_assets.cc
@@ -199,7 +199,7 @@ add_custom_command(OUTPUT ${CMAKE_BINARY_DIR}/generated/view_assets.cc
   VERBATIM)
 target_sources(demian_view PRIVATE ${CMAKE_BINARY_DIR}/generated/view_assets.cc)
 # Closed-loop evaluation: the sample world driven by a policy over the openpi protocol.
-demian_module(rollout  DEPS common dataset video segment sample backend eval serve)
+demian_module(rollout  DEPS common dataset video segment sample backend results serve)
 
 # The fake openpi policy server (serve tests, tools/fake_policy_server, the serve benchmark):
 # test code, so it lives in tests/testing/ and stays out of libdemian_serve.
@@ -210,7 +210,8 @@ if(TARGET demian_serve_test)
   target_link_libraries(demian_serve_test PRIVATE demian_fake_policy_server)
 endif()
 
-# Training and serving the VLA: LibTorch stays inside src/learn/ and the demian-learn binary.
+# Training and serving the VLA: LibTorch stays inside src/learn/ (and src/learned_instructor/,
+# below) and the demian-learn binary.
 # LibTorch and its ~280 shared libraries take about a second to load (three under ASan), so the
 # demian binary does not link them: `demian train` / `demian policy` exec demian-learn.
 demian_module(learn    OUTSIDE_CORE DEPS common sql dataset video serve)
@@ -220,6 +221,15 @@ set_target_properties(demian_learn PROPERTIES UNITY_BUILD_BATCH_SIZE 0)
 if(TARGET demian_learn_test)
   # demian_sample: the decoded-frames-vs-renders check (learn_test.cc).
   target_link_libraries(demian_learn_test PRIVATE torch demian_fake_policy_server demian_sample)
+endif()
+# The learned instructor (`demian train-instructor`, `instructor-server`, `evaluate-instructor`):
+# a second LibTorch model, built from the VLA's modules (learn/nn.h) and linked, like them, into
+# demian-learn only.
+demian_module(learned_instructor OUTSIDE_CORE DEPS common video backend learn LIBS Boost::boost)
+target_link_libraries(demian_learned_instructor PRIVATE torch)
+set_target_properties(demian_learned_instructor PROPERTIES UNITY_BUILD_BATCH_SIZE 0)
+if(TARGET demian_learned_instructor_test)
+  target_link_libraries(demian_learned_instructor_test PRIVATE torch demian_fake_policy_server)
 endif()
 
 # The source tree's absolute path is compiled into one file only (common/paths.cc, the
@@ -240,11 +250,11 @@ add_executable(demian ${cli_srcs})
 target_link_libraries(demian PRIVATE demian_core CLI11::CLI11)
 target_include_directories(demian PRIVATE ${CMAKE_SOURCE_DIR}/src)
 add_executable(demian-learn ${CMAKE_SOURCE_DIR}/src/cli/main.cc ${cli_learn_srcs})
-target_link_libraries(demian-learn PRIVATE demian_core demian_learn CLI11::CLI11)
+target_link_libraries(demian-learn PRIVATE demian_core demian_learn demian_learned_instructor CLI11::CLI11)
 target_include_directories(demian-learn PRIVATE ${CMAKE_SOURCE_DIR}/src)
 
 # Black-box tests depend on the binaries being current.
-foreach(m ${DEMIAN_MODULES} demian_learn)
+foreach(m ${DEMIAN_MODULES} demian_learn demian_learned_instructor)
   if(TARGET ${m}_test)
     add_dependencies(${m}_test demian demian-learn)
   endif()
@@ -273,14 +283,14 @@ if(DEMIAN_BUILD_BENCH)
       target_link_libraries(${bn} PRIVATE demian_core demian_fake_policy_server benchmark::benchmark CLI11::CLI11)
     endforeach()
     target_link_libraries(learn_bench PRIVATE demian_learn)
-    target_link_libraries(instructor_bench PRIVATE demian_learn)
+    target_link_libraries(instructor_bench PRIVATE demian_learned_instructor)
   endif()
 endif()
 
 if(DEMIAN_BUILD_TESTS)
   # scripts/experiment parses (bash -n), answers --help and refuses an unknown option (exit 2).
   # The run itself takes minutes even with --quick (docs/experiment.md); its pieces are tested
-  # in demian_eval_test (report intervals, attention figure) and demian_learn_test (attention).
+  # in demian_results_test (report intervals, attention figure) and demian_learn_test (attention).
   add_test(NAME experiment_script
     COMMAND bash -c "bash -n scripts/experiment && bash scripts/experiment --help > /dev/null && { bash scripts/experiment --no-such-option 2> /dev/null; test $? -eq 2; }"
     WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})

@@ -32,11 +32,11 @@ std::vector<float> RandomEmbedding(std::mt19937_64& rng) {
   return v;
 }
 
-eval::TaskRewards Row(const std::string& task, std::mt19937_64& rng) {
-  eval::TaskRewards t;
+results::TaskRewards Row(const std::string& task, std::mt19937_64& rng) {
+  results::TaskRewards t;
   t.task = task;
-  t.baseline = eval::Ratio(40, 100);
-  for (const auto& a : eval::kAspects) t.aspects[std::string(a)] = eval::Ratio(40 + rng() % 20, 100);
+  t.baseline = results::Ratio(40, 100);
+  for (const auto& a : results::kAspects) t.aspects[std::string(a)] = results::Ratio(40 + rng() % 20, 100);
   return t;
 }
 
@@ -84,12 +84,12 @@ int main(int argc, char** argv) {
   }
   std::mt19937_64 rng(1);
   std::map<std::string, std::string> caps;
-  for (const auto& a : eval::kAspects) caps[std::string(a)] = "The gripper moves left and closes on the object.";
+  for (const auto& a : results::kAspects) caps[std::string(a)] = "The gripper moves left and closes on the object.";
 
   // one task, 10K segments
   std::vector<instruct::IndexEntry> one;
   for (int i = 0; i < 10000; ++i) one.push_back({"open the drawer", i, "s" + std::to_string(i), caps, RandomEmbedding(rng)});
-  eval::RewardTable t1;
+  results::RewardTable t1;
   t1.tasks.push_back(Row("open the drawer", rng));
   auto ins1 = instruct::EmbeddedInstructor::FromEntries(std::move(one), t1, {});
   if (!ins1.ok()) return std::fprintf(stderr, "%s\n", ins1.status().ToString().c_str()), 1;
@@ -108,7 +108,7 @@ int main(int argc, char** argv) {
 
   // 100 tasks x 100 segments
   std::vector<instruct::IndexEntry> many;
-  eval::RewardTable t2;
+  results::RewardTable t2;
   std::vector<std::string> names;
   for (int k = 0; k < 100; ++k) {
     std::string name = std::string(kWords[rng() % 20]) + " the " + kWords[rng() % 20] + " " + kWords[rng() % 20] +

@@ -2,8 +2,8 @@
 //
 // Writes a synthetic SFT directory (--tasks tasks, --episodes episodes each, three 128x128 frames,
 // captions of two sentences and ~25 words, as `demian annotate` writes them; one task in four
-// abstains), trains the default model (learn/instructor.h) for --steps steps, then times
-// --requests answers: direct (LearnedInstructor::Answer) and over the chat-completions server on
+// abstains), trains the default model (learned_instructor/instructor.h) for --steps steps, then
+// times --requests answers: direct (LearnedInstructor::Answer) and over the chat-completions server on
 // loopback (frames as JPEG data: URLs, as `demian serve --instructor learned` sends them).
 // Prints one JSON object: training steps/s and seconds, answer latency p50/p99 in ms (direct and
 // over HTTP), mean completion tokens.
@@ -21,9 +21,9 @@
 
 #include "common/base64.h"
 #include "common/log.h"
-#include "learn/instructor.h"
-#include "learn/instructor_server.h"
 #include "learn/runtime.h"
+#include "learned_instructor/instructor.h"
+#include "learned_instructor/instructor_server.h"
 #include "video/frames.h"
 
 namespace {
@@ -106,19 +106,19 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   fs::remove_all(out);
   WriteSft(fs::path(out) / "sft", tasks, episodes);
-  demian::learn::InstructorTrainOptions o;
+  demian::learned_instructor::InstructorTrainOptions o;
   o.sft = (fs::path(out) / "sft").string();
   o.out = (fs::path(out) / "ckpt").string();
   o.steps = steps;
   o.threads = threads;
   o.checkpoint_every = steps;
   o.log_every = std::max<int64_t>(1, steps / 4);
-  auto s = demian::learn::TrainInstructor(o);
+  auto s = demian::learned_instructor::TrainInstructor(o);
   if (!s.ok()) {
     std::fprintf(stderr, "instructor_bench: %s\n", s.status().ToString().c_str());
     return 1;
   }
-  auto ins = demian::learn::LearnedInstructor::Load(o.out, {threads});
+  auto ins = demian::learned_instructor::LearnedInstructor::Load(o.out, {threads});
   if (!ins.ok()) {
     std::fprintf(stderr, "instructor_bench: %s\n", ins.status().ToString().c_str());
     return 1;
@@ -133,9 +133,9 @@ int main(int argc, char** argv) {
     direct.push_back(std::chrono::duration<double, std::milli>(Clock::now() - a).count());
     if (g.ok()) tokens += g->completion_tokens;
   }
-  demian::learn::InstructorServerOptions so;
+  demian::learned_instructor::InstructorServerOptions so;
   so.port = 0;
-  auto server = demian::learn::InstructorServer::Start(**ins, so);
+  auto server = demian::learned_instructor::InstructorServer::Start(**ins, so);
   if (!server.ok()) return 1;
   const std::string url = "http://127.0.0.1:" + std::to_string((*server)->port()) + "/v1/chat/completions";
   CURL* curl = curl_easy_init();

@@ -1,6 +1,6 @@
 // `demian frontier CURVES [--charge-annotation FLOPS | --store S] [--svg FILE] [--json]`:
 // where the annotated run, with annotation FLOPs charged, first matches the baseline's best
-// (see eval/frontier.h).
+// (see results/frontier.h).
 #include <CLI/CLI.hpp>
 
 #include <cmath>
@@ -12,8 +12,8 @@
 #include "cli/command.h"
 #include "common/file.h"
 #include "common/paths.h"
-#include "eval/frontier.h"
-#include "eval/svg.h"
+#include "results/frontier.h"
+#include "results/svg.h"
 
 namespace demian::cli {
 namespace {
@@ -36,7 +36,7 @@ int RunFrontier(int argc, char** argv) {
   app.add_flag("--json", json, "print JSON instead of a sentence");
   DEMIAN_PARSE(app, argc, argv);
 
-  eval::FrontierOptions options;
+  results::FrontierOptions options;
   options.annotated = annotated;
   options.baseline = baseline;
   if (!charge_text.empty()) {
@@ -48,7 +48,7 @@ int RunFrontier(int argc, char** argv) {
   }
   if (!store_path.empty()) {
     if (models_path.empty()) models_path = (std::filesystem::path(DataDir()) / "presets" / "models.json").string();
-    auto measured = eval::AnnotationFlopsFromStore(store_path, models_path);
+    auto measured = results::AnnotationFlopsFromStore(store_path, models_path);
     if (!measured.ok()) return Fail("frontier", measured.status());
     for (const auto& m : measured->models)
       std::fprintf(stderr, "demian frontier: %s: %lld calls, %lld in + %lld out tokens x 2 x %.3g params = %.3g FLOPs\n",
@@ -56,17 +56,17 @@ int RunFrontier(int argc, char** argv) {
                    static_cast<long long>(m.tokens_out), m.active_params, m.flops);
     options.annotation_flops = measured->flops;
   }
-  auto curves = eval::LoadCurves(curves_path, units == "percent" ? eval::Units::kPercent : eval::Units::kFraction);
+  auto curves = results::LoadCurves(curves_path, units == "percent" ? results::Units::kPercent : results::Units::kFraction);
   if (!curves.ok()) return Fail("frontier", curves.status());
-  auto result = eval::ComputeFrontier(*curves, options);
+  auto result = results::ComputeFrontier(*curves, options);
   if (!result.ok()) return Fail("frontier", result.status().WithContext(curves_path));
   if (!svg_path.empty()) {
-    if (Status s = WriteFileAtomically(svg_path, eval::FrontierSvg(*result)); !s.ok()) return Fail("frontier", s);
+    if (Status s = WriteFileAtomically(svg_path, results::FrontierSvg(*result)); !s.ok()) return Fail("frontier", s);
   }
   if (json) {
-    std::printf("%s\n", eval::FrontierToJson(*result).dump(2).c_str());
+    std::printf("%s\n", results::FrontierToJson(*result).dump(2).c_str());
   } else {
-    std::printf("%s\n", eval::FrontierSummary(*result).c_str());
+    std::printf("%s\n", results::FrontierSummary(*result).c_str());
   }
   return 0;
 }

@@ -16,8 +16,8 @@
 
 #include "cli/command.h"
 #include "common/paths.h"
-#include "eval/rewards.h"
 #include "instruct/instructor.h"
+#include "results/rewards.h"
 #include "serve/instructor.h"
 #include "video/frames.h"
 
@@ -116,9 +116,9 @@ int RunInstruct(int argc, char** argv) {
 
   if (store.empty() || rewards_path.empty())
     return Fail("instruct", Status::InvalidArgument("the embedded instructor needs --store and --rewards"));
-  eval::LoadOptions lo;
-  lo.units = units == "percent" ? eval::Units::kPercent : eval::Units::kFraction;
-  auto table = eval::LoadRewards(rewards_path, lo);
+  results::LoadOptions lo;
+  lo.units = units == "percent" ? results::Units::kPercent : results::Units::kFraction;
+  auto table = results::LoadRewards(rewards_path, lo);
   if (!table.ok()) return Fail("instruct", table.status());
   instruct::InstructorOptions io;
   io.task_map = task_map;

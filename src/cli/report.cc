@@ -1,6 +1,7 @@
 // `demian report RESULTS [--suite NAME|FILE] [--format md|latex|csv|json] [--svg DIR]`:
-// paper-style success-rate tables and plots (see eval/report.h, eval/suite.h, eval/svg.h).
-// `demian report --attention FILE [--attention FILE2] [--svg DIR]`: the seed's Figure 3 (eval/attention.h).
+// paper-style success-rate tables and plots (see results/report.h, results/suite.h, results/svg.h).
+// `demian report --attention FILE [--attention FILE2] [--svg DIR]`: the seed's Figure 3
+// (results/attention.h).
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
@@ -11,9 +12,9 @@
 
 #include "cli/command.h"
 #include "common/file.h"
-#include "eval/attention.h"
-#include "eval/report.h"
-#include "eval/svg.h"
+#include "results/attention.h"
+#include "results/report.h"
+#include "results/svg.h"
 
 namespace demian::cli {
 namespace {
@@ -24,7 +25,8 @@ std::string FileSafe(const std::string& s) {
   return out.empty() ? "all" : out;
 }
 
-// demian evaluate-instructor's figures (learn/instructor.h EvaluateInstructor) as Markdown.
+// demian evaluate-instructor's figures (learned_instructor/instructor.h EvaluateInstructor) as
+// Markdown.
 Result<std::string> InstructorOfflineMarkdown(const std::string& path) {
   std::error_code ec;
   const auto size = std::filesystem::file_size(path, ec);
@@ -102,9 +104,9 @@ int RunReport(int argc, char** argv) {
   }
   if (!attention_files.empty()) {
     if (!results_path.empty()) return Fail("report", Status::InvalidArgument("give RESULTS or --attention, not both"));
-    std::vector<eval::AttentionPanel> panels;
+    std::vector<results::AttentionPanel> panels;
     for (const auto& f : attention_files) {
-      auto loaded = eval::LoadAttention(f);
+      auto loaded = results::LoadAttention(f);
       if (!loaded.ok()) return Fail("report", loaded.status());
       panels.insert(panels.end(), loaded->begin(), loaded->end());
     }
@@ -113,23 +115,23 @@ int RunReport(int argc, char** argv) {
       std::filesystem::create_directories(svg_dir, ec);
       if (ec) return Fail("report", Status::Io(svg_dir + ": cannot create: " + ec.message()));
       auto path = std::filesystem::path(svg_dir) / "attention.svg";
-      Status s = WriteFileAtomically(path, eval::AttentionSvg(panels));
+      Status s = WriteFileAtomically(path, results::AttentionSvg(panels));
       if (!s.ok()) return Fail("report", s);
       std::fprintf(stderr, "demian report: wrote %s\n", path.string().c_str());
     }
-    std::fputs(eval::AttentionMarkdown(panels).c_str(), stdout);
+    std::fputs(results::AttentionMarkdown(panels).c_str(), stdout);
     return 0;
   }
   if (results_path.empty()) return Fail("report", Status::InvalidArgument("RESULTS is required (or --attention FILE)"));
 
-  eval::LoadOptions options;
-  options.units = units == "percent" ? eval::Units::kPercent : eval::Units::kFraction;
-  auto results = eval::LoadResults(results_path, options);
+  results::LoadOptions options;
+  options.units = units == "percent" ? results::Units::kPercent : results::Units::kFraction;
+  auto results = results::LoadResults(results_path, options);
   if (!results.ok()) return Fail("report", results.status());
 
-  eval::Suite suite = eval::DefaultSuite();
+  results::Suite suite = results::DefaultSuite();
   if (!suite_name.empty()) {
-    auto loaded = eval::LoadSuite(suite_name);
+    auto loaded = results::LoadSuite(suite_name);
     if (!loaded.ok()) return Fail("report", loaded.status());
     suite = *loaded;
   } else {
@@ -147,44 +149,44 @@ int RunReport(int argc, char** argv) {
   }
 
   if (suite.kind == "composite") {
-    auto report = eval::BuildCompositeReport(*results, suite);
+    auto report = results::BuildCompositeReport(*results, suite);
     if (!report.ok()) return Fail("report", report.status().WithContext(results_path));
     for (const auto& w : report->warnings) std::fprintf(stderr, "demian report: warning: %s\n", w.c_str());
     for (size_t b = 0; !svg_dir.empty() && b < report->blocks.size(); ++b) {
       auto path = std::filesystem::path(svg_dir) / ("composite_" + FileSafe(report->blocks[b].architecture) + ".svg");
-      Status s = WriteFileAtomically(path, eval::CompositeSvg(*report, b));
+      Status s = WriteFileAtomically(path, results::CompositeSvg(*report, b));
       if (!s.ok()) return Fail("report", s);
       std::fprintf(stderr, "demian report: wrote %s\n", path.string().c_str());
     }
-    std::string text = format == "md" ? eval::CompositeToMarkdown(*report)
-                       : format == "latex" ? eval::CompositeToLatex(*report)
-                       : format == "csv" ? eval::CompositeToCsv(*report)
-                                         : eval::CompositeToJson(*report).dump(2) + "\n";
+    std::string text = format == "md" ? results::CompositeToMarkdown(*report)
+                       : format == "latex" ? results::CompositeToLatex(*report)
+                       : format == "csv" ? results::CompositeToCsv(*report)
+                                         : results::CompositeToJson(*report).dump(2) + "\n";
     std::fputs(text.c_str(), stdout);
     return 0;
   }
 
-  eval::ReportOptions report_options;
+  results::ReportOptions report_options;
   report_options.units = options.units;
-  auto report = eval::BuildReport(*results, suite, report_options);
+  auto report = results::BuildReport(*results, suite, report_options);
   if (!report.ok()) return Fail("report", report.status().WithContext(results_path));
   for (const auto& w : report->warnings) std::fprintf(stderr, "demian report: warning: %s\n", w.c_str());
   if (!svg_dir.empty()) {
     for (size_t b = 0; b < report->blocks.size(); ++b) {
       auto path = std::filesystem::path(svg_dir) / ("heatmap_" + FileSafe(report->blocks[b].architecture) + ".svg");
-      Status s = WriteFileAtomically(path, eval::HeatmapSvg(*report, b));
+      Status s = WriteFileAtomically(path, results::HeatmapSvg(*report, b));
       if (!s.ok()) return Fail("report", s);
       std::fprintf(stderr, "demian report: wrote %s\n", path.string().c_str());
     }
     auto path = std::filesystem::path(svg_dir) / "averages.svg";
-    Status s = WriteFileAtomically(path, eval::AveragesSvg(*report));
+    Status s = WriteFileAtomically(path, results::AveragesSvg(*report));
     if (!s.ok()) return Fail("report", s);
     std::fprintf(stderr, "demian report: wrote %s\n", path.string().c_str());
   }
-  std::string text = format == "md" ? eval::ReportToMarkdown(*report)
-                     : format == "latex" ? eval::ReportToLatex(*report)
-                     : format == "csv" ? eval::ReportToCsv(*report)
-                                       : eval::ReportToJson(*report).dump(2) + "\n";
+  std::string text = format == "md" ? results::ReportToMarkdown(*report)
+                     : format == "latex" ? results::ReportToLatex(*report)
+                     : format == "csv" ? results::ReportToCsv(*report)
+                                       : results::ReportToJson(*report).dump(2) + "\n";
   std::fputs(text.c_str(), stdout);
   return 0;
 }

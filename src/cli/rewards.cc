@@ -1,5 +1,5 @@
 // `demian rewards RESULTS [--json] [--out FILE]`: the reward table w(task, aspect), per-task
-// oracle, best fixed aspect, oracle gap and abstain set (see eval/rewards.h).
+// oracle, best fixed aspect, oracle gap and abstain set (see results/rewards.h).
 #include <CLI/CLI.hpp>
 
 #include <cstdio>
@@ -8,7 +8,7 @@
 
 #include "cli/command.h"
 #include "common/file.h"
-#include "eval/rewards.h"
+#include "results/rewards.h"
 
 namespace demian::cli {
 namespace {
@@ -24,18 +24,18 @@ int RunRewards(int argc, char** argv) {
   app.add_option("--architecture", architecture, "which architecture's rows (when RESULTS holds several)");
   DEMIAN_PARSE(app, argc, argv);
 
-  eval::LoadOptions options;
-  options.units = units == "percent" ? eval::Units::kPercent : eval::Units::kFraction;
-  auto results = eval::LoadResults(results_path, options);
+  results::LoadOptions options;
+  options.units = units == "percent" ? results::Units::kPercent : results::Units::kFraction;
+  auto results = results::LoadResults(results_path, options);
   if (!results.ok()) return Fail("rewards", results.status());
-  auto table = eval::ComputeRewards(*results, architecture);
+  auto table = results::ComputeRewards(*results, architecture);
   if (!table.ok()) return Fail("rewards", table.status().WithContext(results_path));
   for (const auto& w : table->warnings) std::fprintf(stderr, "demian rewards: warning: %s\n", w.c_str());
-  std::string json_text = eval::RewardsToJson(*table).dump(2) + "\n";
+  std::string json_text = results::RewardsToJson(*table).dump(2) + "\n";
   if (!out_path.empty()) {
     if (Status s = WriteFileAtomically(out_path, json_text); !s.ok()) return Fail("rewards", s);
   }
-  std::fputs(json ? json_text.c_str() : eval::RewardsToMarkdown(*table).c_str(), stdout);
+  std::fputs(json ? json_text.c_str() : results::RewardsToMarkdown(*table).c_str(), stdout);
   return 0;
 }
 

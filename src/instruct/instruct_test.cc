@@ -12,13 +12,13 @@
 #include <nlohmann/json.hpp>
 
 #include "dataset/dataset.h"
-#include "eval/rewards.h"
 #include "instruct/corpus.h"
 #include "instruct/embedding_cache.h"
 #include "instruct/instructor.h"
 #include "instruct/mix.h"
 #include "instruct/sft.h"
 #include "instruct/targets.h"
+#include "results/rewards.h"
 #include "sql/duck.h"
 #include "testing/testing.h"
 
@@ -29,13 +29,13 @@ namespace instruct_test {
 using testing::RunDemian;
 namespace fs = std::filesystem;
 
-eval::TaskRewards Row(const std::string& task, double base, std::vector<double> w) {
-  eval::TaskRewards t;
+results::TaskRewards Row(const std::string& task, double base, std::vector<double> w) {
+  results::TaskRewards t;
   t.task = task;
-  t.baseline = eval::Ratio::FromDouble(base);
+  t.baseline = results::Ratio::FromDouble(base);
   bool all_below = true;
   for (int i = 0; i < 4; ++i) {
-    t.aspects[std::string(eval::kAspects[i])] = eval::Ratio::FromDouble(w[i]);
+    t.aspects[std::string(results::kAspects[i])] = results::Ratio::FromDouble(w[i]);
     if (!(w[i] < base)) all_below = false;
   }
   t.abstain = all_below;
@@ -136,7 +136,7 @@ TEST(Targets, SampledFrequenciesMatchTheSoftmax) {
 }
 
 TEST(Targets, TaskMatcherExactFoldedAndMap) {
-  eval::RewardTable table;
+  results::RewardTable table;
   table.tasks = {Row("PickCube", 0.4, {.5, .5, .5, .5}), Row("open the drawer", 0.4, {.5, .5, .5, .5})};
   testing::TempDir dir("match");
   auto m = TaskMatcher::Make(table, "");
@@ -187,8 +187,8 @@ TEST(Embedding, CosineOfThumbnails) {
   EXPECT_EQ(tiny.size(), static_cast<size_t>(kEmbeddingDim));
 }
 
-eval::RewardTable ToyTable() {
-  eval::RewardTable table;
+results::RewardTable ToyTable() {
+  results::RewardTable table;
   table.tasks = {Row("open the drawer", 0.40, {0.46, 0.50, 0.44, 0.52}),
                  Row("press the red button", 0.60, {0.50, 0.40, 0.55, 0.30})};
   for (auto& t : table.tasks) {
@@ -206,7 +206,7 @@ std::vector<IndexEntry> ToyEntries() {
   std::vector<IndexEntry> e;
   auto caps = [](const std::string& tag) {
     std::map<std::string, std::string> c;
-    for (const auto& a : eval::kAspects) c[std::string(a)] = std::string(a) + " of " + tag + ".";
+    for (const auto& a : results::kAspects) c[std::string(a)] = std::string(a) + " of " + tag + ".";
     return c;
   };
   e.push_back({"open the drawer", 0, "s0", caps("green drawer"), EmbedFrames({Solid(32, 32, 10, 200, 30)})});
@@ -264,7 +264,7 @@ TEST(EmbeddedInstructor, NearestIsTheExactArgmaxOverTheTask) {
     return v;
   };
   std::map<std::string, std::string> caps;
-  for (const auto& a : eval::kAspects) caps[std::string(a)] = "caption";
+  for (const auto& a : results::kAspects) caps[std::string(a)] = "caption";
   std::vector<IndexEntry> entries;
   std::vector<std::vector<float>> vecs;
   for (int i = 0; i < 600; ++i) {
@@ -278,7 +278,7 @@ TEST(EmbeddedInstructor, NearestIsTheExactArgmaxOverTheTask) {
     entries.push_back({"open the drawer", i, "s" + std::to_string(i), caps, vecs.back()});
   }
   entries.push_back({"open the drawer", 600, "empty", caps, {}});  // no embedding: similarity 0
-  eval::RewardTable table;
+  results::RewardTable table;
   table.tasks.push_back(Row("open the drawer", 0.4, {0.5, 0.6, 0.7, 0.8}));
   auto ins = EmbeddedInstructor::FromEntries(entries, table, {});
   ASSERT_TRUE(ins.ok()) << ins.status().ToString();
@@ -313,7 +313,7 @@ TEST(EmbeddedInstructor, NearestIsTheExactArgmaxOverTheTask) {
 // fixed:ASPECT and random run without a reward table: a reworded task still finds the store's
 // nearest task by text, and a task sharing no word finds nothing (no injection, no error).
 TEST(EmbeddedInstructor, FixedWithoutRewardsResolvesRewordedTasks) {
-  auto ins = EmbeddedInstructor::FromEntries(ToyEntries(), eval::RewardTable{}, {});
+  auto ins = EmbeddedInstructor::FromEntries(ToyEntries(), results::RewardTable{}, {});
   ASSERT_TRUE(ins.ok()) << ins.status().ToString();
   auto exact = ins->AskFixed("Press the red  button", {}, "physical_motion");
   ASSERT_TRUE(exact.ok() && exact->text);
@@ -581,7 +581,7 @@ TEST_F(Pipeline, MixConditionsAreUniform) {
     fs::remove_all(o.out);
   }
   double chi = 0;
-  for (const auto& c : eval::kTrainingConditions) {
+  for (const auto& c : results::kTrainingConditions) {
     double e = n / 5.0, o = static_cast<double>(total[std::string(c)]);
     chi += (o - e) * (o - e) / e;
   }
@@ -682,7 +682,7 @@ TEST_F(Pipeline, InstructAsksAServedInstructor) {
 // The second Build reads the embeddings from the cache: it works even where the frames cannot be
 // decoded any more, and gives the same index. A corrupt cache is rebuilt, not trusted.
 TEST_F(Pipeline, IndexEmbeddingsAreCachedBesideTheStore) {
-  auto table = eval::LoadRewards(*dir_ / "results.csv");
+  auto table = results::LoadRewards(*dir_ / "results.csv");
   ASSERT_TRUE(table.ok());
   testing::TempDir tmp("embcache");
   InstructorOptions o;

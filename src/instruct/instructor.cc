@@ -154,7 +154,7 @@ class TextIndex {
 };
 
 struct EmbeddedInstructor::Impl {
-  eval::RewardTable table;
+  results::RewardTable table;
   TaskMatcher matcher;  // points at `table`; Impl never moves
   InstructorOptions options;
   std::vector<IndexEntry> entries;
@@ -164,7 +164,7 @@ struct EmbeddedInstructor::Impl {
   TextIndex store_docs;   // key: folded dataset task; for tasks no reward row covers
 
   // Nearest known task by text, skipping `hidden`; nullptr when nothing shares a term.
-  const eval::TaskRewards* NearestTask(const std::string& task, const std::string& hidden, double* sim) const {
+  const results::TaskRewards* NearestTask(const std::string& task, const std::string& hidden, double* sim) const {
     const std::string* key = reward_docs.Nearest(task, hidden, sim);
     return key ? table.Find(*key) : nullptr;
   }
@@ -312,12 +312,12 @@ EmbeddedInstructor& EmbeddedInstructor::operator=(EmbeddedInstructor&&) noexcept
 EmbeddedInstructor::~EmbeddedInstructor() = default;
 
 const std::vector<IndexEntry>& EmbeddedInstructor::entries() const { return impl_->entries; }
-const eval::RewardTable& EmbeddedInstructor::rewards() const { return impl_->table; }
-const eval::TaskRewards* EmbeddedInstructor::MatchedRewards(const std::string& task) const {
+const results::RewardTable& EmbeddedInstructor::rewards() const { return impl_->table; }
+const results::TaskRewards* EmbeddedInstructor::MatchedRewards(const std::string& task) const {
   return impl_->matcher.Match(task);
 }
 
-Result<EmbeddedInstructor> EmbeddedInstructor::FromEntries(std::vector<IndexEntry> entries, eval::RewardTable rewards,
+Result<EmbeddedInstructor> EmbeddedInstructor::FromEntries(std::vector<IndexEntry> entries, results::RewardTable rewards,
                                                            const InstructorOptions& options) {
   auto impl = std::make_unique<Impl>();
   impl->table = std::move(rewards);
@@ -353,7 +353,7 @@ Result<EmbeddedInstructor> EmbeddedInstructor::FromEntries(std::vector<IndexEntr
 }
 
 Result<EmbeddedInstructor> EmbeddedInstructor::Build(const std::string& store_path, const std::string& dataset_root,
-                                                     eval::RewardTable rewards, const InstructorOptions& options) {
+                                                     results::RewardTable rewards, const InstructorOptions& options) {
   std::string root = dataset_root;
   if (root.empty()) {
     DEMIAN_ASSIGN_OR_RETURN(root, StoreDatasetRoot(store_path));
@@ -412,7 +412,7 @@ Result<Answer> EmbeddedInstructor::AskEmbedded(const std::string& task, const st
   if (FoldTask(task).empty()) return Status::InvalidArgument("the task description is empty");
   if (m.table.tasks.empty()) return Status::NotFound("the reward table holds no task");
   Answer a;
-  const eval::TaskRewards* row = m.matcher.Match(task);
+  const results::TaskRewards* row = m.matcher.Match(task);
   std::string hidden;
   if (row && ex.task_rewards) {
     hidden = row->task;
@@ -438,8 +438,8 @@ Result<Answer> EmbeddedInstructor::AskEmbedded(const std::string& task, const st
     return a;
   }
   // Candidate aspects in preference order: the chosen one first, then the rest by w.
-  std::vector<std::pair<eval::Ratio, std::string>> by_w;
-  for (const auto& asp : eval::kAspects)
+  std::vector<std::pair<results::Ratio, std::string>> by_w;
+  for (const auto& asp : results::kAspects)
     if (auto it = row->aspects.find(std::string(asp)); it != row->aspects.end()) by_w.emplace_back(it->second, asp);
   std::stable_sort(by_w.begin(), by_w.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
   if (by_w.empty()) {
@@ -489,7 +489,7 @@ Result<Answer> EmbeddedInstructor::AskEmbedded(const std::string& task, const st
 Result<Answer> EmbeddedInstructor::AskFixed(const std::string& task, const std::vector<Image>& images,
                                             const std::string& aspect) const {
   const Impl& m = *impl_;
-  if (!eval::IsAspect(aspect)) return Status::InvalidArgument("unknown aspect '" + aspect + "'");
+  if (!results::IsAspect(aspect)) return Status::InvalidArgument("unknown aspect '" + aspect + "'");
   for (const auto& im : images)
     if (!ValidImage(im)) return Status::InvalidArgument("instructor image is empty or its size does not match width x height");
   if (FoldTask(task).empty()) return Status::InvalidArgument("the task description is empty");
@@ -502,7 +502,7 @@ Result<Answer> EmbeddedInstructor::AskFixed(const std::string& task, const std::
     pool = m.Pool(m.text_aspect, FoldTask(task), aspect);
     how = "task found in the store";
   } else {
-    const eval::TaskRewards* row = m.matcher.Match(task);
+    const results::TaskRewards* row = m.matcher.Match(task);
     if (!row) row = m.NearestTask(task, "", &a.task_similarity);
     if (row) pool = m.Pool(m.reward_aspect, row->task, aspect);
     how = row ? "task resolved to '" + row->task + "'" : "no similar task";

@@ -36,8 +36,8 @@
 
 #include "common/image.h"
 #include "common/status.h"
-#include "eval/rewards.h"
 #include "instruct/targets.h"
+#include "results/rewards.h"
 
 namespace demian::instruct {
 
@@ -87,8 +87,8 @@ class EmbeddedInstructor {
   // Reads the store's segments for the dataset at `dataset_root` ("" = the root recorded in the
   // store) and decodes the initial frames of each annotated episode's first segment.
   static Result<EmbeddedInstructor> Build(const std::string& store_path, const std::string& dataset_root,
-                                          eval::RewardTable rewards, const InstructorOptions& options);
-  static Result<EmbeddedInstructor> FromEntries(std::vector<IndexEntry> entries, eval::RewardTable rewards,
+                                          results::RewardTable rewards, const InstructorOptions& options);
+  static Result<EmbeddedInstructor> FromEntries(std::vector<IndexEntry> entries, results::RewardTable rewards,
                                                 const InstructorOptions& options);
 
   EmbeddedInstructor(EmbeddedInstructor&&) noexcept;
@@ -106,9 +106,9 @@ class EmbeddedInstructor {
                              const Exclusion& ex = {}) const;
 
   const std::vector<IndexEntry>& entries() const;
-  const eval::RewardTable& rewards() const;
+  const results::RewardTable& rewards() const;
   // The reward row a dataset task maps to, or nullptr (no text similarity).
-  const eval::TaskRewards* MatchedRewards(const std::string& task) const;
+  const results::TaskRewards* MatchedRewards(const std::string& task) const;
 
  private:
   struct Impl;

@@ -11,8 +11,8 @@
 
 #include "common/file.h"
 #include "dataset/dataset.h"
-#include "eval/results.h"
 #include "instruct/corpus.h"
+#include "results/results.h"
 #include "sql/duck.h"
 
 namespace demian::instruct {
@@ -90,7 +90,7 @@ PromptPlan PlanPrompts(const dataset::Dataset& ds, const std::vector<CorpusEpiso
         use(at, std::min(seg.from, ep.length), ep.task);
         // Uniform over five from the top bits (no modulo bias worth the name, same everywhere).
         int c = static_cast<int>(((rng() >> 32) * 5) >> 32);
-        std::string cond = o.condition.empty() ? std::string(eval::kTrainingConditions[c]) : o.condition;
+        std::string cond = o.condition.empty() ? std::string(results::kTrainingConditions[c]) : o.condition;
         std::string prompt = ep.task;
         if (cond != "baseline") {
           auto cap = seg.captions.find(cond);
@@ -252,7 +252,7 @@ Status WriteTotalTasks(const fs::path& out, size_t total_tasks) {
 
 Result<MixSummary> BuildMix(const MixOptions& o) {
   if (o.out.empty()) return Status::InvalidArgument("--out is required");
-  if (!o.condition.empty() && !eval::IsTrainingCondition(o.condition))
+  if (!o.condition.empty() && !results::IsTrainingCondition(o.condition))
     return Status::InvalidArgument("--condition must be baseline, physical_motion, scene_composition, arm_pose or "
                                    "reasoning (got '" + o.condition + "')");
   std::string root = o.dataset;

@@ -93,7 +93,7 @@ Result<Example> WriteImages(const dataset::Dataset& ds, const CorpusEpisode& ep,
 }
 
 // One SFT example: the user turn and the caption of `aspect` ("" = abstain).
-void AddSftExample(SftOutput& acc, const Example& ex, const eval::TaskRewards* tr, const CorpusSegment& seg,
+void AddSftExample(SftOutput& acc, const Example& ex, const results::TaskRewards* tr, const CorpusSegment& seg,
                    const std::string& aspect) {
   const std::string text = aspect.empty() ? "" : seg.captions.at(aspect);
   nlohmann::json msgs = {OpenAiUser(ex), {{"role", "assistant"}, {"content", text}}};
@@ -113,7 +113,7 @@ void AddSftExample(SftOutput& acc, const Example& ex, const eval::TaskRewards* t
 }
 
 // DPO: ordered pairs by w; abstain tasks prefer silence over any caption.
-void AddDpoPairs(SftOutput& acc, const Example& ex, const eval::TaskRewards* tr, const CorpusSegment& seg,
+void AddDpoPairs(SftOutput& acc, const Example& ex, const results::TaskRewards* tr, const CorpusSegment& seg,
                  const SftOptions& o) {
   std::vector<std::pair<std::string, std::string>> pairs;  // chosen text, rejected text
   if (tr->abstain) {
@@ -219,9 +219,9 @@ Result<SftSummary> BuildSft(const SftOptions& o) {
   TargetOptions target = o.target;
   target.top1 = o.recipe == Recipe::kTop1;
 
-  eval::LoadOptions lo;
-  lo.units = o.target.units == RewardUnits::kPercent ? eval::Units::kPercent : eval::Units::kFraction;
-  DEMIAN_ASSIGN_OR_RETURN(auto table, eval::LoadRewards(o.rewards, lo));
+  results::LoadOptions lo;
+  lo.units = o.target.units == RewardUnits::kPercent ? results::Units::kPercent : results::Units::kFraction;
+  DEMIAN_ASSIGN_OR_RETURN(auto table, results::LoadRewards(o.rewards, lo));
   DEMIAN_ASSIGN_OR_RETURN(auto matcher, TaskMatcher::Make(table, o.task_map));
   std::string root = o.dataset;
   if (root.empty()) {

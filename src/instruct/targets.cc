@@ -14,7 +14,7 @@ namespace {
 
 int AspectRank(const std::string& a) {
   for (int i = 0; i < 4; ++i)
-    if (eval::kAspects[i] == a) return i;
+    if (results::kAspects[i] == a) return i;
   return 4;
 }
 
@@ -41,10 +41,10 @@ std::string FoldTask(const std::string& text) {
   return out;
 }
 
-std::vector<std::string> BestAspects(const eval::TaskRewards& rewards) {
+std::vector<std::string> BestAspects(const results::TaskRewards& rewards) {
   std::vector<std::string> best;
-  const eval::Ratio* top = nullptr;
-  for (const auto& a : eval::kAspects) {
+  const results::Ratio* top = nullptr;
+  for (const auto& a : results::kAspects) {
     auto it = rewards.aspects.find(std::string(a));
     if (it == rewards.aspects.end()) continue;
     if (!top || it->second > *top) {
@@ -57,7 +57,7 @@ std::vector<std::string> BestAspects(const eval::TaskRewards& rewards) {
   return best;
 }
 
-Result<TargetDistribution> Distribution(const eval::TaskRewards& rewards, const TargetOptions& o) {
+Result<TargetDistribution> Distribution(const results::TaskRewards& rewards, const TargetOptions& o) {
   if (!(o.temperature > 0) || !std::isfinite(o.temperature))
     return Status::InvalidArgument("temperature must be positive");
   if (o.top_k < 1 || o.top_k > 4) return Status::InvalidArgument("top-k must be 1..4");
@@ -66,7 +66,7 @@ Result<TargetDistribution> Distribution(const eval::TaskRewards& rewards, const 
     d.abstain = true;
     return d;
   }
-  std::vector<std::pair<std::string, eval::Ratio>> all;
+  std::vector<std::pair<std::string, results::Ratio>> all;
   for (const auto& [a, w] : rewards.aspects) all.emplace_back(a, w);
   if (all.empty()) return Status::InvalidArgument("task '" + rewards.task + "' has no aspect rewards");
   std::stable_sort(all.begin(), all.end(), [](const auto& x, const auto& y) {
@@ -100,7 +100,7 @@ const std::string& SampleAspect(const TargetDistribution& d, std::mt19937_64& rn
   return d.aspects.back().aspect;
 }
 
-Result<TaskMatcher> TaskMatcher::Make(const eval::RewardTable& table, const std::string& task_map_path) {
+Result<TaskMatcher> TaskMatcher::Make(const results::RewardTable& table, const std::string& task_map_path) {
   TaskMatcher m;
   m.table_ = &table;
   for (const auto& t : table.tasks) m.folded_.emplace(FoldTask(t.task), t.task);
@@ -122,7 +122,7 @@ Result<TaskMatcher> TaskMatcher::Make(const eval::RewardTable& table, const std:
   return m;
 }
 
-const eval::TaskRewards* TaskMatcher::Match(const std::string& dataset_task) const {
+const results::TaskRewards* TaskMatcher::Match(const std::string& dataset_task) const {
   const std::string folded = FoldTask(dataset_task);
   if (auto it = mapped_.find(folded); it != mapped_.end()) return table_->Find(it->second);
   if (const auto* exact = table_->Find(dataset_task)) return exact;

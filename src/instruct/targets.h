@@ -20,7 +20,7 @@
 //                   are broken by the canonical aspect order (physical_motion, scene_composition,
 //                   arm_pose, reasoning) and reported in `tie_at_cut`. top1 is k = 1 with all mass
 //                   on the argmax (the paper's ablation). Abstain tasks (every aspect strictly below
-//                   the baseline, eval::TaskRewards::abstain) get an empty distribution.
+//                   the baseline, results::TaskRewards::abstain) get an empty distribution.
 //
 // Thread-safety: values and pure functions; SampleAspect uses the caller's generator.
 #pragma once
@@ -31,7 +31,7 @@
 #include <vector>
 
 #include "common/status.h"
-#include "eval/rewards.h"
+#include "results/rewards.h"
 
 namespace demian::instruct {
 
@@ -59,27 +59,27 @@ struct TargetDistribution {
 };
 
 // InvalidArgument for T <= 0, k outside 1..4, or a task with no aspect rewards.
-Result<TargetDistribution> Distribution(const eval::TaskRewards& rewards, const TargetOptions& options);
+Result<TargetDistribution> Distribution(const results::TaskRewards& rewards, const TargetOptions& options);
 
 // One aspect drawn from `d` (which must not be an abstain distribution); inverse-CDF on one
 // uniform draw so a seed reproduces the sequence.
 const std::string& SampleAspect(const TargetDistribution& d, std::mt19937_64& rng);
 
 // The argmax aspect(s) of w for a task (ties listed in canonical order).
-std::vector<std::string> BestAspects(const eval::TaskRewards& rewards);
+std::vector<std::string> BestAspects(const results::TaskRewards& rewards);
 
 class TaskMatcher {
  public:
   // `task_map_path` may be empty. Errors: NotFound/Corrupt for the map file; InvalidArgument
   // when the map names a results task the table does not hold.
-  static Result<TaskMatcher> Make(const eval::RewardTable& table, const std::string& task_map_path);
+  static Result<TaskMatcher> Make(const results::RewardTable& table, const std::string& task_map_path);
 
   // The reward row for a dataset task description, or nullptr.
-  const eval::TaskRewards* Match(const std::string& dataset_task) const;
-  const eval::RewardTable& table() const { return *table_; }
+  const results::TaskRewards* Match(const std::string& dataset_task) const;
+  const results::RewardTable& table() const { return *table_; }
 
  private:
-  const eval::RewardTable* table_ = nullptr;                  // not owned; outlives the matcher
+  const results::RewardTable* table_ = nullptr;                  // not owned; outlives the matcher
   std::map<std::string, std::string> mapped_;                 // dataset text -> results task
   std::map<std::string, std::string> folded_;                 // folded results task -> results task
 };

@@ -1,7 +1,8 @@
-// train_io.h — the checkpoint files and the learning-rate schedule shared by the trainers in
-// src/learn/ (`demian train`, learn/train.h, and `demian train-instructor`, learn/instructor.h).
+// train_io.h — the checkpoint files and the learning-rate schedule shared by the two trainers:
+// `demian train` (learn/train.h) and `demian train-instructor` (learned_instructor/instructor.h).
 //
-// INTERNAL to src/learn/ (includes <torch/torch.h>). Layout of a checkpoint directory, as
+// INTERNAL to the LibTorch modules src/learn/ and src/learned_instructor/ (includes
+// <torch/torch.h>). Layout of a checkpoint directory, as
 // learn/train.h describes it: config.json, step-NNNNNNNN/{model.pt, optimizer.pt, state.json},
 // `latest`, train_log.jsonl. A step directory is written under a temporary name and renamed, then
 // `latest` is replaced atomically; the two newest step directories are kept.

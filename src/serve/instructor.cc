@@ -18,8 +18,8 @@
 #include "backend/curl_loader.h"
 #include "backend/openai_request.h"
 #include "common/aspects.h"
-#include "eval/rewards.h"
 #include "instruct/instructor.h"
+#include "results/rewards.h"
 #include "serve/learned_source.h"
 #include "video/frames.h"
 
@@ -267,11 +267,11 @@ Result<std::unique_ptr<InstructionSource>> MakeStoreSource(const std::string& na
                                                            const InstructionSourceOptions& options) {
   if (options.store_path.empty())
     return Status::InvalidArgument("--instructor " + name + " needs --store (an annotation store)");
-  eval::RewardTable table;  // fixed and random need captions only
+  results::RewardTable table;  // fixed and random need captions only
   if (name == "embedded") {
     if (options.rewards_path.empty())
       return Status::InvalidArgument("--instructor embedded needs --rewards (rewards.json or RESULTS)");
-    DEMIAN_ASSIGN_OR_RETURN(table, eval::LoadRewards(options.rewards_path));
+    DEMIAN_ASSIGN_OR_RETURN(table, results::LoadRewards(options.rewards_path));
   }
   DEMIAN_ASSIGN_OR_RETURN(auto ins, instruct::EmbeddedInstructor::Build(options.store_path, "", std::move(table), {}));
   auto shared = std::make_shared<const instruct::EmbeddedInstructor>(std::move(ins));

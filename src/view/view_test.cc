@@ -613,7 +613,7 @@ document.getElementById('f').addEventListener('load', function () {
 TEST(ChromiumSvg, ReportAndFrontierPlotsRender) {
   CHROMIUM_OR_SKIP();
   testing::TempDir dir("svg");
-  const std::string data = testing::SourceDir() + "/tests/data/eval/";
+  const std::string data = testing::SourceDir() + "/tests/data/results/";
   auto r = RunDemian({"report", data + "table1_robocasa.csv", "--suite", "robocasa", "--svg", dir / "plots"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   auto f = RunDemian({"frontier", data + "frontier_molmobot_like.csv", "--charge-annotation", "5e19", "--svg",

@@ -1,6 +1,6 @@
 // `demian train-instructor`, `demian instructor-server` and `demian evaluate-instructor`: the learned
-// instructor (learn/instructor.h, learn/instructor_server.h).
-#include "learn/instructor.h"
+// instructor (learned_instructor/instructor.h, learned_instructor/instructor_server.h).
+#include "learned_instructor/instructor.h"
 
 #include <spdlog/spdlog.h>
 
@@ -9,8 +9,8 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/command.h"
-#include "learn/instructor_server.h"
 #include "learn/runtime.h"
+#include "learned_instructor/instructor_server.h"
 #include "serve/setup.h"
 
 namespace demian::cli {
@@ -20,7 +20,7 @@ int RunTrainInstructor(int argc, char** argv) {
   CLI::App app{
       "Train the learned instructor (frames + task -> annotation or abstain) on demian sft's data;\n"
       "rerun the same command to resume"};
-  learn::InstructorTrainOptions o;
+  learned_instructor::InstructorTrainOptions o;
   auto& m = o.model;
   app.add_option("--sft", o.sft, "demian sft --out directory (messages.jsonl, or dpo_trl.jsonl for --recipe dpo)")
       ->required();
@@ -52,11 +52,11 @@ int RunTrainInstructor(int argc, char** argv) {
   app.add_option("--caption-tokens", m.caption_tokens, "caption pieces kept")->capture_default_str();
   DEMIAN_PARSE(app, argc, argv);
   learn::RelaunchWithPassiveOpenMp(argc, argv, "demian");  // see learn/runtime.h
-  o.on_progress = [](const learn::InstructorProgress& p) {
+  o.on_progress = [](const learned_instructor::InstructorProgress& p) {
     std::fprintf(stderr, "step %lld/%lld  loss %.4f  lr %.2e  %.2f steps/s\n", static_cast<long long>(p.step),
                  static_cast<long long>(p.steps), p.loss, p.lr, p.steps_per_s);
   };
-  auto s = learn::TrainInstructor(o);
+  auto s = learned_instructor::TrainInstructor(o);
   if (!s.ok()) return Fail("train-instructor", s.status());
   nlohmann::json j = {{"out", o.out},
                       {"checkpoint", s->checkpoint},
@@ -78,8 +78,8 @@ int RunInstructorServer(int argc, char** argv) {
       "Serve a learned-instructor checkpoint over OpenAI chat-completions (POST /v1/chat/completions,\n"
       "GET /healthz, GET /v1/models); prints one JSON line with the port when listening"};
   std::string checkpoint, listen = "127.0.0.1:8002";
-  learn::InstructorOptions io;
-  learn::InstructorServerOptions so;
+  learned_instructor::InstructorOptions io;
+  learned_instructor::InstructorServerOptions so;
   app.add_option("--checkpoint", checkpoint, "checkpoint directory (demian train-instructor --out)")->required();
   app.add_option("--listen", listen, "address to listen on, HOST:PORT (port 0 = any free port)")->capture_default_str();
   app.add_option("--threads", io.threads, "LibTorch threads (0 = all cores)")->capture_default_str();
@@ -92,10 +92,10 @@ int RunInstructorServer(int argc, char** argv) {
   if (!addr.ok()) return Fail("instructor-server", addr.status());
   so.host = addr->first;
   so.port = addr->second;
-  auto ins = learn::LearnedInstructor::Load(checkpoint, io);
+  auto ins = learned_instructor::LearnedInstructor::Load(checkpoint, io);
   if (!ins.ok()) return Fail("instructor-server", ins.status());
   BlockTerminationSignals();
-  auto server = learn::InstructorServer::Start(**ins, so);
+  auto server = learned_instructor::InstructorServer::Start(**ins, so);
   if (!server.ok()) return Fail("instructor-server", server.status());
   nlohmann::json ready = {{"event", "listening"},     {"host", so.host},        {"port", (*server)->port()},
                           {"checkpoint", checkpoint}, {"step", (*ins)->step()}, {"model", so.model}};
@@ -114,14 +114,14 @@ int RunEvaluateInstructor(int argc, char** argv) {
       "Offline figures of a learned instructor on the held-out episodes of a softmax/top1 SFT directory\n"
       "(aspect agreement with the per-task argmax, abstain precision/recall, exact match, ROUGE-L, latency;\n"
       "the same on paraphrased task texts); JSON on stdout"};
-  learn::InstructorEvalOptions o;
+  learned_instructor::InstructorEvalOptions o;
   app.add_option("--checkpoint", o.checkpoint, "checkpoint directory (demian train-instructor --out)")->required();
   app.add_option("--sft", o.sft, "SFT directory with examples.jsonl (default: the one the checkpoint was trained on)");
   app.add_flag("--all", o.all_examples, "evaluate every example, not only the held-out episodes");
   app.add_option("--threads", o.threads, "LibTorch threads")->capture_default_str();
   DEMIAN_PARSE(app, argc, argv);
   learn::RelaunchWithPassiveOpenMp(argc, argv, "demian");
-  auto r = learn::EvaluateInstructor(o);
+  auto r = learned_instructor::EvaluateInstructor(o);
   if (!r.ok()) return Fail("evaluate-instructor", r.status());
   std::puts(r->dump(2).c_str());
   return 0;
