@@ -1,25 +1,21 @@
-// openai.cc — see openai.h. The I/O thread is the only thread touching curl handles, jobs in
-// flight and endpoint health; Submit only appends to `incoming_` under the mutex and wakes the
-// multi handle (curl_multi_wakeup is documented as thread-safe).
+// openai.cc — see openai.h. The transport (endpoints, retries, backoff, timeouts, the key) is
+// the HTTP client's (http_client.h); this file turns requests into chat bodies and replies into
+// annotations: the corrective round, token counts and the per-aspect outcome. Everything after
+// Submit runs on the client's I/O thread (its `check` and `done` callbacks), the only thread that
+// touches a job once it is posted.
 #include "backend/openai.h"
 
-#include <curl/curl.h>
-
 #include <algorithm>
-#include <atomic>
 #include <chrono>
-#include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <condition_variable>
+#include <cstdlib>
 #include <deque>
 #include <map>
 #include <mutex>
 #include <optional>
-#include <random>
 #include <thread>
 
-#include "backend/curl_loader.h"
+#include "backend/http_client.h"
 #include "backend/openai_request.h"
 #include "backend/reply.h"
 #include "common/cpu_stages.h"
@@ -29,77 +25,32 @@ namespace demian::backend {
 
 using Clock = std::chrono::steady_clock;
 
-namespace {
-
-std::string Excerpt(std::string_view s, size_t max = 200) {
-  std::string out;
-  for (char c : s.substr(0, max)) out += (c == '\n' || c == '\r' || c == '\t') ? ' ' : c;
-  if (s.size() > max) out += "...";
-  return out;
-}
-
-std::string Redact(std::string s, const std::string& secret) {
-  if (secret.empty()) return s;
-  for (size_t p = s.find(secret); p != std::string::npos; p = s.find(secret, p)) {
-    s.replace(p, secret.size(), "[redacted]");
-  }
-  return s;
-}
-
-std::string FormatSeconds(double s) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.3g", s);
-  return buf;
-}
-
-struct Endpoint {
-  std::string url;  // <base>/chat/completions
-  int in_flight = 0;
-  int consecutive_failures = 0;
-  Clock::time_point aside_until{};
-  int64_t requests = 0, failures = 0, put_aside = 0;
-};
-
-}  // namespace
-
 struct Job {
   ChatPrompt prompt;
   std::function<void(AnnotationReply)> done;
   std::vector<ChatCorrection> corrections;
-  std::string body;
-  int body_attempts = 0;  // HTTP requests made with the current body
-  int attempts = 0;       // HTTP requests made in total
+  int attempts = 0;  // HTTP requests made in total (every body)
   bool started = false;
   Clock::time_point first_send{};
   std::map<std::string, std::string> texts;  // valid texts so far
   int64_t tokens_in = 0, tokens_out = 0;
   std::optional<int64_t> tokens_cached;
-  // The transfer in flight:
-  CURL* easy = nullptr;
-  curl_slist* headers = nullptr;
-  size_t endpoint = 0;
-  std::string response;
-  bool too_big = false;
-  size_t max_response = 0;
-  char errbuf[CURL_ERROR_SIZE] = {0};
+  // The last accepted reply (set by the client's check): its content and what was wrong with it.
+  std::string content;
+  ContentCheck check;
 };
 
 struct OpenAiBackend::Impl {
   OpenAiOptions opt;
   ChatOptions chat;
-  std::string api_key;
-  std::string auth_header;
-  CURLM* multi = nullptr;
-  std::thread io;
-  std::thread::id io_id;
+  std::unique_ptr<HttpClient> client;
 
   // Shared with Submit/Drain/Stats, under `mu`.
   mutable std::mutex mu;
   std::condition_variable cv;  // outstanding decreased
-  std::deque<std::unique_ptr<Job>> incoming;
   size_t outstanding = 0;
   bool stop = false;
-  OpenAiStats stats;
+  int64_t corrections = 0;
 
   // Frames -> data URLs, remembered for the last few frame sets (the aspect calls of a segment
   // share one frames_jpeg vector): base64 once per segment instead of once per call.
@@ -109,16 +60,6 @@ struct OpenAiBackend::Impl {
     std::shared_ptr<const std::vector<std::string>> urls;
   };
   std::deque<CacheEntry> url_cache;
-
-  // I/O thread only.
-  std::vector<Endpoint> endpoints;
-  std::multimap<Clock::time_point, std::unique_ptr<Job>> waiting;  // by not-before time
-  std::map<CURL*, std::unique_ptr<Job>> running;
-  std::mt19937_64 rng{std::random_device{}()};
-
-  ~Impl() {
-    if (multi) curl_multi_cleanup(multi);
-  }
 
   std::shared_ptr<const std::vector<std::string>> DataUrls(
       const std::shared_ptr<const std::vector<std::string>>& frames) {
@@ -135,324 +76,90 @@ struct OpenAiBackend::Impl {
     return urls;
   }
 
-  // --- I/O thread ---------------------------------------------------------------------------
-
-  void Loop() {
-    ScopedCpu cpu(CpuStage::kHttp);  // the stages nested below are charged to themselves
-    for (;;) {
-      {
-        std::lock_guard<std::mutex> lock(mu);
-        auto now = Clock::now();
-        while (!incoming.empty()) {
-          waiting.emplace(now, std::move(incoming.front()));
-          incoming.pop_front();
-        }
-        if (stop) break;
-      }
-      Dispatch();
-      int timeout_ms = 1000;
-      if (!waiting.empty() && static_cast<int>(running.size()) < opt.concurrency) {
-        auto wait = std::chrono::duration_cast<std::chrono::milliseconds>(waiting.begin()->first - Clock::now());
-        timeout_ms = static_cast<int>(std::clamp<int64_t>(wait.count() + 1, 0, 1000));
-      }
-      curl_multi_poll(multi, nullptr, 0, timeout_ms, nullptr);
-      int still_running = 0;
-      curl_multi_perform(multi, &still_running);
-      int left = 0;
-      while (CURLMsg* m = curl_multi_info_read(multi, &left)) {
-        if (m->msg != CURLMSG_DONE) continue;
-        CURL* easy = m->easy_handle;
-        CURLcode rc = m->data.result;
-        curl_multi_remove_handle(multi, easy);
-        auto it = running.find(easy);
-        if (it == running.end()) {
-          curl_easy_cleanup(easy);
-          continue;
-        }
-        std::unique_ptr<Job> job = std::move(it->second);
-        running.erase(it);
-        OnTransferDone(std::move(job), rc);
-      }
-    }
-    Cancel();
-  }
-
-  void Cancel() {
-    std::vector<std::unique_ptr<Job>> all;
-    for (auto& [easy, job] : running) {
-      curl_multi_remove_handle(multi, easy);
-      all.push_back(std::move(job));
-    }
-    running.clear();
-    for (auto& [t, job] : waiting) all.push_back(std::move(job));
-    waiting.clear();
+  // Posts the job's current body (the prompt plus its corrective round, if any).
+  void Send(std::shared_ptr<Job> job) {
+    std::string body;
     {
-      std::lock_guard<std::mutex> lock(mu);
-      for (auto& job : incoming) all.push_back(std::move(job));
-      incoming.clear();
-    }
-    for (auto& job : all) {
-      ReleaseTransfer(*job);
-      Finish(std::move(job), "cancelled: backend shut down");
-    }
-  }
-
-  size_t PickEndpoint(Clock::time_point now) {
-    size_t best = endpoints.size();
-    for (size_t i = 0; i < endpoints.size(); ++i) {
-      const Endpoint& e = endpoints[i];
-      if (e.aside_until > now) continue;
-      if (best == endpoints.size() || e.in_flight < endpoints[best].in_flight) best = i;
-    }
-    if (best != endpoints.size()) return best;
-    best = 0;  // all put aside: the one back soonest
-    for (size_t i = 1; i < endpoints.size(); ++i) {
-      if (endpoints[i].aside_until < endpoints[best].aside_until) best = i;
-    }
-    return best;
-  }
-
-  void Dispatch() {
-    auto now = Clock::now();
-    while (!waiting.empty() && static_cast<int>(running.size()) < opt.concurrency &&
-           waiting.begin()->first <= now) {
-      std::unique_ptr<Job> job = std::move(waiting.begin()->second);
-      waiting.erase(waiting.begin());
-      Start(std::move(job), now);
-    }
-  }
-
-  static size_t OnWrite(char* data, size_t size, size_t n, void* user) {
-    Job* job = static_cast<Job*>(user);
-    size_t bytes = size * n;
-    if (job->response.size() + bytes > job->max_response) {
-      job->too_big = true;
-      return 0;  // makes curl fail the transfer with CURLE_WRITE_ERROR
-    }
-    job->response.append(data, bytes);
-    return bytes;
-  }
-
-  void Start(std::unique_ptr<Job> job, Clock::time_point now) {
-    if (!job->started) {
-      job->started = true;
-      job->first_send = now;
-    }
-    if (job->body.empty()) {
       ScopedCpu cpu(CpuStage::kRequest);
-      job->body = BuildChatBody(job->prompt, chat, job->corrections);
+      body = BuildChatBody(job->prompt, chat, job->corrections);
     }
-    job->endpoint = PickEndpoint(now);
-    Endpoint& ep = endpoints[job->endpoint];
-    job->response.clear();
-    job->too_big = false;
-    job->max_response = opt.max_response_bytes;
-    job->errbuf[0] = 0;
-    CURL* easy = curl_easy_init();
-    if (!easy) {
-      Finish(std::move(job), "libcurl could not create a handle");
-      return;
-    }
-    job->headers = curl_slist_append(nullptr, "Content-Type: application/json");
-    job->headers = curl_slist_append(job->headers, "Accept: application/json");
-    job->headers = curl_slist_append(job->headers, "Expect:");  // no 100-continue round trip
-    if (!auth_header.empty()) job->headers = curl_slist_append(job->headers, auth_header.c_str());
-    curl_easy_setopt(easy, CURLOPT_URL, ep.url.c_str());
-    curl_easy_setopt(easy, CURLOPT_POST, 1L);
-    curl_easy_setopt(easy, CURLOPT_POSTFIELDS, job->body.data());
-    curl_easy_setopt(easy, CURLOPT_POSTFIELDSIZE_LARGE, static_cast<curl_off_t>(job->body.size()));
-    curl_easy_setopt(easy, CURLOPT_HTTPHEADER, job->headers);
-    curl_easy_setopt(easy, CURLOPT_WRITEFUNCTION, &Impl::OnWrite);
-    curl_easy_setopt(easy, CURLOPT_WRITEDATA, job.get());
-    curl_easy_setopt(easy, CURLOPT_ERRORBUFFER, job->errbuf);
-    curl_easy_setopt(easy, CURLOPT_NOSIGNAL, 1L);
-    curl_easy_setopt(easy, CURLOPT_CONNECTTIMEOUT_MS, static_cast<long>(opt.connect_timeout_s * 1000));
-    curl_easy_setopt(easy, CURLOPT_TIMEOUT_MS, static_cast<long>(opt.timeout_s * 1000));
-    curl_easy_setopt(easy, CURLOPT_ACCEPT_ENCODING, "");  // whatever curl can decode
-    job->easy = easy;
-    job->body_attempts++;
-    job->attempts++;
-    ep.in_flight++;
-    ep.requests++;
-    if (curl_multi_add_handle(multi, easy) != CURLM_OK) {
-      ep.in_flight--;
-      ReleaseTransfer(*job);
-      Finish(std::move(job), "libcurl refused a transfer");
-      return;
-    }
-    size_t index = job->endpoint;
-    running.emplace(easy, std::move(job));
-    std::lock_guard<std::mutex> lock(mu);
-    stats.requests++;
-    stats.max_in_flight = std::max(stats.max_in_flight, static_cast<int>(running.size()));
-    PublishEndpointLocked(index);
+    client->Post(
+        std::move(body), [this, job](const std::string& reply, const std::string& url) { return Check(*job, reply, url); },
+        [this, job](HttpResult result) { OnResult(job, std::move(result)); });
   }
 
-  // Copies endpoint i's counters into `stats` (caller holds `mu`).
-  void PublishEndpointLocked(size_t i) {
-    const Endpoint& e = endpoints[i];
-    stats.endpoints[i] = {e.url, e.requests, e.failures, e.put_aside};
-  }
-
-  static void ReleaseTransfer(Job& job) {
-    if (job.easy) curl_easy_cleanup(job.easy);
-    job.easy = nullptr;
-    if (job.headers) curl_slist_free_all(job.headers);
-    job.headers = nullptr;
-  }
-
-  void EndpointResult(size_t i, bool failed, const std::string& error) {
-    Endpoint& e = endpoints[i];
-    if (!failed) {
-      e.consecutive_failures = 0;
-      return;
-    }
-    e.failures++;
-    struct Publish {
-      Impl* self;
-      size_t i;
-      ~Publish() {
-        std::lock_guard<std::mutex> lock(self->mu);
-        self->PublishEndpointLocked(i);
-      }
-    } publish{this, i};
-    if (++e.consecutive_failures >= opt.endpoint_failure_limit && e.aside_until <= Clock::now()) {
-      e.aside_until = Clock::now() + std::chrono::microseconds(static_cast<int64_t>(opt.endpoint_cooldown_s * 1e6));
-      e.put_aside++;
-      if (endpoints.size() > 1) {
-        spdlog::warn("openai: endpoint {} put aside for {} s after {} consecutive failures: {}", e.url,
-                     FormatSeconds(opt.endpoint_cooldown_s), e.consecutive_failures, error);
-      }
-    }
-  }
-
-  void OnTransferDone(std::unique_ptr<Job> job, CURLcode rc) {
-    Endpoint& ep = endpoints[job->endpoint];
-    ep.in_flight--;
-    long status = 0;
-    curl_easy_getinfo(job->easy, CURLINFO_RESPONSE_CODE, &status);
-    // 0 when the header is absent or unparsable (libcurl parses delta-seconds and HTTP dates).
-    curl_off_t retry_after = 0;
-    curl_easy_getinfo(job->easy, CURLINFO_RETRY_AFTER, &retry_after);
-    std::string curl_error = job->errbuf[0] ? job->errbuf : curl_easy_strerror(rc);
-    ReleaseTransfer(*job);
-
-    if (job->too_big) {
-      EndpointResult(job->endpoint, false, "");
-      Finish(std::move(job), "response from " + ep.url + " larger than " +
-                                 std::to_string(opt.max_response_bytes) + " bytes");
-      return;
-    }
-    if (rc != CURLE_OK) {
-      std::string what = rc == CURLE_OPERATION_TIMEDOUT ? "timed out" : "transfer failed";
-      std::string err = "POST " + ep.url + " " + what + ": " + curl_error;
-      EndpointResult(job->endpoint, true, err);
-      Retry(std::move(job), err, 0);
-      return;
-    }
-    std::string body = std::move(job->response);
-    if (status == 408 || status == 429 || status >= 500) {
-      std::string err = "HTTP " + std::to_string(status) + " from " + ep.url + ": " + Redact(Excerpt(body), api_key);
-      EndpointResult(job->endpoint, status >= 500, err);
-      Retry(std::move(job), err, retry_after);
-      return;
-    }
-    EndpointResult(job->endpoint, false, "");
-    if (status < 200 || status >= 300) {
-      Finish(std::move(job), "HTTP " + std::to_string(status) + " from " + ep.url + ": " + Redact(Excerpt(body), api_key));
-      return;
-    }
-    std::optional<ScopedCpu> validate_cpu(std::in_place, CpuStage::kValidate);
+  // A 2xx body: retried (an error) unless it is a chat completion with some content; its tokens
+  // count either way once it parses.
+  Status Check(Job& job, const std::string& body, const std::string& url) {
+    ScopedCpu cpu(CpuStage::kValidate);
     Result<Completion> completion = ParseCompletion(body);
-    if (!completion.ok()) {
-      validate_cpu.reset();
-      Retry(std::move(job), "bad reply from " + ep.url + ": " + Redact(completion.status().message(), api_key), 0);
-      return;
-    }
+    if (!completion.ok()) return Status::Corrupt("bad reply from " + url + ": " + completion.status().message());
     const Usage& u = completion->usage;
-    job->tokens_in += u.prompt_tokens.value_or(0);
-    job->tokens_out += u.completion_tokens.value_or(0);
-    if (u.cached_tokens) job->tokens_cached = job->tokens_cached.value_or(0) + *u.cached_tokens;
-
-    ContentCheck check = ValidateContent(completion->content, job->prompt.aspects, job->prompt.max_sentences);
-    validate_cpu.reset();
-    if (check.empty) {
-      std::string why = "empty reply from " + ep.url;
+    job.tokens_in += u.prompt_tokens.value_or(0);
+    job.tokens_out += u.completion_tokens.value_or(0);
+    if (u.cached_tokens) job.tokens_cached = job.tokens_cached.value_or(0) + *u.cached_tokens;
+    job.check = ValidateContent(completion->content, job.prompt.aspects, job.prompt.max_sentences);
+    if (job.check.empty) {
+      std::string why = "empty reply from " + url;
       if (completion->finish_reason == "length") {
         why += " (finish_reason=length: the model spent max_tokens=" + std::to_string(opt.max_tokens) +
                " before answering; try --no-thinking or more max tokens)";
       }
-      Retry(std::move(job), why, 0);
-      return;
+      return Status::Corrupt(why);
     }
-    for (auto& [aspect, text] : check.texts) job->texts.emplace(aspect, text);  // first valid wins
+    job.content = std::move(completion->content);
+    return Status::Ok();
+  }
+
+  void OnResult(const std::shared_ptr<Job>& job, HttpResult result) {
+    job->attempts += result.attempts;
+    if (!job->started && result.first_send) {
+      job->started = true;
+      job->first_send = *result.first_send;
+    }
+    if (result.cancelled) return Finish(*job, "cancelled: backend shut down");
+    if (!result.status.ok()) return Finish(*job, result.status.message());
+    for (auto& [aspect, text] : job->check.texts) job->texts.emplace(aspect, text);  // first valid wins
     bool all_valid = std::all_of(job->prompt.aspects.begin(), job->prompt.aspects.end(),
                                  [&](const std::string& a) { return job->texts.count(a) > 0; });
-    if (all_valid) {
-      Finish(std::move(job), "");
-      return;
-    }
+    if (all_valid) return Finish(*job, "");
     if (job->corrections.empty()) {
       // The invalid reply goes back as the assistant turn; bounded, it is untrusted.
-      job->corrections.push_back({completion->content.substr(0, 8192),
-                                  CorrectionText(check, job->prompt.aspects, job->prompt.max_sentences)});
-      job->body.clear();
-      job->body_attempts = 0;
+      job->corrections.push_back({job->content.substr(0, 8192),
+                                  CorrectionText(job->check, job->prompt.aspects, job->prompt.max_sentences)});
       {
         std::lock_guard<std::mutex> lock(mu);
-        stats.corrections++;
+        corrections++;
       }
-      waiting.emplace(Clock::now(), std::move(job));
+      Send(job);  // a fresh attempt budget
       return;
     }
     std::map<std::string, std::string> errors;
     for (const auto& a : job->prompt.aspects) {
       if (!job->texts.count(a)) {
-        auto e = check.errors.find(a);
-        errors[a] = "invalid after a corrective retry: " + Redact(e != check.errors.end() ? e->second : check.reason, api_key);
+        auto e = job->check.errors.find(a);
+        errors[a] = "invalid after a corrective retry: " +
+                    client->Redact(e != job->check.errors.end() ? e->second : job->check.reason);
       }
     }
-    Finish(std::move(job), "", errors);
-  }
-
-  void Retry(std::unique_ptr<Job> job, const std::string& error, curl_off_t retry_after) {
-    if (job->body_attempts >= opt.max_attempts) {
-      Finish(std::move(job), "gave up after " + std::to_string(job->body_attempts) + " attempts: " + error);
-      return;
-    }
-    double delay;
-    if (retry_after > 0) {
-      delay = std::min(static_cast<double>(retry_after), opt.retry_after_max_s);
-    } else {
-      double cap = std::min(opt.backoff_max_s, opt.backoff_base_s * std::ldexp(1.0, job->body_attempts - 1));
-      delay = std::uniform_real_distribution<double>(0, std::max(cap, 0.0))(rng);
-    }
-    spdlog::debug("openai: retrying in {} s: {}", FormatSeconds(delay), error);
-    {
-      std::lock_guard<std::mutex> lock(mu);
-      stats.retries++;
-    }
-    auto when = Clock::now() + std::chrono::microseconds(static_cast<int64_t>(delay * 1e6));
-    waiting.emplace(when, std::move(job));
+    Finish(*job, "", errors);
   }
 
   // Answers the job: `error` non-empty fails every aspect without a valid text; `errors` gives
   // per-aspect reasons instead.
-  void Finish(std::unique_ptr<Job> job, const std::string& error,
-              const std::map<std::string, std::string>& errors = {}) {
+  void Finish(Job& job, const std::string& error, const std::map<std::string, std::string>& errors = {}) {
     AnnotationReply reply;
-    reply.tokens_in = job->tokens_in;
-    reply.tokens_out = job->tokens_out;
-    reply.tokens_cached = job->tokens_cached;
-    reply.attempts = job->attempts;
+    reply.tokens_in = job.tokens_in;
+    reply.tokens_out = job.tokens_out;
+    reply.tokens_cached = job.tokens_cached;
+    reply.attempts = job.attempts;
     reply.model = opt.model;
-    reply.latency_ms = job->started
-                           ? std::chrono::duration<double, std::milli>(Clock::now() - job->first_send).count()
-                           : 0;
-    for (const auto& a : job->prompt.aspects) {
+    reply.latency_ms =
+        job.started ? std::chrono::duration<double, std::milli>(Clock::now() - job.first_send).count() : 0;
+    for (const auto& a : job.prompt.aspects) {
       AspectResult r;
-      auto t = job->texts.find(a);
-      if (t != job->texts.end()) {
+      auto t = job.texts.find(a);
+      if (t != job.texts.end()) {
         r.status = AnnotationStatus::kOk;
         r.text = t->second;
       } else {
@@ -462,8 +169,7 @@ struct OpenAiBackend::Impl {
       }
       reply.results[a] = std::move(r);
     }
-    auto done = std::move(job->done);
-    job.reset();
+    auto done = std::move(job.done);
     if (done) done(std::move(reply));
     std::lock_guard<std::mutex> lock(mu);
     outstanding--;
@@ -478,14 +184,15 @@ OpenAiBackend::~OpenAiBackend() {
     std::lock_guard<std::mutex> lock(impl_->mu);
     impl_->stop = true;
   }
-  curl_multi_wakeup(impl_->multi);
-  if (impl_->io.joinable()) impl_->io.join();
+  impl_->cv.notify_all();
+  // Answers what is outstanding ("cancelled: backend shut down") and joins the I/O thread.
+  impl_->client.reset();
 }
 
 std::string OpenAiBackend::model() const { return impl_->opt.model; }
 
 void OpenAiBackend::Submit(AnnotationRequest request, std::function<void(AnnotationReply)> done) {
-  auto job = std::make_unique<Job>();
+  auto job = std::make_shared<Job>();
   {
     ScopedCpu cpu(CpuStage::kRequest);
     job->prompt = MakeChatPrompt(request, impl_->DataUrls(request.frames_jpeg));
@@ -498,15 +205,15 @@ void OpenAiBackend::Submit(AnnotationRequest request, std::function<void(Annotat
     job->done(std::move(reply));
     return;
   }
-  std::unique_lock<std::mutex> lock(impl_->mu);
-  if (std::this_thread::get_id() != impl_->io_id) {
-    size_t limit = static_cast<size_t>(impl_->opt.concurrency + impl_->opt.max_queued);
-    impl_->cv.wait(lock, [&] { return impl_->outstanding < limit || impl_->stop; });
+  {
+    std::unique_lock<std::mutex> lock(impl_->mu);
+    if (!impl_->client->OnIoThread()) {
+      size_t limit = static_cast<size_t>(impl_->opt.concurrency + impl_->opt.max_queued);
+      impl_->cv.wait(lock, [&] { return impl_->outstanding < limit || impl_->stop; });
+    }
+    impl_->outstanding++;
   }
-  impl_->outstanding++;
-  impl_->incoming.push_back(std::move(job));
-  lock.unlock();
-  curl_multi_wakeup(impl_->multi);
+  impl_->Send(std::move(job));
 }
 
 void OpenAiBackend::Drain() {
@@ -515,8 +222,10 @@ void OpenAiBackend::Drain() {
 }
 
 OpenAiStats OpenAiBackend::Stats() const {
+  OpenAiStats s;
+  static_cast<HttpStats&>(s) = impl_->client->Stats();
   std::lock_guard<std::mutex> lock(impl_->mu);
-  OpenAiStats s = impl_->stats;
+  s.corrections = impl_->corrections;
   return s;
 }
 
@@ -531,44 +240,39 @@ Result<std::unique_ptr<Backend>> MakeOpenAiBackend(const OpenAiOptions& options)
     return Status::InvalidArgument("openai backend: timeouts must be > 0");
   }
   if (opt.max_queued < 0) opt.max_queued = opt.concurrency;
-  if (opt.endpoint_failure_limit < 1) opt.endpoint_failure_limit = 1;
 
-  DEMIAN_RETURN_IF_ERROR(CurlStatus());  // libcurl is loaded on first use (curl_loader.h)
-  static std::once_flag curl_once;
-  static CURLcode curl_init = CURLE_OK;
-  std::call_once(curl_once, [] { curl_init = curl_global_init(CURL_GLOBAL_DEFAULT); });
-  if (curl_init != CURLE_OK) return Status::Internal("openai backend: curl_global_init failed");
-
-  auto impl = std::make_unique<OpenAiBackend::Impl>();
+  HttpClientOptions http;
+  http.name = "openai";
   for (std::string base : opt.endpoints) {
     if (base.rfind("http://", 0) != 0 && base.rfind("https://", 0) != 0) {
       return Status::InvalidArgument("openai backend: endpoint '" + base +
                                      "' is not an http(s) base URL like http://host:8000/v1");
     }
     while (!base.empty() && base.back() == '/') base.pop_back();
-    Endpoint e;
-    e.url = base + "/chat/completions";
-    impl->endpoints.push_back(e);
+    http.urls.push_back(base + "/chat/completions");
   }
+  http.concurrency = opt.concurrency;
+  http.connect_timeout_s = opt.connect_timeout_s;
+  http.timeout_s = opt.timeout_s;
+  http.max_attempts = opt.max_attempts;
+  http.backoff_base_s = opt.backoff_base_s;
+  http.backoff_max_s = opt.backoff_max_s;
+  http.retry_after_max_s = opt.retry_after_max_s;
+  http.endpoint_failure_limit = opt.endpoint_failure_limit;
+  http.endpoint_cooldown_s = opt.endpoint_cooldown_s;
+  http.max_response_bytes = opt.max_response_bytes;
+  // The key comes from the environment only, read once here (openai.h).
+  if (const char* key = std::getenv(opt.api_key_env.c_str()); key && *key) http.api_key = key;
+  const bool keyed = !http.api_key.empty();
+
+  auto impl = std::make_unique<OpenAiBackend::Impl>();
   impl->opt = opt;
   impl->chat = {opt.model, opt.max_tokens, opt.temperature, opt.no_thinking};
-  if (const char* key = std::getenv(opt.api_key_env.c_str()); key && *key) {
-    impl->api_key = key;
-    impl->auth_header = "Authorization: Bearer " + impl->api_key;
-  }
-  impl->multi = curl_multi_init();
-  if (!impl->multi) return Status::Internal("openai backend: curl_multi_init failed");
-  curl_multi_setopt(impl->multi, CURLMOPT_MAXCONNECTS, static_cast<long>(opt.concurrency * 2));
-  for (const auto& e : impl->endpoints) impl->stats.endpoints.push_back({e.url, 0, 0, 0});
-  OpenAiBackend::Impl* raw = impl.get();
+  DEMIAN_ASSIGN_OR_RETURN(impl->client, HttpClient::Make(http));  // NotFound: no libcurl (curl_loader.h)
+  const size_t endpoints = http.urls.size();
   std::unique_ptr<OpenAiBackend> backend(new OpenAiBackend(std::move(impl)));
-  raw->io = std::thread([raw] { raw->Loop(); });
-  {
-    std::lock_guard<std::mutex> lock(raw->mu);
-    raw->io_id = raw->io.get_id();
-  }
-  spdlog::info("openai: {} endpoint(s), model {}, concurrency {}{}", raw->endpoints.size(), opt.model,
-               opt.concurrency, raw->api_key.empty() ? ", no API key" : ", API key from $" + opt.api_key_env);
+  spdlog::info("openai: {} endpoint(s), model {}, concurrency {}{}", endpoints, opt.model, opt.concurrency,
+               keyed ? ", API key from $" + opt.api_key_env : ", no API key");
   return std::unique_ptr<Backend>(std::move(backend));
 }
 

@@ -1,28 +1,26 @@
 // openai.h — the `openai` backend: OpenAI-compatible chat completions (vLLM, SGLang, TGI,
-// llama.cpp server, OpenAI itself) over libcurl's multi interface.
+// llama.cpp server, OpenAI itself) over the project's HTTP client (http_client.h: libcurl's
+// multi interface).
 //
-// One I/O thread owns a curl multi handle and keeps up to `concurrency` HTTP requests in flight
-// across the configured endpoints. Each AnnotationRequest becomes one call answering all of
-// request.aspects (one aspect in per-aspect mode, four in joint mode); see openai_request.h for
-// the body layout and reply.h for what is accepted back.
+// Up to `concurrency` HTTP requests are in flight across the configured endpoints. Each
+// AnnotationRequest becomes one call answering all of request.aspects (one aspect in per-aspect
+// mode, four in joint mode); see openai_request.h for the body layout and reply.h for what is
+// accepted back.
 //
-// Per request, the backend:
-//   * sends to the least-loaded endpoint that is not put aside; an endpoint with
-//     `endpoint_failure_limit` consecutive connection errors/timeouts/5xx is put aside for
-//     `endpoint_cooldown_s`, then tried again (one more failure puts it aside again). When
-//     every endpoint is put aside, the one that comes back soonest is used anyway: retries are
-//     already spaced by backoff, and stalling would only hide the outage;
-//   * retries connection errors, timeouts, HTTP 408/429/5xx, bodies that are not a chat
-//     completion, and empty content (a thinking model that spent max_tokens), with exponential
-//     backoff and full jitter (delay uniform in [0, min(backoff_max_s, backoff_base_s*2^k)]),
-//     or exactly the server's Retry-After (delta-seconds or HTTP date, capped at
-//     retry_after_max_s) when it sends one; at most `max_attempts` HTTP requests per body;
-//   * never retries other 4xx: the job fails with "HTTP 401 from <url>: <body excerpt>";
+// Transport (http_client.h, with this struct's values): least-loaded endpoint choice, endpoints
+// put aside after `endpoint_failure_limit` consecutive failures for `endpoint_cooldown_s`;
+// retries of connection errors, timeouts and HTTP 408/429/5xx with exponential backoff and full
+// jitter or the server's Retry-After (capped at retry_after_max_s); at most `max_attempts` HTTP
+// requests per body; other 4xx never retried (the job fails with "HTTP 401 from <url>: <body
+// excerpt>"); a response body over `max_response_bytes` fails the job (no retry).
+//
+// Per request, the backend also:
+//   * retries (within the same attempt budget) bodies that are not a chat completion and empty
+//     content (a thinking model that spent max_tokens);
 //   * validates the content; on failure makes one corrective round (previous reply + a user
 //     message naming the problem, with a fresh attempt budget); aspects still invalid after it
 //     are `failed` with the reason. In joint mode a field that was valid in the first reply is
-//     kept. Invalid text is never reported as ok;
-//   * bounds a response body to `max_response_bytes`: a larger one fails the job (no retry).
+//     kept. Invalid text is never reported as ok.
 //
 // The reply records tokens_in/out summed over every HTTP request of the job, tokens_cached
 // summed when the server reported it at least once (nullopt otherwise), latency_ms from the
@@ -36,8 +34,8 @@
 // Threading: Submit may be called from one thread at a time (also from inside `done`). Submit
 // returns at once unless `concurrency + max_queued` requests are outstanding (submitted, not yet
 // answered): then it blocks until one completes (backpressure); calls made from inside `done`
-// never block. `done` runs on the I/O thread; keep it short. Drain() blocks until every
-// submitted request has been answered. Destroying the backend answers what is still
+// never block. `done` runs on the HTTP client's I/O thread; keep it short. Drain() blocks until
+// every submitted request has been answered. Destroying the backend answers what is still
 // outstanding with failed "cancelled: backend shut down" and joins the I/O thread.
 #pragma once
 
@@ -46,6 +44,7 @@
 #include <vector>
 
 #include "backend/backend.h"
+#include "backend/http_client.h"
 #include "common/status.h"
 
 namespace demian::backend {
@@ -70,19 +69,11 @@ struct OpenAiOptions {
   size_t max_response_bytes = 4 << 20;
 };
 
-// Counters for tests, benchmarks and the run summary. A snapshot; safe to call any time.
-struct OpenAiStats {
-  struct Endpoint {
-    std::string url;           // the chat/completions URL
-    int64_t requests = 0;      // HTTP requests sent
-    int64_t failures = 0;      // connection errors, timeouts, 5xx
-    int64_t put_aside = 0;     // times it was put aside
-  };
-  std::vector<Endpoint> endpoints;
-  int64_t requests = 0;        // HTTP requests sent, all endpoints
-  int64_t retries = 0;         // transport retries (not counting corrective rounds)
-  int64_t corrections = 0;     // corrective rounds
-  int max_in_flight = 0;       // most HTTP requests in flight at once
+// Counters for tests, benchmarks and the run summary. A snapshot; safe to call any time. The
+// transport's (http_client.h: endpoints with their chat/completions URLs, requests, retries not
+// counting corrective rounds, max_in_flight), plus the corrective rounds.
+struct OpenAiStats : HttpStats {
+  int64_t corrections = 0;  // corrective rounds
 };
 
 class OpenAiBackend : public Backend {
@@ -103,9 +94,10 @@ class OpenAiBackend : public Backend {
   std::unique_ptr<Impl> impl_;
 };
 
-// Validates the options and starts the I/O thread. kInvalidArgument: no endpoint, an endpoint
+// Validates the options and starts the HTTP client. kInvalidArgument: no endpoint, an endpoint
 // that is not an http(s) URL, no model, concurrency < 1, max_attempts < 1, max_tokens < 1.
-// kInternal: libcurl could not be initialised. The returned object is an OpenAiBackend.
+// kNotFound: libcurl cannot be loaded; kInternal: it could not be initialised. The returned
+// object is an OpenAiBackend.
 Result<std::unique_ptr<Backend>> MakeOpenAiBackend(const OpenAiOptions& options);
 
 }  // namespace demian::backend

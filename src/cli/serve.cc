@@ -29,6 +29,10 @@ int RunServe(int argc, char** argv) {
   app.add_option("--instructor-system-prompt", s.system_prompt, "openai: optional system message");
   app.add_option("--instructor-timeout", s.instructor_timeout_s, "seconds to wait for an answer (sync waits at most this)")
       ->capture_default_str();
+  app.add_option("--instructor-attempts", s.instructor_attempts,
+                 "openai, learned: HTTP requests per question (retries back off or honour Retry-After; an "
+                 "answer after --instructor-timeout comes too late)")
+      ->capture_default_str();
   app.add_option("--instructor-delay-ms", s.delay_ms, "text: answer latency in milliseconds")->capture_default_str();
   app.add_option("--store", s.store, "annotation store (embedded, fixed:ASPECT, random)");
   app.add_option("--rewards", s.rewards, "reward table (embedded)");

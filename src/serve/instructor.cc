@@ -1,8 +1,7 @@
 #include "serve/instructor.h"
 
-#include <curl/curl.h>
-
 #include <algorithm>
+#include <atomic>
 #include <cctype>
 #include <condition_variable>
 #include <deque>
@@ -15,7 +14,7 @@
 #include <random>
 #include <spdlog/spdlog.h>
 
-#include "backend/curl_loader.h"
+#include "backend/http_client.h"
 #include "backend/openai_request.h"
 #include "common/aspects.h"
 #include "instruct/instructor.h"
@@ -125,37 +124,46 @@ Result<std::string> JpegDataUrl(const Image& image, int quality) {
   return backend::JpegDataUrl(*jpeg);
 }
 
-size_t AppendBody(char* ptr, size_t size, size_t nmemb, void* user) {
-  auto* out = static_cast<std::string*>(user);
-  constexpr size_t kMaxReply = 4 << 20;  // an instructor reply is a few hundred bytes
-  if (out->size() + size * nmemb > kMaxReply) return 0;  // aborts the transfer
-  out->append(ptr, size * nmemb);
-  return size * nmemb;
-}
-
+// The transport is the project's HTTP client (backend/http_client.h): connect timeout, retries
+// with backoff or Retry-After (options.max_attempts), the key sent as a bearer key and redacted.
+// Frames are encoded on the worker thread; answers arrive on the client's I/O thread.
 class OpenAiSource : public InstructionSource {
  public:
-  explicit OpenAiSource(InstructionSourceOptions options)
-      : options_(std::move(options)), worker_(2, 256) {
-    static std::once_flag curl_once;
-    std::call_once(curl_once, [] { curl_global_init(CURL_GLOBAL_DEFAULT); });
-    url_ = options_.endpoint;
-    while (!url_.empty() && url_.back() == '/') url_.pop_back();
-    if (url_.size() < 17 || url_.substr(url_.size() - 17) != "/chat/completions") url_ += "/chat/completions";
+  static constexpr int kMaxOutstanding = 256;
+
+  OpenAiSource(InstructionSourceOptions options, std::string url, std::unique_ptr<backend::HttpClient> client)
+      : options_(std::move(options)),
+        url_(std::move(url)),
+        client_(std::move(client)),
+        worker_(std::make_unique<Worker>(1, kMaxOutstanding)) {}
+
+  // Drops what is not answered yet: pending encodes with the worker, requests with the client
+  // (whose cancelled results are not passed on).
+  ~OpenAiSource() override {
+    closing_ = true;
+    worker_.reset();
+    client_.reset();
   }
 
   void Ask(InstructorInput input, InstructorCallback done) override {
     auto shared = std::make_shared<InstructorCallback>(std::move(done));
+    if (outstanding_.fetch_add(1) >= kMaxOutstanding) {
+      outstanding_--;
+      return (*shared)(Status::Unavailable(Where() + ": too many pending questions"));
+    }
     auto in = std::make_shared<InstructorInput>(std::move(input));
-    if (!worker_.Schedule(std::chrono::steady_clock::now(), [this, shared, in] { (*shared)(AskNow(*in)); })) {
-      (*shared)(Status::Unavailable("openai instructor at " + url_ + ": too many pending questions"));
+    if (!worker_->Schedule(std::chrono::steady_clock::now(), [this, shared, in] { Send(*in, shared); })) {
+      outstanding_--;
+      (*shared)(Status::Unavailable(Where() + ": too many pending questions"));
     }
   }
 
   std::string Describe() const override { return "openai(" + url_ + ", " + options_.model + ")"; }
 
  private:
-  InstructorAnswer AskNow(const InstructorInput& in) {
+  std::string Where() const { return "openai instructor at " + url_; }
+
+  Result<std::string> Body(const InstructorInput& in) const {
     nlohmann::json content = nlohmann::json::array();
     for (size_t k = 0; k < in.images.size() && k < 3; ++k) {
       DEMIAN_ASSIGN_OR_RETURN(std::string url, JpegDataUrl(in.images[k], options_.jpeg_quality));
@@ -173,47 +181,53 @@ class OpenAiSource : public InstructionSource {
                            {"messages", std::move(messages)},
                            {"max_tokens", options_.max_tokens},
                            {"temperature", 0}};
-    std::string request = body.dump();
+    return body.dump();
+  }
 
-    DEMIAN_RETURN_IF_ERROR(backend::CurlStatus());  // libcurl is loaded on first use (curl_loader.h)
-    CURL* curl = curl_easy_init();
-    if (!curl) return Status::Internal("curl_easy_init failed");
-    std::string reply;
-    struct curl_slist* headers = curl_slist_append(nullptr, "Content-Type: application/json");
-    std::string auth;
-    if (!options_.api_key.empty()) {
-      auth = "Authorization: Bearer " + options_.api_key;
-      headers = curl_slist_append(headers, auth.c_str());
+  // On the worker thread: encodes the frames and posts the question.
+  void Send(const InstructorInput& in, const std::shared_ptr<InstructorCallback>& done) {
+    auto body = Body(in);
+    if (!body.ok()) {
+      outstanding_--;
+      return (*done)(body.status());
     }
-    curl_easy_setopt(curl, CURLOPT_URL, url_.c_str());
-    curl_easy_setopt(curl, CURLOPT_HTTPHEADER, headers);
-    curl_easy_setopt(curl, CURLOPT_POSTFIELDS, request.c_str());
-    curl_easy_setopt(curl, CURLOPT_POSTFIELDSIZE_LARGE, static_cast<curl_off_t>(request.size()));
-    curl_easy_setopt(curl, CURLOPT_WRITEFUNCTION, AppendBody);
-    curl_easy_setopt(curl, CURLOPT_WRITEDATA, &reply);
-    curl_easy_setopt(curl, CURLOPT_TIMEOUT_MS, static_cast<long>(options_.timeout.count()));
-    curl_easy_setopt(curl, CURLOPT_NOSIGNAL, 1L);
-    CURLcode rc = curl_easy_perform(curl);
-    long http = 0;
-    curl_easy_getinfo(curl, CURLINFO_RESPONSE_CODE, &http);
-    curl_slist_free_all(headers);
-    curl_easy_cleanup(curl);
-    const std::string where = "openai instructor at " + url_;
-    if (rc != CURLE_OK) return Status::Unavailable(where + ": " + curl_easy_strerror(rc));
-    if (http != 200) {
-      std::string snippet = reply.substr(0, 200);
-      std::replace(snippet.begin(), snippet.end(), '\n', ' ');
-      std::string msg = where + ": HTTP " + std::to_string(http) + ": " + snippet;
-      if (http == 408 || http == 429 || http >= 500) return Status::Unavailable(msg);
-      return Status::InvalidArgument(msg);
-    }
-    return ParseInstructorReply(reply, where);
+    client_->Post(std::move(*body), nullptr, [this, done](backend::HttpResult result) {
+      outstanding_--;
+      if (closing_) return;  // the source is being destroyed: the answer is dropped
+      if (!result.status.ok()) return (*done)(Status(result.status.code(), Where() + ": " + result.status.message()));
+      (*done)(ParseInstructorReply(result.body, Where()));
+    });
   }
 
   InstructionSourceOptions options_;
   std::string url_;
-  Worker worker_;  // last: joined first
+  std::atomic<int> outstanding_{0};
+  std::atomic<bool> closing_{false};
+  std::unique_ptr<backend::HttpClient> client_;
+  std::unique_ptr<Worker> worker_;  // destroyed before client_ (the destructor)
 };
+
+Result<std::unique_ptr<InstructionSource>> MakeOpenAiSource(const InstructionSourceOptions& options) {
+  if (options.endpoint.empty()) {
+    return Status::InvalidArgument("--instructor openai needs --instructor-endpoint URL (e.g. http://127.0.0.1:8002/v1)");
+  }
+  if (options.endpoint.rfind("http://", 0) != 0 && options.endpoint.rfind("https://", 0) != 0) {
+    return Status::InvalidArgument("instructor endpoint '" + options.endpoint + "' must start with http:// or https://");
+  }
+  std::string url = options.endpoint;
+  while (!url.empty() && url.back() == '/') url.pop_back();
+  if (url.size() < 17 || url.substr(url.size() - 17) != "/chat/completions") url += "/chat/completions";
+  backend::HttpClientOptions http;
+  http.name = "openai instructor";
+  http.urls = {url};
+  http.concurrency = 2;
+  http.connect_timeout_s = std::chrono::duration<double>(options.connect_timeout).count();
+  http.timeout_s = std::chrono::duration<double>(options.timeout).count();
+  http.max_attempts = options.max_attempts;
+  http.api_key = options.api_key;
+  DEMIAN_ASSIGN_OR_RETURN(auto client, backend::HttpClient::Make(http));
+  return std::unique_ptr<InstructionSource>(std::make_unique<OpenAiSource>(options, std::move(url), std::move(client)));
+}
 
 // --- embedded, fixed:ASPECT, random: the instruct module's retrieval instructor ----------------
 
@@ -315,15 +329,7 @@ Result<std::unique_ptr<InstructionSource>> MakeInstructionSource(const std::stri
   if (name == "text") {
     return std::unique_ptr<InstructionSource>(std::make_unique<TextSource>(arg, options.delay));
   }
-  if (name == "openai") {
-    if (options.endpoint.empty()) {
-      return Status::InvalidArgument("--instructor openai needs --instructor-endpoint URL (e.g. http://127.0.0.1:8002/v1)");
-    }
-    if (options.endpoint.rfind("http://", 0) != 0 && options.endpoint.rfind("https://", 0) != 0) {
-      return Status::InvalidArgument("instructor endpoint '" + options.endpoint + "' must start with http:// or https://");
-    }
-    return std::unique_ptr<InstructionSource>(std::make_unique<OpenAiSource>(options));
-  }
+  if (name == "openai") return MakeOpenAiSource(options);
   if (name == "fixed") {
     if (!IsAspect(arg)) {
       return Status::InvalidArgument("--instructor fixed:ASPECT needs one of physical_motion, scene_composition, "

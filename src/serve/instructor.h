@@ -10,7 +10,8 @@
 // Sources built here:
 //   text:TEXT    constant TEXT after `delay` (tests and demos; "text:" abstains)
 //   openai       a served, fine-tuned instructor behind an OpenAI-compatible chat-completions
-//                endpoint (vLLM, SGLang, llama.cpp server, a hosted API)
+//                endpoint (vLLM, SGLang, llama.cpp server, a hosted API), asked through the
+//                project's HTTP client (backend/http_client.h)
 // Store-backed sources (instruct/instructor.h; the index is built when the source is made):
 //   embedded     the retrieval instructor over an annotation store (options.store_path) and reward
 //                table (options.rewards_path): reward-weighted aspect, nearest segment's caption
@@ -68,7 +69,9 @@ struct InstructionSourceOptions {
   std::string endpoint;                   // openai: base URL, e.g. http://127.0.0.1:8002/v1
   std::string model;                      // openai: model name sent in the request
   std::string api_key;                    // openai: bearer key (from the environment; never logged)
-  std::chrono::milliseconds timeout{10000};  // openai: per-request HTTP timeout
+  std::chrono::milliseconds timeout{10000};  // openai: HTTP timeout per attempt
+  std::chrono::milliseconds connect_timeout{10000};  // openai: connection set-up
+  int max_attempts = 1;                   // openai: HTTP requests per question (retries: backoff, Retry-After)
   int max_tokens = 160;                   // openai: completion budget
   int jpeg_quality = 90;                  // openai: quality of the data: URL JPEGs
   std::string system_prompt;              // openai: optional system message

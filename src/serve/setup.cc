@@ -90,6 +90,8 @@ Result<ServeSetup> PrepareServe(const ServeSettings& s) {
   so.model = s.model;
   so.api_key = EnvOrEmpty(s.key_env);
   so.timeout = po.instructor_timeout;
+  if (s.instructor_attempts < 1) return Status::InvalidArgument("--instructor-attempts must be at least 1");
+  so.max_attempts = s.instructor_attempts;
   so.system_prompt = s.system_prompt;
   so.store_path = s.store;
   so.rewards_path = s.rewards;

@@ -25,6 +25,7 @@ struct ServeSettings {
   std::string endpoint, model, system_prompt;  // openai source
   std::string key_env = "OPENAI_API_KEY";      // openai source: variable holding the key (may be unset)
   double instructor_timeout_s = 10.0;
+  int instructor_attempts = 1;  // openai source: HTTP requests per question
   int delay_ms = 0;            // text source
   std::string store, rewards;  // store-backed sources
   std::string checkpoint;      // learned source
@@ -56,7 +57,7 @@ Result<std::pair<std::string, uint16_t>> ParseListenAddress(const std::string& l
 
 // Validates `settings` and builds what Proxy::Start takes. Errors: kInvalidArgument naming the
 // flag (--listen, --composite without --phases or a trigger, --replan-steps, --instructor-timeout,
-// --image-keys, an --api-key-env / --upstream-api-key-env whose variable is unset or empty,
+// --instructor-attempts, --image-keys, an --api-key-env / --upstream-api-key-env whose variable is unset or empty,
 // --instructor missing); the phase table's and MakeInstructionSource's own errors.
 Result<ServeSetup> PrepareServe(const ServeSettings& settings);
 
