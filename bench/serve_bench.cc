@@ -17,7 +17,7 @@
 
 #include "common/log.h"
 #include "testing/fake_policy_server.h"
-#include "serve/instructor.h"
+#include "serve/instructor_factory.h"
 #include "serve/openpi_client.h"
 #include "serve/proxy.h"
 

@@ -9,7 +9,6 @@
 #include <utility>
 
 #include "backend/kinematic_fk.h"
-#include "backend/kinematic_internal.h"
 #include "backend/reply.h"
 
 namespace demian::backend {

@@ -18,7 +18,7 @@
 #include "common/paths.h"
 #include "instruct/instructor.h"
 #include "results/rewards.h"
-#include "serve/instructor.h"
+#include "serve/instructor_factory.h"
 #include "video/frames.h"
 
 namespace demian::cli {

@@ -21,6 +21,7 @@
 #include "sample/scene.h"
 #include "sample/sim.h"
 #include "sample/tasks.h"
+#include "serve/instructor_factory.h"
 #include "serve/openpi_codec.h"
 #include "serve/proxy.h"
 #include "testing/testing.h"

@@ -7,19 +7,11 @@
 // source's choosing. Callers must not assume which thread; the proxy posts the answer back onto
 // the connection's strand.
 //
-// Sources built here:
-//   text:TEXT    constant TEXT after `delay` (tests and demos; "text:" abstains)
-//   openai       a served, fine-tuned instructor behind an OpenAI-compatible chat-completions
-//                endpoint (vLLM, SGLang, llama.cpp server, a hosted API), asked through the
-//                project's HTTP client (backend/http_client.h)
-// Store-backed sources (instruct/instructor.h; the index is built when the source is made):
-//   embedded     the retrieval instructor over an annotation store (options.store_path) and reward
-//                table (options.rewards_path): reward-weighted aspect, nearest segment's caption
-//   fixed:ASPECT the store's caption of ASPECT for the task ("fixed-aspect GT injection")
-//   random       a uniformly random aspect per question (per episode), from options.seed, logged
-// A LibTorch-trained one (serve/learned_source.h):
-//   learned      a `demian train-instructor` checkpoint (options.checkpoint) served by a child
-//                `demian-learn instructor-server` and asked through the openai source
+// This header is the interface only; each source lives in its own file and the factory that
+// builds one from its spec (`--instructor SPEC`) in instructor_factory.h, which lists them:
+// text:TEXT (text_source.h), openai (openai_source.h), embedded, fixed:ASPECT, random
+// (store_source.h), learned (learned_source.h). Dependencies run one way: factory -> sources ->
+// this interface.
 //
 // Ownership: the caller owns the source and must keep it alive until every Ask has called back or
 // the source is destroyed; destroying a source drops answers not yet delivered (their `done` is
@@ -64,6 +56,7 @@ class InstructionSource {
   virtual std::string Describe() const = 0;
 };
 
+// The options of the built-in sources (instructor_factory.h); each reads the fields marked for it.
 struct InstructionSourceOptions {
   std::chrono::milliseconds delay{0};     // text: answer latency
   std::string endpoint;                   // openai: base URL, e.g. http://127.0.0.1:8002/v1
@@ -84,20 +77,5 @@ struct InstructionSourceOptions {
   int learned_threads = 1;                             // LibTorch threads of the child server
   std::chrono::milliseconds learned_startup{120000};   // wait this long for it to listen
 };
-
-// Builds a source from its spec ("text:...", "openai", "embedded", "fixed:ASPECT", "random",
-// "learned").
-// Errors: InvalidArgument for an unknown spec or missing options (e.g. openai without an
-// endpoint); Unavailable for a spec that names a source not available in this build.
-Result<std::unique_ptr<InstructionSource>> MakeInstructionSource(const std::string& spec,
-                                                                 const InstructionSourceOptions& options);
-
-// EXTENSION POINT: a factory for spec prefix `name` ("embedded", "fixed", "random"); the spec's
-// text after "name:" (or "") is passed as `arg`. A registered factory takes precedence over the
-// built-in ones. Call it explicitly (e.g. from src/cli/serve.cc) rather than from a static
-// initializer, which a static library may drop. A null factory unregisters. Thread-safe.
-using InstructionSourceFactory = std::function<Result<std::unique_ptr<InstructionSource>>(
-    const std::string& arg, const InstructionSourceOptions& options)>;
-void RegisterInstructionSourceFactory(const std::string& name, InstructionSourceFactory factory);
 
 }  // namespace demian::serve

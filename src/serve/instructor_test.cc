@@ -1,6 +1,7 @@
 #include "serve/instructor.h"
 
 #include "backend/reply.h"
+#include "serve/instructor_factory.h"
 
 #include <gtest/gtest.h>
 #include <sys/socket.h>

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "common/paths.h"
+#include "serve/openai_source.h"
 
 extern char** environ;
 
@@ -102,7 +103,7 @@ Result<std::unique_ptr<InstructionSource>> MakeLearnedSource(const InstructionSo
   client.endpoint = "http://127.0.0.1:" + std::to_string(j["port"].get<int>()) + "/v1";
   client.model = "demian-learned-instructor";
   client.api_key.clear();
-  auto source = MakeInstructionSource("openai", client);
+  auto source = MakeOpenAiSource(client);
   if (!source.ok()) {
     Reap(pid);
     return source.status();

@@ -1,7 +1,7 @@
 // learned_source.h — the `learned` instruction source: a learned-instructor checkpoint (`demian
 // train-instructor`) served by a child `demian-learn instructor-server` on a free 127.0.0.1 port
-// and asked through the `openai` source, exactly as a vLLM-served fine-tuned VLM would be. The
-// demian binary itself never loads LibTorch.
+// and asked through the `openai` source (openai_source.h), exactly as a vLLM-served fine-tuned
+// VLM would be. The demian binary itself never loads LibTorch.
 //
 // The child is started when the source is made (it prints a JSON line with its port when it
 // listens; MakeLearnedSource waits up to options.learned_startup for it) and is sent SIGTERM and
@@ -18,7 +18,7 @@
 namespace demian::serve {
 
 // Errors: InvalidArgument without options.checkpoint; Unavailable when demian-learn cannot be
-// started or exits (or says nothing) before listening, with what it printed.
+// started or exits (or says nothing) before listening, with what it printed; MakeOpenAiSource's.
 Result<std::unique_ptr<InstructionSource>> MakeLearnedSource(const InstructionSourceOptions& options);
 
 }  // namespace demian::serve

@@ -3,6 +3,8 @@
 #include <cstdlib>
 #include <stdexcept>
 
+#include "serve/instructor_factory.h"
+
 namespace demian::serve {
 
 namespace {

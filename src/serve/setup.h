@@ -58,7 +58,7 @@ Result<std::pair<std::string, uint16_t>> ParseListenAddress(const std::string& l
 // Validates `settings` and builds what Proxy::Start takes. Errors: kInvalidArgument naming the
 // flag (--listen, --composite without --phases or a trigger, --replan-steps, --instructor-timeout,
 // --instructor-attempts, --image-keys, an --api-key-env / --upstream-api-key-env whose variable is unset or empty,
-// --instructor missing); the phase table's and MakeInstructionSource's own errors.
+// --instructor missing); the phase table's and MakeInstructionSource's own errors (instructor_factory.h).
 Result<ServeSetup> PrepareServe(const ServeSettings& settings);
 
 }  // namespace demian::serve
