@@ -1,6 +1,6 @@
 // kinematic_hands.cc — captions for human hands (embodiment presets with `hands`, EgoVerse).
 //
-// Each hand is analysed like an end-effector (kinematic_motion.cc: smoothing, zig-zag strokes,
+// Each hand is analysed like an end-effector (kinematic_analysis.h: smoothing, zig-zag strokes,
 // strokes grouped into movements) on its position expressed in a frame whose axes are
 // forward / left / up:
 //   * with the preset's `head`: the camera frame at the segment's first frame with a finite head

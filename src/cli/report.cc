@@ -13,6 +13,7 @@
 #include "cli/command.h"
 #include "common/file.h"
 #include "results/attention.h"
+#include "results/composite.h"
 #include "results/report.h"
 #include "results/svg.h"
 

@@ -1,4 +1,5 @@
-// lerobot.h — the LeRobot reader behind Dataset::Open (codebase v3.0 and v2.0/v2.1).
+// lerobot.h — the LeRobot reader behind Dataset::Open (codebase v3.0 and v2.0/v2.1). Opening a
+// dataset is lerobot.cc, reading an episode's rows lerobot_frames.cc (both over lerobot_reader.h).
 //
 // Layouts (facts checked against real files, see SPEC.md section 5):
 //   v3.0  meta/info.json, meta/episodes/chunk-*/file-*.parquet (one row per episode, with the
@@ -60,6 +61,7 @@
 
 #include "common/status.h"
 #include "dataset/dataset.h"
+#include "dataset/path_template.h"  // FormatPathTemplate, StandardChunkTemplate: the data/video paths
 
 namespace demian::dataset {
 
@@ -70,18 +72,6 @@ namespace demian::dataset {
 // `options` choose the state/action columns (lerobot_features.h); kInvalidArgument when one
 // names no usable feature.
 Result<std::unique_ptr<Dataset>> OpenLeRobot(const std::string& root, const OpenOptions& options = {});
-
-// Values for a Python-style path template.
-using TemplateVars = std::map<std::string, std::variant<int64_t, std::string>, std::less<>>;
-
-// Formats a LeRobot path template: `{name}`, `{name:03d}` / `{name:06d}` (zero-padded width),
-// `{name:d}`, and `{{` / `}}` for literal braces. kInvalidArgument names the template when it
-// uses a field not in `vars`, a format spec other than [0][width]d, or has unbalanced braces.
-Result<std::string> FormatPathTemplate(std::string_view tmpl, const TemplateVars& vars);
-
-// The template with every `chunk-{...}` field replaced by the standard `chunk-{episode_chunk:03d}`
-// (used when a v2 template's own chunk field points nowhere).
-std::string StandardChunkTemplate(std::string_view tmpl);
 
 // FNV-1a 64 of `data` as 16 lower-case hex digits (the dataset id hash).
 std::string Fnv1aHex(std::string_view data);

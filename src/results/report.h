@@ -1,4 +1,5 @@
-// report.h — paper-style success-rate tables from RESULTS, in Markdown, LaTeX, CSV and JSON.
+// report.h — paper-style success-rate tables from RESULTS (Table 1), in Markdown, LaTeX, CSV and
+// JSON. Built by report.cc, rendered by report_render.cc.
 //
 // A Report has one block per architecture (VLA, WAM, ... in results order; one unnamed block
 // when the results have none). Each block has the condition rows present, in the paper's order
@@ -24,21 +25,21 @@
 // fractions or vice versa.
 //
 // Intervals: when cells carry episode counts, the Markdown and JSON outputs add k/n and the 95%
-// Wilson score interval of each cell (WilsonInterval), so differences can be read against noise.
+// Wilson score interval of each cell (WilsonInterval, intervals.h), so differences can be read
+// against noise.
 //
 // Paired differences: when the results are per-episode rows with seed and episode columns, every
 // row's cell (the learned and embedded instructors, random and the oracle included) is compared
 // with the baseline cell of its block on the same episodes (same task key, seed and episode: the
-// same layout) by an exact McNemar test (PairedMcNemar): the difference is (better - worse) /
-// pairs over the paired episodes, its 95% interval the exact conditional one, and an interval
-// that covers 0 is reported as "no detectable difference". Summary columns pool their tasks'
-// pairs; the oracle's task cells use the episodes of the row the oracle took.
+// same layout) by an exact McNemar test (PairedMcNemar, intervals.h): the difference is
+// (better - worse) / pairs over the paired episodes, its 95% interval the exact conditional one,
+// and an interval that covers 0 is reported as "no detectable difference". Summary columns pool
+// their tasks' pairs; the oracle's task cells use the episodes of the row the oracle took.
 //
 // Markers: where every contender of a column prints the same value (two or more cells, all
 // tied), none is marked.
 //
-// Composite suites make a CompositeReport instead: per configuration, mean over tasks of
-// phase-k success and of full-task success, with the per-row best bold.
+// Composite suites make a CompositeReport instead (composite.h).
 //
 // Thread-safety: values and pure functions. Errors: InvalidArgument when the suite cannot be
 // resolved against the results or when no row has a value.
@@ -52,29 +53,12 @@
 #include <nlohmann/json.hpp>
 
 #include "common/status.h"
+#include "results/intervals.h"
 #include "results/ratio.h"
 #include "results/results.h"
 #include "results/suite.h"
 
 namespace demian::results {
-
-// An exact McNemar comparison of a row with the baseline on paired episodes.
-struct PairedComparison {
-  int64_t pairs = 0;   // episodes run under both conditions
-  int64_t better = 0;  // the row succeeded, the baseline failed
-  int64_t worse = 0;   // the baseline succeeded, the row failed
-  Ratio difference;    // (better - worse) / pairs: the paired success-rate difference
-  double low = 0, high = 0;  // its 95% interval
-  double p_value = 1;        // two-sided exact binomial test on the better + worse discordant pairs
-  // The interval excludes 0 (equivalently p_value < 0.05).
-  bool Detectable() const { return low > 0 || high < 0; }
-};
-
-// The exact McNemar test and interval of a paired difference: conditional on m = better + worse
-// discordant pairs, better ~ Binomial(m, q) with q = 1/2 under no difference; the Clopper-Pearson
-// interval [q_lo, q_hi] of q maps to the difference interval (m / pairs) (2 q - 1). With m = 0
-// the interval is [0, 0] and p = 1. `confidence` in (0, 1). Requires better + worse <= pairs.
-PairedComparison PairedMcNemar(int64_t pairs, int64_t better, int64_t worse, double confidence = 0.95);
 
 // How the paired differences are computed, as printed in the report.
 inline constexpr const char* kPairedMethod =
@@ -131,45 +115,11 @@ struct ReportOptions {
   Units units = Units::kFraction;  // how the results were read, for the percent heuristic
 };
 
-// The Wilson score interval of k successes in n trials (n > 0) at normal quantile z (95%: 1.96),
-// as {low, high} fractions in [0, 1].
-std::pair<double, double> WilsonInterval(int64_t successes, int64_t trials, double z = 1.959964);
-
 Result<Report> BuildReport(const Results& results, const Suite& suite, const ReportOptions& options = {});
 
 std::string ReportToMarkdown(const Report& report);
 std::string ReportToLatex(const Report& report);
 std::string ReportToCsv(const Report& report);
 nlohmann::json ReportToJson(const Report& report);
-
-// ---- composite -------------------------------------------------------------------------------
-
-struct CompositeBlock {
-  std::string architecture;
-  std::vector<std::string> configurations;  // columns
-  std::vector<std::string> metrics;         // "phase-1", ..., "full-task"
-  // values[metric][configuration]: mean over tasks; nullopt when no task has it.
-  std::vector<std::vector<std::optional<Ratio>>> values;
-  std::vector<std::vector<bool>> bold;      // per-metric best (display ties)
-  std::vector<std::string> tasks;
-  std::vector<std::vector<std::optional<Ratio>>> full_by_task;  // [task][configuration]
-  // Successes and episodes, when every task's row of the configuration carries episode counts
-  // (per-episode results): counts[metric][configuration] pooled over the tasks,
-  // full_counts_by_task[task][configuration]. The Markdown prints their 95% Wilson intervals.
-  std::vector<std::vector<std::optional<std::pair<int64_t, int64_t>>>> counts;
-  std::vector<std::vector<std::optional<std::pair<int64_t, int64_t>>>> full_counts_by_task;
-};
-
-struct CompositeReport {
-  Suite suite;
-  std::vector<CompositeBlock> blocks;
-  std::vector<std::string> warnings;
-};
-
-Result<CompositeReport> BuildCompositeReport(const Results& results, const Suite& suite);
-std::string CompositeToMarkdown(const CompositeReport& report);
-std::string CompositeToLatex(const CompositeReport& report);
-std::string CompositeToCsv(const CompositeReport& report);
-nlohmann::json CompositeToJson(const CompositeReport& report);
 
 }  // namespace demian::results

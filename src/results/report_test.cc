@@ -7,6 +7,7 @@
 #include <set>
 #include <tuple>
 
+#include "results/composite.h"
 #include "testing/testing.h"
 
 namespace demian::results {

@@ -22,6 +22,7 @@
 
 #include <string>
 
+#include "results/composite.h"
 #include "results/frontier.h"
 #include "results/report.h"
 

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <atomic>
-#include <cstdio>
 #include <mutex>
 #include <optional>
 #include <set>
@@ -14,7 +13,9 @@
 #include <boost/beast/websocket.hpp>
 
 #include "common/log.h"
+#include "serve/observation_images.h"
 #include "serve/openpi_codec.h"
+#include "serve/proxy_stats.h"
 
 namespace demian::serve {
 
@@ -64,18 +65,6 @@ bool ConstantTimeEqual(std::string_view a, std::string_view b) {
   return diff == 0;
 }
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  size_t n = v.size();
-  return n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
-}
-double Mean(const std::vector<double>& v) {
-  double s = 0;
-  for (double x : v) s += x;
-  return v.empty() ? 0 : s / v.size();
-}
-
 // Everything sessions share; sessions hold it by shared_ptr so a session destroyed late (a
 // handler freed with the io_context) never sees freed state.
 struct Shared {
@@ -85,47 +74,8 @@ struct Shared {
   std::mutex source_mu;  // guards `source` against Stop() destroying it during an Ask
   std::atomic<int64_t> next_connection{1};
   std::atomic<int> live_sessions{0};
-
-  std::mutex metrics_mu;
-  std::FILE* metrics = nullptr;
-
-  mutable std::mutex stats_mu;
-  int64_t connections = 0, episodes = 0, requests = 0;
-  int64_t asked = 0, answered = 0, abstained = 0, failed = 0, timed_out = 0, late = 0;
-  int64_t upstream_failures = 0, bad_requests = 0;
-  std::vector<double> injected_steps, injected_walls, latencies;
-  std::vector<float> overhead_us;  // bounded sample of all requests
+  ProxyStats stats;
   std::atomic<bool> warned_failure{false};
-
-  void RecordOverhead(double us) {
-    std::lock_guard lock(stats_mu);
-    ++requests;
-    constexpr size_t kCap = 1 << 20;
-    if (overhead_us.size() < kCap) {
-      overhead_us.push_back(static_cast<float>(us));
-    } else {
-      overhead_us[(requests * 2654435761u) % kCap] = static_cast<float>(us);
-    }
-  }
-
-  void WriteEpisode(const Episode& e, const std::string& reason) {
-    nlohmann::json line = e.Metrics(reason, Clock::now());
-    {
-      std::lock_guard lock(stats_mu);
-      ++episodes;
-      if (e.injected_step()) injected_steps.push_back(static_cast<double>(*e.injected_step()));
-      if (e.injected_wall_seconds()) injected_walls.push_back(*e.injected_wall_seconds());
-      if (e.first_latency_seconds()) latencies.push_back(*e.first_latency_seconds());
-    }
-    spdlog::debug("episode {}/{} ended ({}): {} requests", line["connection"].get<int64_t>(),
-                  line["episode"].get<int64_t>(), reason, e.requests());
-    std::lock_guard lock(metrics_mu);
-    if (metrics) {
-      std::string s = line.dump() + "\n";
-      std::fwrite(s.data(), 1, s.size(), metrics);
-      std::fflush(metrics);
-    }
-  }
 };
 
 class Session : public std::enable_shared_from_this<Session> {
@@ -139,8 +89,7 @@ class Session : public std::enable_shared_from_this<Session> {
         timer_(executor_),
         id_(shared_->next_connection++) {
     shared_->live_sessions++;
-    std::lock_guard lock(shared_->stats_mu);
-    ++shared_->connections;
+    shared_->stats.Count(ProxyStats::Event::kConnection);
   }
   ~Session() { shared_->live_sessions--; }
 
@@ -295,10 +244,7 @@ class Session : public std::enable_shared_from_this<Session> {
   }
 
   void UpstreamFailed(const char* what, beast::error_code ec) {
-    {
-      std::lock_guard lock(shared_->stats_mu);
-      ++shared_->upstream_failures;
-    }
+    shared_->stats.Count(ProxyStats::Event::kUpstreamFailure);
     std::string detail = ec.message();
     if (!declined_.empty()) detail = declined_;
     if (ec == websocket::error::closed) {
@@ -311,10 +257,7 @@ class Session : public std::enable_shared_from_this<Session> {
 
   // The upstream sent a text frame: openpi's error form. Pass the text on and close with 1011.
   void RelayUpstreamError() {
-    {
-      std::lock_guard lock(shared_->stats_mu);
-      ++shared_->upstream_failures;
-    }
+    shared_->stats.Count(ProxyStats::Event::kUpstreamFailure);
     std::string text = beast::buffers_to_string(up_buf_.data());
     spdlog::warn("connection {}: upstream error frame ({} bytes), closing the client with 1011", id_, text.size());
     SendErrorAndClose(std::move(text), "upstream_error");
@@ -349,10 +292,7 @@ class Session : public std::enable_shared_from_this<Session> {
     OnClientMessage();
   }
 
-  void CountBadRequest() {
-    std::lock_guard lock(shared_->stats_mu);
-    ++shared_->bad_requests;
-  }
+  void CountBadRequest() { shared_->stats.Count(ProxyStats::Event::kBadRequest); }
 
   void OnClientMessage() {
     t_read_ = Clock::now();
@@ -418,7 +358,7 @@ class Session : public std::enable_shared_from_this<Session> {
 
   void EndEpisode(const std::string& reason) {
     if (!episode_) return;
-    if (episode_->requests() > 0) shared_->WriteEpisode(*episode_, reason);
+    if (episode_->requests() > 0) shared_->stats.WriteEpisode(*episode_, reason);
     episode_.reset();
   }
 
@@ -432,10 +372,7 @@ class Session : public std::enable_shared_from_this<Session> {
     input.images = ImagesOf();
     const int64_t episode = episode_count_ - 1;
     const int ask_id = ask.ask_id;
-    {
-      std::lock_guard lock(shared_->stats_mu);
-      ++shared_->asked;
-    }
+    shared_->stats.Count(ProxyStats::Event::kAsked);
     std::weak_ptr<Session> weak = shared_from_this();
     auto ex = executor_;
     {
@@ -458,65 +395,8 @@ class Session : public std::enable_shared_from_this<Session> {
   }
 
   std::vector<Image> ImagesOf() {
-    std::vector<Image> images;
-    auto add = [&](std::string_view value, const std::string& key, bool quiet) {
-      auto arr = DecodeNdArray(value);
-      if (!arr.ok()) {
-        if (!quiet) WarnOnce("image key \"" + key + "\": " + arr.status().message());
-        return;
-      }
-      auto img = ImageFromNdArray(*arr);
-      if (!img.ok()) {
-        if (!quiet) WarnOnce("image key \"" + key + "\": " + img.status().message());
-        return;
-      }
-      images.push_back(std::move(img).value());
-    };
-    if (!opt().image_keys.empty()) {
-      for (const auto& key : opt().image_keys) {
-        auto value = LookupPath(frame_, request_.entries, key, 0);
-        if (!value) {
-          WarnOnce("image key \"" + key + "\" is not in the observation");
-          continue;
-        }
-        add(*value, key, false);
-      }
-      return images;
-    }
-    // Automatic: uint8 arrays shaped like images, top level first, then one nested level
-    // (ALOHA-style {"images": {"cam_high": ...}}), at most three.
-    for (const auto& e : request_.entries) {
-      if (images.size() >= 3) break;
-      std::string_view v = e.value.In(frame_);
-      auto inner = ScanMap(v);
-      if (!inner.ok()) continue;
-      if (FindKey(v, *inner, "__ndarray__") >= 0) {
-        add(v, std::string(e.key_text.value_or("?")), true);
-        continue;
-      }
-      for (const auto& ie : *inner) {
-        if (images.size() >= 3) break;
-        add(ie.value.In(v), std::string(ie.key_text.value_or("?")), true);
-      }
-    }
-    return images;
-  }
-
-  // Finds `key` in a map; "a/b" also matches key "b" inside the map at key "a".
-  static std::optional<std::string_view> LookupPath(std::string_view bytes, const std::vector<MapEntry>& entries,
-                                                    const std::string& key, int depth) {
-    int idx = FindKey(bytes, entries, key);
-    if (idx >= 0) return entries[idx].value.In(bytes);
-    if (depth > 4) return std::nullopt;
-    for (size_t slash = key.find('/'); slash != std::string::npos; slash = key.find('/', slash + 1)) {
-      int outer = FindKey(bytes, entries, key.substr(0, slash));
-      if (outer < 0) continue;
-      std::string_view v = entries[outer].value.In(bytes);
-      auto inner = ScanMap(v);
-      if (!inner.ok()) continue;
-      if (auto found = LookupPath(v, *inner, key.substr(slash + 1), depth + 1)) return found;
-    }
-    return std::nullopt;
+    return ObservationImages(frame_, request_.entries, opt().image_keys,
+                             [this](const std::string& msg) { WarnOnce(msg); });
   }
 
   void WarnOnce(const std::string& msg) {
@@ -526,18 +406,16 @@ class Session : public std::enable_shared_from_this<Session> {
   void OnAnswer(int64_t episode, int ask_id, InstructorAnswer answer) {
     const bool current = episode_ && episode == episode_count_ - 1;
     const bool accepted = current && episode_->OnAnswer(ask_id, answer, Clock::now());
-    {
-      std::lock_guard lock(shared_->stats_mu);
-      if (!accepted) {
-        ++shared_->late;
-      } else if (!answer.ok()) {
-        ++shared_->failed;
-      } else if (answer->has_value() && !(*answer)->empty()) {
-        ++shared_->answered;
-      } else {
-        ++shared_->abstained;
-      }
+    using Event = ProxyStats::Event;
+    Event outcome = Event::kAbstained;
+    if (!accepted) {
+      outcome = Event::kLate;
+    } else if (!answer.ok()) {
+      outcome = Event::kFailed;
+    } else if (answer->has_value() && !(*answer)->empty()) {
+      outcome = Event::kAnswered;
     }
+    shared_->stats.Count(outcome);
     if (accepted && !answer.ok()) {
       if (!shared_->warned_failure.exchange(true)) {
         spdlog::warn("instructor failed, keeping the task prompt (logged once; see the metrics): {}",
@@ -553,10 +431,7 @@ class Session : public std::enable_shared_from_this<Session> {
   void OnTimeout(int64_t episode, int ask_id) {
     if (!episode_ || episode != episode_count_ - 1) return;
     if (episode_->OnAskTimeout(ask_id, Clock::now())) {
-      {
-        std::lock_guard lock(shared_->stats_mu);
-        ++shared_->timed_out;
-      }
+      shared_->stats.Count(ProxyStats::Event::kTimedOut);
       if (!shared_->warned_failure.exchange(true)) {
         spdlog::warn("instructor did not answer within {} ms, keeping the task prompt (logged once)",
                      opt().instructor_timeout.count());
@@ -637,7 +512,7 @@ class Session : public std::enable_shared_from_this<Session> {
       double us = Micros(self->t_decided_ - self->t_read_).count() + Micros(self->t_written_ - self->t_forward_).count() +
                   Micros(now - self->t_reply_).count();
       if (self->episode_) self->episode_->RecordOverhead(us);
-      self->shared_->RecordOverhead(us);
+      self->shared_->stats.RecordOverhead(us);
       self->ReadClient();
     });
   }
@@ -765,10 +640,7 @@ Result<std::unique_ptr<Proxy>> Proxy::Start(ProxyOptions options, std::unique_pt
   if (options.episode.composite == CompositeMode::kDynamicInstructor && options.episode.mode == InjectionMode::kOff) {
     return Status::InvalidArgument("--composite dynamic-instructor needs an instructor (--mode async or sync)");
   }
-  if (!options.metrics_path.empty()) {
-    shared->metrics = std::fopen(options.metrics_path.c_str(), "a");
-    if (!shared->metrics) return Status::Io("cannot open metrics file " + options.metrics_path + " for appending");
-  }
+  if (!options.metrics_path.empty()) DEMIAN_RETURN_IF_ERROR(shared->stats.OpenMetrics(options.metrics_path));
   shared->source = std::move(source);
   shared->options = std::move(options);
   impl->shared = shared;
@@ -823,39 +695,12 @@ void Proxy::Stop() {
     std::lock_guard lock(impl_->shared->source_mu);
     impl_->shared->source.reset();  // drops answers still pending
   }
-  std::lock_guard lock(impl_->shared->metrics_mu);
-  if (impl_->shared->metrics) {
-    std::fclose(impl_->shared->metrics);
-    impl_->shared->metrics = nullptr;
-  }
+  impl_->shared->stats.CloseMetrics();
 }
 
 nlohmann::json Proxy::Summary() const {
   const Shared& s = *impl_->shared;
-  std::lock_guard lock(s.stats_mu);
-  std::vector<float> ov = s.overhead_us;
-  auto pct = [&](double q) -> double {
-    if (ov.empty()) return 0;
-    size_t k = static_cast<size_t>(q * (ov.size() - 1) + 0.5);
-    std::nth_element(ov.begin(), ov.begin() + k, ov.end());
-    return ov[k] / 1000.0;
-  };
-  nlohmann::json j;
-  j["event"] = "summary";
-  j["mode"] = ToString(s.options.episode.mode);
-  j["connections"] = s.connections;
-  j["episodes"] = s.episodes;
-  j["requests"] = s.requests;
-  j["instructor"] = {{"asked", s.asked}, {"ok", s.answered}, {"abstained", s.abstained}, {"failed", s.failed},
-                     {"timeout", s.timed_out}, {"late", s.late}};
-  j["injected_step"] = {{"n", s.injected_steps.size()}, {"mean", Mean(s.injected_steps)}, {"median", Median(s.injected_steps)}};
-  j["injected_wall_s"] = {{"n", s.injected_walls.size()}, {"mean", Mean(s.injected_walls)}, {"median", Median(s.injected_walls)}};
-  j["instructor_latency_s"] = {{"n", s.latencies.size()}, {"mean", Mean(s.latencies)}, {"median", Median(s.latencies)}};
-  j["upstream_failures"] = s.upstream_failures;
-  j["bad_requests"] = s.bad_requests;
-  double p50 = pct(0.5), p99 = pct(0.99);
-  j["overhead_ms"] = {{"n", ov.size()}, {"p50", p50}, {"p99", p99}};
-  return j;
+  return s.stats.Summary(s.options.episode.mode);
 }
 
 }  // namespace demian::serve

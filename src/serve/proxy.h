@@ -5,7 +5,9 @@
 // sends it to the client first, then relays every request upstream and every reply back. Replies
 // pass unchanged; requests pass unchanged except for their "prompt" value (and the `demian/reset`
 // key, which is removed). Episode logic (when to ask, which prompt, composite phases, metrics)
-// lives in episode.h; the codec in openpi_codec.h.
+// lives in episode.h; the codec in openpi_codec.h; the counters, the metrics file and the
+// summary in proxy_stats.h; which observation arrays the instructor sees in
+// observation_images.h.
 //
 // Errors towards the client take openpi's form: a text frame with the message, then close 1011.
 // That happens for malformed msgpack, wrong types, frames over the size limit, and an upstream
