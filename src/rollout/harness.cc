@@ -108,6 +108,9 @@ struct EpisodeOutcome {
   int attempts = 0;
   bool aborted = false;  // stopped by the stop flag: not recorded
   std::string video;     // file name inside the record dir
+  // How far the episode got on the phase it stopped in (sample::TaskProgress::ToJson): the
+  // atomic task, or a composite's first unreached phase; null for an episode that never stepped.
+  nlohmann::json progress;
   int attention_step = -1;                // control step of the attention request (-1: none sent)
   std::string attention_prompt;
   std::optional<AttentionReply> attention;  // the reply's, when it had one
@@ -321,6 +324,7 @@ class Sink {
     j["physics_s"] = r3(o.physics_s);
     j["error"] = o.error.empty() ? Json(nullptr) : Json(o.error);
     j["attempts"] = o.attempts;
+    j["progress"] = o.progress.is_null() ? Json(nullptr) : Json::parse(o.progress.dump());
     if (!o.retry_reason.empty()) j["retry_reason"] = o.retry_reason;
     if (!o.video.empty()) j["video"] = o.video;
     return j;
@@ -462,7 +466,13 @@ class Worker {
     out.spec = spec;
     out.condition = shared_->conditions[spec.condition].results_name;
     const auto start = Clock::now();
+    sample::TaskProgress progress;
+    auto phase_task = [&]() -> const sample::AtomicTask& {
+      const size_t k = std::min(static_cast<size_t>(out.phases_reached), spec.phases.size() - 1);
+      return suite_.atomic[spec.phases[k]];
+    };
     auto finish = [&](std::string error) {
+      if (out.steps > 0) out.progress = progress.ToJson(phase_task());
       out.error = std::move(error);
       out.wall_s = Seconds(Clock::now() - start);
       return out;
@@ -540,10 +550,15 @@ class Worker {
         out.physics_s += Seconds(Clock::now() - t0);
         ++out.steps;
         const sample::WorldState world = sim_->World();
+        progress.Update(phase_task(), world);
         while (out.phases_reached < static_cast<int>(spec.phases.size()) &&
                sample::Succeeded(suite_.atomic[spec.phases[out.phases_reached]], world)) {
           ++out.phases_reached;
           ++pending_switches;
+          if (out.phases_reached < static_cast<int>(spec.phases.size())) {
+            progress = sample::TaskProgress();
+            progress.Update(phase_task(), world);
+          }
         }
         out.success = out.phases_reached == static_cast<int>(spec.phases.size());
         if (recorder) {

@@ -160,6 +160,9 @@ TEST(Eval, ScriptedExpertSolvesEveryAtomicTask) {
     EXPECT_EQ(l["prompts"][0]["step"], 0);
     EXPECT_EQ(l["prompts"][0]["prompt"], l["task"]);
     EXPECT_GT(l["requests"].get<int>(), 0);
+    // A success is the last milestone of its skill's progress.
+    const std::string stage = l["progress"]["stage"];
+    EXPECT_TRUE(stage == "placed" || stage == "pressed" || stage == "done") << l.dump();
   }
   // The CSV is the per-episode shape `demian report` reads.
   auto report = demian::testing::RunDemian({"report", summary->csv, "--suite", "sample", "--format", "md"});
@@ -362,7 +365,15 @@ TEST(Eval, RandomPolicyStaysNearZero) {
   int successes = 0;
   for (const auto& [task, t] : summary->per_task.items()) successes += t["successes"].get<int>();
   EXPECT_EQ(successes, 0);
-  for (const auto& l : ReadJsonl(summary->jsonl)) EXPECT_EQ(l["steps"], 160);
+  for (const auto& l : ReadJsonl(summary->jsonl)) {
+    EXPECT_EQ(l["steps"], 160);
+    // A failure says where it stopped, never at the success milestone.
+    const std::string stage = l["progress"]["stage"];
+    EXPECT_TRUE(stage != "placed" && stage != "pressed" && stage != "done") << l.dump();
+    if (l["task_name"] == "press_button") {
+      EXPECT_LT(l["progress"]["button_depth_mm"].get<double>(), 8.0) << l.dump();
+    }
+  }
 }
 
 TEST(Eval, ThroughTheAsyncProxyTheExpertStillSucceedsAndTheAnnotationIsSeen) {

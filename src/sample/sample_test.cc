@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "sample/scene.h"
+#include "sample/tasks.h"
 #include "sql/duck.h"
 #include "testing/testing.h"
 
@@ -311,6 +312,67 @@ TEST(Sample, SameSeedSameNumbersOtherSeedOtherLayout) {
   EXPECT_NE(digest("a"), digest("c"));
   EXPECT_EQ(ReadFile(dir / "a/meta/demian_script.jsonl"), ReadFile(dir / "b/meta/demian_script.jsonl"));
   EXPECT_EQ(ReadFile(dir / "a/extras/episode_000001/ep_meta.json"), ReadFile(dir / "b/extras/episode_000001/ep_meta.json"));
+}
+
+// The milestones of a pick-and-place in order: reached, grasped, lifted, over the pad, placed;
+// a cube carried over the wrong pad is not "over_goal"; press and drawer report their extremes.
+TEST(TaskProgress, PickPlaceMilestonesAndPressAndDrawerExtremes) {
+  AtomicTask pick{"pick_red_green", "pick", Goal{}, 400};
+  pick.goal.skill = Skill::kPickPlace;
+  pick.goal.cube = kRed;
+  pick.goal.pad = kGreen;
+  WorldState w;
+  w.cube_present[kRed] = w.pad_present[kGreen] = w.pad_present[kYellow] = true;
+  w.cube[kRed] = {0.36, 0.15, kCubeHalf};
+  w.pad[kGreen] = {0.50, -0.15, 0.0};
+  w.pad[kYellow] = {0.36, -0.15, 0.0};
+  w.eef = {0.30, 0.0, 0.20};
+  TaskProgress p;
+  p.Update(pick, w);
+  EXPECT_EQ(p.Stage(pick), "none");
+  w.eef = {0.365, 0.155, 0.02};
+  p.Update(pick, w);
+  EXPECT_EQ(p.Stage(pick), "reached");
+  w.holding[kRed] = true;
+  w.opening = 0.2;
+  p.Update(pick, w);
+  EXPECT_EQ(p.Stage(pick), "grasped");
+  w.cube[kRed] = {0.36, 0.15, 0.10};
+  p.Update(pick, w);
+  EXPECT_EQ(p.Stage(pick), "lifted");
+  w.cube[kRed] = {0.36, -0.15, 0.10};  // over the yellow pad
+  p.Update(pick, w);
+  EXPECT_EQ(p.Stage(pick), "lifted");
+  w.cube[kRed] = {0.51, -0.14, 0.10};
+  p.Update(pick, w);
+  EXPECT_EQ(p.Stage(pick), "over_goal");
+  w.holding[kRed] = false;
+  w.cube[kRed] = {0.51, -0.14, 0.004 + kCubeHalf};
+  p.Update(pick, w);
+  EXPECT_EQ(p.Stage(pick), "placed");
+  EXPECT_EQ(p.ToJson(pick).dump(), R"({"stage":"placed"})");
+
+  AtomicTask press{"press_button", "press", Goal{}, 400};
+  press.goal.skill = Skill::kPressButton;
+  TaskProgress q;
+  WorldState b;
+  b.button_max_depth = 0.0064;
+  q.Update(press, b);
+  EXPECT_EQ(q.Stage(press), "touched");
+  EXPECT_DOUBLE_EQ(q.ToJson(press)["button_depth_mm"].get<double>(), 6.4);
+
+  AtomicTask open{"open_drawer", "open", Goal{}, 400};
+  open.goal.skill = Skill::kOpenDrawer;
+  TaskProgress d;
+  WorldState s;
+  d.Update(open, s);
+  EXPECT_EQ(d.Stage(open), "none");
+  s.drawer = 0.05;
+  d.Update(open, s);
+  s.drawer = 0.01;  // pushed back: the extreme stays
+  d.Update(open, s);
+  EXPECT_EQ(d.Stage(open), "moved");
+  EXPECT_DOUBLE_EQ(d.ToJson(open)["drawer_cm"].get<double>(), 5.0);
 }
 
 TEST(Sample, RefusesToOverwriteAndRejectsBadFlags) {

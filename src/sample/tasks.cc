@@ -1,5 +1,6 @@
 #include "sample/tasks.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -157,6 +158,57 @@ bool Succeeded(const AtomicTask& task, const WorldState& w) {
     case Skill::kPressButton: return w.button_max_depth >= 0.008;
   }
   return false;
+}
+
+void TaskProgress::Update(const AtomicTask& task, const WorldState& w) {
+  switch (task.goal.skill) {
+    case Skill::kPickPlace: {
+      const int c = task.goal.cube, p = task.goal.pad;
+      if (!w.cube_present[c]) break;
+      const Vec3& cube = w.cube[c];
+      if (std::abs(w.eef[0] - cube[0]) <= 0.02 && std::abs(w.eef[1] - cube[1]) <= 0.02 && w.eef[2] <= 0.05 &&
+          w.opening >= 0.5)
+        reached = true;
+      if (w.holding[c]) {
+        grasped = true;
+        if (cube[2] >= kCubeHalf + 0.03) lifted = true;
+        if (w.pad_present[p] && std::abs(cube[0] - w.pad[p][0]) <= kPadHalf && std::abs(cube[1] - w.pad[p][1]) <= kPadHalf)
+          over_goal = true;
+      }
+      break;
+    }
+    case Skill::kPressButton: button_depth_m = std::max(button_depth_m, w.button_max_depth); break;
+    case Skill::kOpenDrawer:
+    case Skill::kCloseDrawer: {
+      const bool open = task.goal.skill == Skill::kOpenDrawer;
+      if (drawer_m < 0) drawer_start_m = drawer_m = w.drawer;
+      drawer_m = open ? std::max(drawer_m, w.drawer) : std::min(drawer_m, w.drawer);
+      break;
+    }
+  }
+  if (Succeeded(task, w)) done = true;
+}
+
+std::string TaskProgress::Stage(const AtomicTask& task) const {
+  switch (task.goal.skill) {
+    case Skill::kPickPlace:
+      return done ? "placed" : over_goal ? "over_goal" : lifted ? "lifted" : grasped ? "grasped" : reached ? "reached" : "none";
+    case Skill::kPressButton: return done ? "pressed" : button_depth_m >= 0.001 ? "touched" : "none";
+    case Skill::kOpenDrawer:
+    case Skill::kCloseDrawer:
+      if (done) return "done";
+      return drawer_m >= 0 && std::abs(drawer_m - drawer_start_m) >= 0.02 ? "moved" : "none";
+  }
+  return "none";
+}
+
+nlohmann::json TaskProgress::ToJson(const AtomicTask& task) const {
+  nlohmann::json j = {{"stage", Stage(task)}};
+  auto r1 = [](double v) { return std::round(v * 10) / 10; };
+  if (task.goal.skill == Skill::kPressButton) j["button_depth_mm"] = r1(button_depth_m * 1000);
+  if (task.goal.skill == Skill::kOpenDrawer || task.goal.skill == Skill::kCloseDrawer)
+    j["drawer_cm"] = r1(std::max(0.0, drawer_m) * 100);
+  return j;
 }
 
 }  // namespace demian::sample

@@ -77,4 +77,28 @@ LayoutNeeds NeedsOf(const std::vector<const AtomicTask*>& tasks);
 // The success predicate of `task` on the simulator state.
 bool Succeeded(const AtomicTask& task, const WorldState& world);
 
+// How far an episode got toward one atomic task: what `demian eval` writes beside a failure so
+// that "0/20" says where the policy stops (docs/eval.md "progress"). Update() after every control
+// step; the milestones only ever turn true.
+//   pick_place   reached   the open gripper came within 2 cm (x, y) of the cube, below 5 cm
+//                grasped   the cube was held
+//                lifted    the held cube rose 3 cm above its resting height
+//                over_goal the held cube's centre was over the pad's square
+//                placed    the success predicate held
+//   press_button the deepest press (button_depth_m); stage touched (>= 1 mm), pressed (>= 8 mm)
+//   open/close_drawer the drawer's extreme opening (drawer_m); stage moved (2 cm toward the
+//                goal), done (the success predicate held)
+struct TaskProgress {
+  bool reached = false, grasped = false, lifted = false, over_goal = false, done = false;
+  double button_depth_m = 0;
+  double drawer_m = -1;  // unset until the first Update
+  double drawer_start_m = 0;
+
+  void Update(const AtomicTask& task, const WorldState& world);
+  // The last milestone reached ("none" before the first).
+  std::string Stage(const AtomicTask& task) const;
+  // {"stage": ..., and "button_depth_mm" or "drawer_cm" where the skill has one}.
+  nlohmann::json ToJson(const AtomicTask& task) const;
+};
+
 }  // namespace demian::sample
