@@ -6,7 +6,7 @@ namespace demian::learn {
   X(image_size) X(image_grid) X(cameras) X(state_dim) X(action_dim) X(vocab_size) X(task_tokens) \
   X(caption_tokens) X(width) X(layers) X(heads) X(expert_width) X(horizon) X(euler_steps)
 // Added later: absent from older checkpoints, which then keep the struct's defaults.
-#define DEMIAN_LEARN_OPTIONAL_FIELDS(X) X(encoder) X(keypoints) X(history) X(history_stride) X(action_history) X(relative_dims)
+#define DEMIAN_LEARN_OPTIONAL_FIELDS(X) X(encoder) X(keypoints) X(history) X(history_stride) X(action_history) X(relative_dims) X(head)
 
 nlohmann::json ModelConfig::ToJson() const {
   nlohmann::json j;
@@ -59,6 +59,7 @@ Status ModelConfig::Validate() const {
   if (euler_steps < 1 || euler_steps > 1000) return bad("euler_steps", euler_steps);
   if (encoder != kGrid && encoder != kKeypoints) return bad("encoder", encoder);
   if (keypoints < 1 || keypoints > 256) return bad("keypoints", keypoints);
+  if (head != kFlow && head != kRegression) return bad("head", head);
   if (history != 0 && history != 1) return bad("history", history);
   if (action_history != 0 && action_history != 1) return bad("action_history", action_history);
   if (history_stride < 1 || history_stride > 1000) return bad("history_stride", history_stride);

@@ -15,14 +15,17 @@
 //   suffix  = `horizon` action tokens (the noisy chunk + a sinusoidal flow-matching time
 //             embedding) through an action expert with its own weights whose layer-l attention
 //             reads the prefix's layer-l keys and values (pi0's blockwise attention: the prefix
-//             never sees the actions), then a linear map to the velocity.
+//             never sees the actions), then a linear map to the velocity. With head
+//             kRegression the action tokens carry no noisy chunk (zeros, flow time 0) and the
+//             map gives the chunk itself, trained with an L1 loss (ACT's; robomimic's BC): one
+//             pass at inference instead of euler_steps, deterministic.
 //   tied LM head over the annotation tokens' outputs for the auxiliary loss (seed, Training
 //   Details).
 // Actions: the first relative_dims action dimensions are predicted relative to the same state
 // dimensions at the observation (target - current end effector, as openpi's delta actions); the
 // rest (the gripper) stay absolute. Fields added after the first checkpoints (encoder,
-// keypoints, history, history_stride, action_history, relative_dims) default, when a config.json lacks them, to
-// what those checkpoints were: grid encoder, no history, absolute actions.
+// keypoints, history, history_stride, action_history, relative_dims, head) default, when a config.json lacks them, to
+// what those checkpoints were: grid encoder, no history, absolute actions, flow head.
 //
 // Thread-safety: a value type.
 #pragma once
@@ -37,6 +40,7 @@ namespace demian::learn {
 
 struct ModelConfig {
   enum Encoder { kGrid = 0, kKeypoints = 1 };
+  enum Head { kFlow = 0, kRegression = 1 };
   int image_size = 64;     // pixels per side the cameras are shrunk to
   int image_grid = 4;      // image tokens per camera = grid^2
   int cameras = 2;
@@ -57,6 +61,7 @@ struct ModelConfig {
   int history_stride = 8;  // = the client's replan interval (demian eval --replan-steps, default 8)
   int action_history = 0;  // 1: the state token also reads the previous request's action chunk
   int relative_dims = 0;   // leading action dims predicted relative to the same state dims
+  int head = kFlow;        // Head: kFlow (pi0's flow matching) or kRegression (the chunk, L1)
 
   // Width of the state token's input: the state, its history, the previous chunk and its flag.
   int state_input() const { return state_dim * (1 + history) + action_history * (horizon * action_dim + 1); }

@@ -75,15 +75,18 @@ TEST(VlaTest, PrefixIgnoresActionsAndTheHeadIsTied) {
   b.task = torch::tensor({2, 4, 5, 0, 0, 2, 6, 0, 0, 0}, torch::kInt64).view({2, 5});
   b.caption = torch::tensor({7, 8, 9, 0, 0, 0, 0, 0, 0, 0, 0, 0}, torch::kInt64).view({2, 6});
   Prefix p = model->EncodePrefix(b);
-  EXPECT_EQ(p.hidden.size(1), c.prefix_length());
-  EXPECT_EQ(p.caption_offset, 2 * 4 + 1 + 5);
+  // Trailing padding is dropped: 3 of the 5 task columns and 3 of the 6 annotation columns hold a
+  // word in some row.
+  EXPECT_EQ(p.hidden.size(1), 2 * 4 + 1 + 3 + 3);
+  EXPECT_EQ(p.caption_offset, 2 * 4 + 1 + 3);
+  EXPECT_EQ(p.caption_length, 3);
   std::vector<torch::Tensor> attention;
   auto x = torch::randn({2, 4, 2});
   auto v1 = model->Velocity(p, x, torch::full({2}, 0.5), &attention);
   ASSERT_EQ(attention.size(), 2u);
   // Padding keys get no attention; each query's probabilities sum to 1.
   auto probs = attention[0];
-  EXPECT_NEAR(probs[1].slice(2, p.caption_offset, p.caption_offset + 6).sum().item<double>(), 0.0, 1e-6);
+  EXPECT_NEAR(probs[1].slice(2, p.caption_offset, p.caption_offset + 3).sum().item<double>(), 0.0, 1e-6);
   EXPECT_NEAR(probs.sum(-1).mean().item<double>(), 1.0, 1e-5);
   // Another noisy chunk changes the velocity but not the prefix.
   Prefix p2 = model->EncodePrefix(b);
@@ -96,6 +99,25 @@ TEST(VlaTest, PrefixIgnoresActionsAndTheHeadIsTied) {
   b2.caption[1][0] = 9;
   EXPECT_TRUE(torch::allclose(p.hidden[0], model->EncodePrefix(b2).hidden[0]));
   EXPECT_EQ(model->embedding_weight().size(0), 10);
+  // Dropping the padding changes no output. Row 1 alone (a shorter prefix still) gives the same
+  // velocity as beside row 0; and so does a batch whose row 0 fills the last task and annotation
+  // columns, where nothing is dropped.
+  Batch one;
+  one.images = b.images.slice(0, 1, 2);
+  one.state = b.state.slice(0, 1, 2);
+  one.task = b.task.slice(0, 1, 2);
+  one.caption = b.caption.slice(0, 1, 2);
+  Prefix alone = model->EncodePrefix(one);
+  EXPECT_EQ(alone.hidden.size(1), 2 * 4 + 1 + 2 + 1);
+  EXPECT_TRUE(torch::allclose(model->Velocity(alone, x.slice(0, 1, 2), torch::full({1}, 0.5)), v1.slice(0, 1, 2), 1e-5, 1e-6));
+  Batch full = b;
+  full.task = b.task.clone();
+  full.task[0][4] = 3;
+  full.caption = b.caption.clone();
+  full.caption[0][5] = 3;
+  Prefix untrimmed = model->EncodePrefix(full);
+  EXPECT_EQ(untrimmed.hidden.size(1), c.prefix_length());
+  EXPECT_TRUE(torch::allclose(model->Velocity(untrimmed, x, torch::full({2}, 0.5)).slice(0, 1, 2), v1.slice(0, 1, 2), 1e-5, 1e-6));
 }
 
 }  // namespace lm_loss_test

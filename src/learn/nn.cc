@@ -86,6 +86,14 @@ torch::Tensor Mlp(LayerImpl& layer, const torch::Tensor& x) {
   return layer.fc2(torch::gelu(layer.fc1(layer.ln2(x))));
 }
 
+// Columns of `ids` [B, N] up to the last one that holds a token in any row (at least `min_len`):
+// trailing padding is dropped before the transformer, which masks it anyway.
+int64_t UsedColumns(const torch::Tensor& ids, int64_t min_len) {
+  auto used = ids.ne(Vocab::kPad).any(0).nonzero();
+  const int64_t n = used.numel() == 0 ? 0 : used.max().item<int64_t>() + 1;
+  return std::min<int64_t>(ids.size(1), std::max(min_len, n));
+}
+
 torch::Tensor AdditiveMask(const torch::Tensor& valid) {
   auto m = torch::zeros(valid.sizes(), torch::kFloat32).masked_fill(valid.logical_not(), -1e9);
   return m.unsqueeze(1).unsqueeze(1);
@@ -140,16 +148,23 @@ Prefix VlaImpl::EncodePrefix(const Batch& batch) {
   images = images.view({b, c.cameras, g2, w}) + camera_embedding_.view({1, c.cameras, 1, w});
   images = images.reshape({b, c.cameras * g2, w}) + segment_embedding_[0];
   auto state = state_in_(batch.state).unsqueeze(1) + segment_embedding_[1];
-  auto text_ids = torch::cat({batch.task, batch.caption}, 1);
-  auto text = token_embedding_(text_ids) + text_position_.unsqueeze(0);
-  const int64_t task_len = batch.task.size(1);
+  // Trailing padding columns (a task-only batch's whole annotation) are left out: masked keys
+  // change nothing, so the outputs are the same and the prefix is shorter. Positions keep their
+  // embeddings (the annotation's first word is position 1 + task_tokens either way).
+  const int64_t task_len = UsedColumns(batch.task, 1), caption_len = UsedColumns(batch.caption, 1);
+  auto task = batch.task.slice(1, 0, task_len), caption = batch.caption.slice(1, 0, caption_len);
+  auto text_ids = torch::cat({task, caption}, 1);
+  auto positions = torch::cat({text_position_.slice(0, 0, task_len),
+                               text_position_.slice(0, 1 + c.task_tokens, 1 + c.task_tokens + caption_len)}, 0);
+  auto text = token_embedding_(text_ids) + positions.unsqueeze(0);
   auto segments = torch::cat({segment_embedding_[2].expand({task_len, w}),
-                              segment_embedding_[3].expand({batch.caption.size(1), w})}, 0);
+                              segment_embedding_[3].expand({caption_len, w})}, 0);
   text = text + segments.unsqueeze(0);
   auto x = torch::cat({images, state, text}, 1);
 
   Prefix p;
   p.caption_offset = static_cast<int>(c.cameras * g2 + 1 + task_len);
+  p.caption_length = static_cast<int>(caption_len);
   p.valid = torch::cat({torch::ones({b, c.cameras * g2 + 1}, torch::kBool), text_ids.ne(Vocab::kPad)}, 1);
   auto mask = AdditiveMask(p.valid);
   for (const auto& m : *prefix_layers_) {
@@ -187,6 +202,8 @@ torch::Tensor VlaImpl::Velocity(const Prefix& prefix, const torch::Tensor& x_t, 
 }
 
 torch::Tensor VlaImpl::Sample(const Prefix& prefix, const torch::Tensor& noise, std::vector<torch::Tensor>* attention) {
+  if (config_.head == ModelConfig::kRegression)
+    return Velocity(prefix, torch::zeros_like(noise), torch::zeros({noise.size(0)}, torch::kFloat32), attention);
   const int steps = config_.euler_steps;
   const double dt = -1.0 / steps;
   auto x = noise;
@@ -211,23 +228,30 @@ torch::Tensor CaptionLmLoss(const torch::Tensor& hidden, const torch::Tensor& W,
 Losses ComputeLosses(Vla& model, const Batch& batch, double lambda_lm) {
   Prefix prefix = model->EncodePrefix(batch);
   const int64_t b = batch.actions.size(0);
-  auto noise = torch::randn_like(batch.actions);
-  auto x = torch::_standard_gamma(torch::full({b}, 1.5, torch::kFloat32));
-  auto y = torch::_standard_gamma(torch::full({b}, 1.0, torch::kFloat32));
-  auto t = 0.999 * x / (x + y) + 0.001;
-  auto t3 = t.view({b, 1, 1});
-  auto x_t = t3 * noise + (1.0 - t3) * batch.actions;
-  auto target = noise - batch.actions;
   Losses out;
-  out.flow = F::mse_loss(model->Velocity(prefix, x_t, t), target);
-  const int64_t n = batch.caption.size(1);
+  if (model->config().head == ModelConfig::kRegression) {
+    auto chunk = model->Velocity(prefix, torch::zeros_like(batch.actions), torch::zeros({b}, torch::kFloat32));
+    out.flow = F::l1_loss(chunk, batch.actions);
+  }
+  auto noise = out.flow.defined() ? torch::Tensor() : torch::randn_like(batch.actions);
+  if (!out.flow.defined()) {
+    auto x = torch::_standard_gamma(torch::full({b}, 1.5, torch::kFloat32));
+    auto y = torch::_standard_gamma(torch::full({b}, 1.0, torch::kFloat32));
+    auto t = 0.999 * x / (x + y) + 0.001;
+    auto t3 = t.view({b, 1, 1});
+    auto x_t = t3 * noise + (1.0 - t3) * batch.actions;
+    auto target = noise - batch.actions;
+    out.flow = F::mse_loss(model->Velocity(prefix, x_t, t), target);
+  }
+  const int64_t n = prefix.caption_length;
   auto hidden = prefix.hidden.slice(1, prefix.caption_offset, prefix.caption_offset + n);
+  auto caption = batch.caption.slice(1, 0, n);
   if (lambda_lm > 0) {
-    out.caption = CaptionLmLoss(hidden, model->embedding_weight(), batch.caption);
+    out.caption = CaptionLmLoss(hidden, model->embedding_weight(), caption);
     out.total = out.flow + lambda_lm * out.caption;
   } else {
     // Reported, not trained on.
-    out.caption = CaptionLmLoss(hidden.detach(), model->embedding_weight().detach(), batch.caption);
+    out.caption = CaptionLmLoss(hidden.detach(), model->embedding_weight().detach(), caption);
     out.total = out.flow;
   }
   return out;

@@ -86,6 +86,7 @@ struct Prefix {
   std::vector<torch::Tensor> values;
   torch::Tensor hidden;                // [B, P, width], after the final LayerNorm
   int caption_offset = 0;              // first annotation position in P
+  int caption_length = 0;              // annotation positions kept (trailing padding dropped)
 };
 
 class VlaImpl : public torch::nn::Module {
@@ -93,13 +94,16 @@ class VlaImpl : public torch::nn::Module {
   explicit VlaImpl(const ModelConfig& config);
   const ModelConfig& config() const { return config_; }
 
+  // The batch's trailing padding columns (of the task and of the annotation, over all rows) are
+  // left out of P: the outputs are those of the padded prefix, at less cost.
   Prefix EncodePrefix(const Batch& batch);
   // Velocity [B, H, A] of the flow at noisy chunk x_t [B, H, A] and time t [B] (1 = noise).
   // When `attention` is given, the expert's attention probabilities per layer are appended
   // ([B, heads, H, P + H]).
   torch::Tensor Velocity(const Prefix& prefix, const torch::Tensor& x_t, const torch::Tensor& t,
                          std::vector<torch::Tensor>* attention = nullptr);
-  // Integrates the flow from noise (fixed Euler steps, config().euler_steps) to an action chunk.
+  // Integrates the flow from noise (fixed Euler steps, config().euler_steps) to an action chunk;
+  // with head kRegression, one pass of the expert over zeros at time 0 (`noise` gives the shape).
   torch::Tensor Sample(const Prefix& prefix, const torch::Tensor& noise,
                        std::vector<torch::Tensor>* attention = nullptr);
 
@@ -131,7 +135,8 @@ struct Losses {
 };
 // L = L_FM + lambda_lm * L_cap for one batch; noise and time drawn from torch's global generator
 // (pi0: t = 0.999 * Beta(1.5, 1) + 0.001, x_t = t * noise + (1 - t) * actions, target
-// noise - actions, mean squared error).
+// noise - actions, mean squared error). With head kRegression, `flow` holds the L1 error of the
+// predicted chunk instead (no noise drawn).
 Losses ComputeLosses(Vla& model, const Batch& batch, double lambda_lm);
 
 // Training batches from the in-memory demonstrations: `batch` frames drawn uniformly with a

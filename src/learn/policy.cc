@@ -101,7 +101,8 @@ Result<PolicyOutput> Policy::Infer(const Observation& obs, bool want_attention) 
     if (want_attention && !attention.empty()) {
       const int64_t p = prefix.valid.size(1);
       // [steps * layers] x [1, heads, H, P + H] -> mean over steps and action queries, prefix keys.
-      auto stacked = torch::stack(attention, 0).view({c.euler_steps, c.layers, c.heads, c.horizon, -1});
+      const int passes = c.head == ModelConfig::kRegression ? 1 : c.euler_steps;
+      auto stacked = torch::stack(attention, 0).view({passes, c.layers, c.heads, c.horizon, -1});
       auto per_head = stacked.slice(4, 0, p).mean(3).mean(0);  // [layers, heads, P]
       // Normalised over the prefix keys: the share the action tokens give each other is dropped.
       per_head = (per_head / per_head.sum(-1, true).clamp_min(1e-12)).contiguous();

@@ -5,6 +5,7 @@
 // policy server hands the previous request's state to a model with history.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -40,12 +41,13 @@ TEST(RecipeTest, OlderConfigsKeepTheirModel) {
   ModelConfig c;
   c.vocab_size = 10;
   nlohmann::json j = c.ToJson();
-  for (const char* f : {"encoder", "keypoints", "history", "history_stride", "relative_dims"}) j.erase(f);
+  for (const char* f : {"encoder", "keypoints", "history", "history_stride", "relative_dims", "head"}) j.erase(f);
   auto back = ModelConfig::FromJson(j);
   ASSERT_TRUE(back.ok()) << back.status().ToString();
   EXPECT_EQ(back->encoder, ModelConfig::kGrid);
   EXPECT_EQ(back->history, 0);
   EXPECT_EQ(back->relative_dims, 0);
+  EXPECT_EQ(back->head, ModelConfig::kFlow);
   EXPECT_EQ(back->image_tokens(), c.image_grid * c.image_grid);
   j["history"] = "yes";
   EXPECT_EQ(ModelConfig::FromJson(j).status().code(), StatusCode::kCorrupt);
@@ -220,6 +222,44 @@ TEST(RecipeTest, TheOptionsAreInTheCheckpointAndTheServerHandsOverTheHistory) {
   EXPECT_EQ((*policy)->Infer(without).status().code(), StatusCode::kInvalidArgument);
   only_state.previous_actions = {1.f};
   EXPECT_EQ((*policy)->Infer(only_state).status().code(), StatusCode::kInvalidArgument);
+}
+
+// The regression head (--head 1) answers with its chunk: the same whatever the policy's noise
+// seed, where the flow head's answer depends on the noise it integrates from.
+TEST(RecipeTest, TheRegressionHeadIsDeterministicAndTheFlowHeadIsNot) {
+  TempDir out("head");
+  auto observation = [] {
+    Observation o;
+    for (int k = 0; k < 2; ++k) {
+      Image im;
+      im.width = im.height = 16;
+      im.rgb.assign(16 * 16 * 3, static_cast<uint8_t>(40 + 90 * k));
+      o.images.push_back(im);
+    }
+    o.state = {0.3f, 0.0f, 0.2f, 1.0f};
+    o.prompt = "open the drawer";
+    return o;
+  };
+  for (int head : {ModelConfig::kFlow, ModelConfig::kRegression}) {
+    const fs::path dir = fs::path(out / std::to_string(head));
+    TrainOptions o = Tiny(dir.string());
+    o.model.head = head;
+    auto summary = Train(o);
+    ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+    EXPECT_TRUE(std::isfinite(summary->last_loss));
+    std::ifstream in(dir / "config.json");
+    EXPECT_EQ(nlohmann::json::parse(in)["model"]["head"], head);
+    auto a = Policy::Load(dir.string(), PolicyOptions{1, 0});
+    auto b = Policy::Load(dir.string(), PolicyOptions{1, 7});
+    ASSERT_TRUE(a.ok() && b.ok());
+    auto ra = (*a)->Infer(observation()), rb = (*b)->Infer(observation());
+    ASSERT_TRUE(ra.ok() && rb.ok()) << ra.status().ToString();
+    if (head == ModelConfig::kRegression) {
+      EXPECT_EQ(ra->actions, rb->actions);
+    } else {
+      EXPECT_NE(ra->actions, rb->actions);
+    }
+  }
 }
 
 }  // namespace recipe_test

@@ -44,6 +44,9 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--task-tokens", m.task_tokens, "task words kept")->capture_default_str();
   app.add_option("--caption-tokens", m.caption_tokens, "annotation words kept")->capture_default_str();
   app.add_option("--euler-steps", m.euler_steps, "flow integration steps at inference")->capture_default_str();
+  app.add_option("--head", m.head, "action head: 0 = flow matching (pi0), 1 = regression of the chunk (L1)")
+      ->check(CLI::Range(0, 1))
+      ->capture_default_str();
   app.add_option("--encoder", m.encoder, "image encoder: 1 = spatial-softmax keypoints, 0 = pooled grid")
       ->capture_default_str();
   app.add_option("--keypoints", m.keypoints, "keypoints per camera (--encoder 1)")->capture_default_str();
