@@ -257,8 +257,8 @@ Losses ComputeLosses(Vla& model, const Batch& batch, double lambda_lm) {
   return out;
 }
 
-BatchBuilder::BatchBuilder(const Demos& demos, const CheckpointMeta& meta, int shift, double history_dropout)
-    : demos_(demos), meta_(meta), shift_(shift), history_dropout_(history_dropout) {
+BatchBuilder::BatchBuilder(const Demos& demos, const CheckpointMeta& meta, int shift)
+    : demos_(demos), meta_(meta), shift_(shift) {
   for (const auto& parts : demos.prompt_parts) tokens_.push_back(TokenizePrompt(meta.vocab, parts, meta.model));
 }
 
@@ -299,24 +299,15 @@ Batch BatchBuilder::Sample(uint64_t seed, int64_t step, int batch) const {
   std::vector<int64_t> frames(static_cast<size_t>(batch));
   const uint64_t n = static_cast<uint64_t>(demos_.frames);
   for (auto& f : frames) f = static_cast<int64_t>(((rng() >> 32) * n) >> 32);
-  // Drawn after the frames (and the dropout after the offsets), so a run without one option
-  // samples what it sampled before the option existed.
-  std::vector<int> offsets;
-  if (shift_ > 0) {
-    offsets.resize(frames.size() * static_cast<size_t>(meta_.model.cameras) * 2);
-    const uint64_t span = static_cast<uint64_t>(2 * shift_ + 1);
-    for (auto& v : offsets) v = static_cast<int>(((rng() >> 32) * span) >> 32) - shift_;
-  }
-  std::vector<uint8_t> no_history;
-  if (history_dropout_ > 0) {
-    no_history.resize(frames.size());
-    for (auto& d : no_history) d = static_cast<double>(rng() >> 11) * 0x1.0p-53 < history_dropout_ ? 1 : 0;
-  }
-  return Frames(frames, shift_ > 0 ? &offsets : nullptr, history_dropout_ > 0 ? &no_history : nullptr);
+  if (shift_ <= 0) return Frames(frames);
+  // Drawn after the frames, so a run without augmentation samples the same frames.
+  std::vector<int> offsets(frames.size() * static_cast<size_t>(meta_.model.cameras) * 2);
+  const uint64_t span = static_cast<uint64_t>(2 * shift_ + 1);
+  for (auto& v : offsets) v = static_cast<int>(((rng() >> 32) * span) >> 32) - shift_;
+  return Frames(frames, &offsets);
 }
 
-Batch BatchBuilder::Frames(const std::vector<int64_t>& frames, const std::vector<int>* offsets,
-                           const std::vector<uint8_t>* no_history) const {
+Batch BatchBuilder::Frames(const std::vector<int64_t>& frames, const std::vector<int>* offsets) const {
   const auto& c = meta_.model;
   const int64_t b = static_cast<int64_t>(frames.size()), s = c.image_size, cams = c.cameras;
   const int64_t sd = c.state_dim, ad = c.action_dim, h = c.horizon;
@@ -356,20 +347,12 @@ Batch BatchBuilder::Frames(const std::vector<int64_t>& frames, const std::vector
     }
     for (int64_t k = 0; k < sd; ++k)
       st[i * sw + k] = (demos_.state[static_cast<size_t>(f * sd + k)] - norm.state_mean[k]) / norm.state_std[k];
-    const bool dropped = no_history != nullptr && (*no_history)[static_cast<size_t>(i)] != 0;
     if (c.history) {
-      const int64_t p = dropped ? f : HistoryFrame(demos_, f, c.history_stride);
+      const int64_t p = HistoryFrame(demos_, f, c.history_stride);
       for (int64_t k = 0; k < sd; ++k)
         st[i * sw + sd + k] = (demos_.state[static_cast<size_t>(p * sd + k)] - norm.state_mean[k]) / norm.state_std[k];
     }
-    if (c.action_history) {
-      float* chunk = st + i * sw + sd * (1 + c.history);
-      if (dropped) {
-        std::fill(chunk, chunk + c.horizon * c.action_dim + 1, 0.f);
-      } else {
-        PreviousChunk(demos_, meta_, f, chunk);
-      }
-    }
+    if (c.action_history) PreviousChunk(demos_, meta_, f, st + i * sw + sd * (1 + c.history));
     for (int64_t j = 0; j < h; ++j) {
       TargetRow(demos_, c.relative_dims, f, j, row.data());
       for (int64_t k = 0; k < ad; ++k)

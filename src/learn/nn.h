@@ -144,27 +144,20 @@ Losses ComputeLosses(Vla& model, const Batch& batch, double lambda_lm);
 // `shift` > 0 every image of the batch is translated by a random whole-pixel offset in
 // [-shift, shift] per axis (edge pixels repeated; DrQ's random shift), drawn from the same
 // generator: deterministic under (seed, step).
-// With `history_dropout` p > 0 each frame of a batch, with probability p (same generator, drawn
-// last), sees no history: its previous state is its current one and its previous chunk absent,
-// as at an episode's first request — so the model cannot steer by its own velocity alone (the
-// copycat shortcut of behaviour cloning with history) and must read the cameras.
 // Targets: the chunk of `horizon` actions from the frame on (the last frame's action repeats
 // past the episode's end), the first relative_dims dimensions minus the frame's state.
 class BatchBuilder {
  public:
   // Both must outlive the builder.
-  BatchBuilder(const Demos& demos, const CheckpointMeta& meta, int shift = 0, double history_dropout = 0);
+  BatchBuilder(const Demos& demos, const CheckpointMeta& meta, int shift = 0);
   Batch Sample(uint64_t seed, int64_t step, int batch) const;
-  // `offsets`, when given, holds a (dx, dy) pair per frame and camera; `no_history`, when given,
-  // a flag per frame (1: the frame sees no history).
-  Batch Frames(const std::vector<int64_t>& frames, const std::vector<int>* offsets = nullptr,
-               const std::vector<uint8_t>* no_history = nullptr) const;
+  // `offsets`, when given, holds a (dx, dy) pair per frame and camera.
+  Batch Frames(const std::vector<int64_t>& frames, const std::vector<int>* offsets = nullptr) const;
 
  private:
   const Demos& demos_;
   const CheckpointMeta& meta_;
   int shift_ = 0;
-  double history_dropout_ = 0;
   std::vector<PromptTokens> tokens_;  // by prompt id
 };
 

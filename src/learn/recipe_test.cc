@@ -224,34 +224,6 @@ TEST(RecipeTest, TheOptionsAreInTheCheckpointAndTheServerHandsOverTheHistory) {
   EXPECT_EQ((*policy)->Infer(only_state).status().code(), StatusCode::kInvalidArgument);
 }
 
-// History dropout: a dropped frame's history is its current state (as at an episode's first
-// request), the draw is a function of (seed, step), and the frames, shifts and targets are those
-// of a run without it.
-TEST(RecipeTest, HistoryDropoutShowsTheCurrentStateAndKeepsTheRestOfTheBatch) {
-  auto d = LoadDemos(MixedSampleDataset(), DemoOptions{16, 0, 1});
-  ASSERT_TRUE(d.ok()) << d.status().ToString();
-  CheckpointMeta meta = RawMeta(*d, 3, 1);
-  BatchBuilder plain(*d, meta, 2, 0.0), dropping(*d, meta, 2, 0.5);
-  Batch p = plain.Sample(3, 11, 64), a = dropping.Sample(3, 11, 64), b = dropping.Sample(3, 11, 64);
-  EXPECT_TRUE(torch::equal(a.state, b.state));
-  EXPECT_TRUE(torch::equal(a.images, p.images));
-  EXPECT_TRUE(torch::equal(a.actions, p.actions));
-  const int sd = d->state_dim;
-  auto now = a.state.slice(1, 0, sd), then = a.state.slice(1, sd, 2 * sd), plain_then = p.state.slice(1, sd, 2 * sd);
-  EXPECT_TRUE(torch::equal(now, p.state.slice(1, 0, sd)));
-  int dropped = 0, kept = 0;
-  for (int64_t i = 0; i < 64; ++i) {
-    if (torch::equal(then[i], plain_then[i])) {
-      ++kept;
-    } else {
-      EXPECT_TRUE(torch::equal(then[i], now[i])) << "row " << i;
-      ++dropped;
-    }
-  }
-  EXPECT_GT(dropped, 16);
-  EXPECT_GT(kept, 16);
-}
-
 // The regression head (--head 1) answers with its chunk: the same whatever the policy's noise
 // seed, where the flow head's answer depends on the noise it integrates from.
 TEST(RecipeTest, TheRegressionHeadIsDeterministicAndTheFlowHeadIsNot) {

@@ -98,8 +98,6 @@ Status CheckOptions(const TrainOptions& o) {
   if (o.lambda_lm < 0) return Status::InvalidArgument("--lambda-lm must be >= 0");
   if (o.threads < 0) return Status::InvalidArgument("--threads must be >= 0");
   if (o.shift < 0 || o.shift > 32) return Status::InvalidArgument("--shift must be in [0, 32]");
-  if (!(o.history_dropout >= 0 && o.history_dropout <= 1))
-    return Status::InvalidArgument("--history-dropout must be in [0, 1]");
   if (o.relative_actions < -1) return Status::InvalidArgument("--relative-actions must be >= 0 (or -1: auto)");
   if (o.stop_at < 0) return Status::InvalidArgument("--stop-at must be >= 0");
   if (o.checkpoint_every < 1 || o.log_every < 1) return Status::InvalidArgument("--checkpoint-every and --log-every must be >= 1");
@@ -170,7 +168,6 @@ Result<TrainSummary> Train(const TrainOptions& o) {
                 {"warmup", o.warmup},
                 {"lambda_lm", o.lambda_lm},
                 {"shift", o.shift},
-                {"history_dropout", o.history_dropout},
                 {"demonstrations", DemonstrationNoise(o.dataset)},
                 {"seed", o.seed},
                 {"threads", threads},
@@ -204,7 +201,7 @@ Result<TrainSummary> Train(const TrainOptions& o) {
       sum.resumed_from = start;
       spdlog::info("resuming from {} (step {})", *latest, start);
     }
-    BatchBuilder builder(demos, meta, o.shift, o.history_dropout);
+    BatchBuilder builder(demos, meta, o.shift);
     std::ofstream log(out / "train_log.jsonl", std::ios::app);
     double acc_loss = 0, acc_flow = 0, acc_cap = 0;
     int64_t acc_n = 0;

@@ -77,7 +77,6 @@ struct TrainOptions {
   int64_t stop_at = 0;           // > 0: stop (checkpointed) once this many steps are done, as a kill
                                  // would, keeping the schedule of `steps`; rerun to continue
   int shift = 4;                 // random-shift augmentation: images move by up to this many pixels
-  double history_dropout = 0;    // share of training frames shown no history (learn/nn.h BatchBuilder)
                                  // per axis (0 = none; learn/nn.h BatchBuilder)
   int relative_actions = -1;     // leading action dims predicted relative to the state; -1 = auto
                                  // (RelativeActionDims)

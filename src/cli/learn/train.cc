@@ -60,9 +60,6 @@ int RunTrain(int argc, char** argv) {
                  "leading action dims predicted relative to the state (-1 = from the feature names)")
       ->capture_default_str();
   app.add_option("--shift", o.shift, "random-shift augmentation, pixels per axis (0 = none)")->capture_default_str();
-  app.add_option("--history-dropout", o.history_dropout,
-                 "share of training frames shown no history (the previous state = the current one)")
-      ->capture_default_str();
   DEMIAN_PARSE(app, argc, argv);
   learn::RelaunchWithPassiveOpenMp(argc, argv, "demian");  // see learn/runtime.h
   o.on_progress = [](const learn::TrainProgress& p) {
