@@ -57,10 +57,10 @@
 
 namespace demian::backend {
 
-struct HttpClientOptions {
-  std::string name = "http";      // log prefix, e.g. "openai"
-  std::vector<std::string> urls;  // the full URL of each endpoint (POST target)
-  int concurrency = 8;            // requests in flight, all endpoints together
+// The transport's rules above, as numbers. The callers' own option structs derive from it
+// (openai.h OpenAiOptions), so each rule has one name and one default.
+struct HttpTransportOptions {
+  int concurrency = 8;  // requests in flight, all endpoints together
   double connect_timeout_s = 10;
   double timeout_s = 120;  // whole request, per attempt
   int max_attempts = 5;    // HTTP requests per Post
@@ -69,8 +69,13 @@ struct HttpClientOptions {
   double retry_after_max_s = 120;
   int endpoint_failure_limit = 3;  // consecutive failures before an endpoint is put aside
   double endpoint_cooldown_s = 30;
-  std::string api_key;  // bearer key; "" = no Authorization header
   size_t max_response_bytes = 4 << 20;
+};
+
+struct HttpClientOptions : HttpTransportOptions {
+  std::string name = "http";      // log prefix, e.g. "openai"
+  std::vector<std::string> urls;  // the full URL of each endpoint (POST target)
+  std::string api_key;            // bearer key; "" = no Authorization header
 };
 
 // Counters for tests, benchmarks and run summaries. A snapshot.

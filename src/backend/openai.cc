@@ -251,16 +251,7 @@ Result<std::unique_ptr<Backend>> MakeOpenAiBackend(const OpenAiOptions& options)
     while (!base.empty() && base.back() == '/') base.pop_back();
     http.urls.push_back(base + "/chat/completions");
   }
-  http.concurrency = opt.concurrency;
-  http.connect_timeout_s = opt.connect_timeout_s;
-  http.timeout_s = opt.timeout_s;
-  http.max_attempts = opt.max_attempts;
-  http.backoff_base_s = opt.backoff_base_s;
-  http.backoff_max_s = opt.backoff_max_s;
-  http.retry_after_max_s = opt.retry_after_max_s;
-  http.endpoint_failure_limit = opt.endpoint_failure_limit;
-  http.endpoint_cooldown_s = opt.endpoint_cooldown_s;
-  http.max_response_bytes = opt.max_response_bytes;
+  static_cast<HttpTransportOptions&>(http) = opt;
   // The key comes from the environment only, read once here (openai.h).
   if (const char* key = std::getenv(opt.api_key_env.c_str()); key && *key) http.api_key = key;
   const bool keyed = !http.api_key.empty();

@@ -49,24 +49,18 @@
 
 namespace demian::backend {
 
-struct OpenAiOptions {
+// Inherited: the transport's settings with the HTTP client's defaults (http_client.h
+// HttpTransportOptions: concurrency, timeouts, max_attempts, backoff, the Retry-After cap,
+// endpoint put-aside, max_response_bytes). max_attempts counts per body: the corrective round
+// gets its own.
+struct OpenAiOptions : HttpTransportOptions {
   std::vector<std::string> endpoints;     // base URLs, e.g. "http://127.0.0.1:8000/v1"
   std::string model;                      // sent as "model" and recorded per annotation
-  int concurrency = 8;                    // HTTP requests in flight, all endpoints together
   int max_queued = -1;                    // outstanding beyond concurrency before Submit blocks; -1 = concurrency
-  double connect_timeout_s = 10;
-  double timeout_s = 120;                 // whole request, per attempt
-  int max_attempts = 5;                   // HTTP requests per body (the corrective round gets its own)
-  double backoff_base_s = 0.5;
-  double backoff_max_s = 30;
-  double retry_after_max_s = 120;
-  int endpoint_failure_limit = 3;         // consecutive failures before an endpoint is put aside
-  double endpoint_cooldown_s = 30;
   std::string api_key_env = "OPENAI_API_KEY";
   bool no_thinking = false;               // chat_template_kwargs.enable_thinking = false
   int max_tokens = 256;
   double temperature = 0.2;
-  size_t max_response_bytes = 4 << 20;
 };
 
 // Counters for tests, benchmarks and the run summary. A snapshot; safe to call any time. The
