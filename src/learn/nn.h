@@ -65,7 +65,7 @@ TORCH_MODULE(Layer);
 
 // One pre-norm layer over x [B, T, W]: x + attention(ln1 x), then + MLP(ln2 x). `mask` is additive
 // and broadcasts to [B, heads, T, T] (0 = may attend, -1e9 = may not). The learned instructor's
-// decoder (learn/instructor.cc) stacks these.
+// decoder (learned_instructor/instructor.cc) stacks these.
 torch::Tensor LayerForward(LayerImpl& layer, const torch::Tensor& x, const torch::Tensor& mask);
 
 // One batch of model inputs (token ids already padded with Vocab::kPad).

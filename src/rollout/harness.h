@@ -30,7 +30,7 @@
 // Outputs (written as episodes finish, so an interrupted run keeps what is done; rewritten in
 // (condition, task, seed, episode) order at the end, after the rows kept by `append`):
 //   OUT (CSV)     task, condition, seed, episode, success, phases_reached, steps — the
-//                 per-episode shape of eval/results.h, read by `demian rewards` and `report`
+//                 per-episode shape of results/results.h, read by `demian rewards` and `report`
 //   OUT.jsonl     (OUT with its extension replaced) one object per episode: task, task_name,
 //                 condition, seed, episode, success, phases, phases_reached, steps, step_limit,
 //                 prompts [{step, prompt}] (each prompt the policy saw and the control step it
@@ -41,7 +41,7 @@
 //                 task_name, condition, seed, episode, step (the control step of the request),
 //                 prompt (as the policy echoed it), success, attention: {tokens, kinds, layers,
 //                 heads, mean [tokens], per_head [layers][heads][tokens]} or null when the policy
-//                 sent none}]} in (condition, task, seed, episode) order; eval/attention.h reads it
+//                 sent none}]} in (condition, task, seed, episode) order; results/attention.h reads it
 //   RECORD/       with `record_dir`: <id>.mp4 (front camera, every control step), <id>.json
 //                 (prompts with steps, outcome) and index.html listing every episode of OUT.jsonl;
 //                 <id> = <task name>_<condition>_s<seed>_e<episode, 3 digits>

@@ -1,7 +1,7 @@
 // tasks.h — the task set of the sample world: what `demian sample` demonstrates and what
 // `demian eval --suite sample` measures, from one definition (suites/sample.json).
 //
-// A task suite file is a report suite (eval/suite.h reads "name", "kind", "all_tasks", ...) that
+// A task suite file is a report suite (results/suite.h reads "name", "kind", "all_tasks", ...) that
 // also carries the tasks:
 //
 //   "step_limit": 400, "seeds": 5, "episodes": 20,             (evaluation defaults)
