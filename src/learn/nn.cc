@@ -232,9 +232,8 @@ Losses ComputeLosses(Vla& model, const Batch& batch, double lambda_lm) {
   if (model->config().head == ModelConfig::kRegression) {
     auto chunk = model->Velocity(prefix, torch::zeros_like(batch.actions), torch::zeros({b}, torch::kFloat32));
     out.flow = F::l1_loss(chunk, batch.actions);
-  }
-  auto noise = out.flow.defined() ? torch::Tensor() : torch::randn_like(batch.actions);
-  if (!out.flow.defined()) {
+  } else {
+    auto noise = torch::randn_like(batch.actions);
     auto x = torch::_standard_gamma(torch::full({b}, 1.5, torch::kFloat32));
     auto y = torch::_standard_gamma(torch::full({b}, 1.0, torch::kFloat32));
     auto t = 0.999 * x / (x + y) + 0.001;

@@ -110,7 +110,7 @@ struct EpisodeOutcome {
   std::string video;     // file name inside the record dir
   // How far the episode got on the phase it stopped in (sample::TaskProgress::ToJson): the
   // atomic task, or a composite's first unreached phase; null for an episode that never stepped.
-  nlohmann::json progress;
+  Json progress;
   int attention_step = -1;                // control step of the attention request (-1: none sent)
   std::string attention_prompt;
   std::optional<AttentionReply> attention;  // the reply's, when it had one
@@ -324,7 +324,7 @@ class Sink {
     j["physics_s"] = r3(o.physics_s);
     j["error"] = o.error.empty() ? Json(nullptr) : Json(o.error);
     j["attempts"] = o.attempts;
-    j["progress"] = o.progress.is_null() ? Json(nullptr) : Json::parse(o.progress.dump());
+    j["progress"] = o.progress;
     if (!o.retry_reason.empty()) j["retry_reason"] = o.retry_reason;
     if (!o.video.empty()) j["video"] = o.video;
     return j;
@@ -472,7 +472,7 @@ class Worker {
       return suite_.atomic[spec.phases[k]];
     };
     auto finish = [&](std::string error) {
-      if (out.steps > 0) out.progress = progress.ToJson(phase_task());
+      if (out.steps > 0) out.progress = Json(progress.ToJson(phase_task()));
       out.error = std::move(error);
       out.wall_s = Seconds(Clock::now() - start);
       return out;
