@@ -3,21 +3,19 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
-#include <sstream>
 #include <thread>
 
 #include <fmt/format.h>
 
-#include "backend/backend.h"
 #include "common/log.h"
+#include "rollout/episodes.h"
 #include "rollout/ground_truth.h"
+#include "rollout/outcome_files.h"
 #include "rollout/protocol.h"
 #include "rollout/record.h"
 #include "sample/render.h"
@@ -33,97 +31,7 @@ using Json = nlohmann::ordered_json;
 
 namespace {
 
-// Evaluation layouts draw from their own stream, so they never coincide with the layouts of
-// `demian sample --seed S` (training data).
-constexpr uint64_t kEvalSalt = 0x6576616C5EEDULL;
-
-uint64_t Fnv1a(const std::string& s) {
-  uint64_t h = 1469598103934665603ULL;
-  for (unsigned char c : s) h = (h ^ c) * 1099511628211ULL;
-  return h;
-}
-
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
-
-enum class PromptKind { kTask, kFixed, kRandom, kComposite };
-
-struct Condition {
-  PromptKind kind = PromptKind::kTask;
-  std::string aspect;       // kFixed
-  std::string results_name; // the condition column
-  bool composite = false;
-};
-
-Result<Condition> ParseCondition(const std::string& c, const std::string& label) {
-  Condition out;
-  if (c == "baseline" || c == "instructor") {
-    out.results_name = c;
-  } else if (c.starts_with("fixed:")) {
-    out.kind = PromptKind::kFixed;
-    out.aspect = c.substr(6);
-    const auto& all = backend::AllAspects();
-    if (std::find(all.begin(), all.end(), out.aspect) == all.end())
-      return Status::InvalidArgument("--condition " + c + ": the aspect must be one of physical_motion, "
-                                     "scene_composition, arm_pose, reasoning");
-    out.results_name = out.aspect;
-  } else if (c == "random") {
-    out.kind = PromptKind::kRandom;
-    out.results_name = "random";
-  } else if (c == "fix" || c == "dynamic" || c == "dynamic-instructor") {
-    out.kind = PromptKind::kComposite;
-    out.composite = true;
-    out.results_name = label + "-" + c;
-  } else {
-    return Status::InvalidArgument("--condition '" + c + "': expected baseline, fixed:ASPECT, instructor, random, "
-                                   "fix, dynamic or dynamic-instructor");
-  }
-  return out;
-}
-
-struct EpisodeSpec {
-  int index = 0;            // position in the run's list
-  int condition = 0;        // index into Shared::conditions
-  std::string name, text;   // task
-  std::vector<int> phases;  // atomic indices (one for an atomic task)
-  int task_index = 0;       // atomic index (atomic tasks) or composite index
-  bool composite = false;
-  int seed = 0, episode = 0;
-  int sample_episode = -1;  // training_layouts: the `demian sample` episode whose layout this is
-  int step_limit = 400;
-  std::string id;           // file-safe
-};
-
-struct EpisodeOutcome {
-  EpisodeSpec spec;
-  std::string condition;
-  bool success = false;
-  int phases_reached = 0;
-  int steps = 0;
-  std::vector<std::pair<int, std::string>> prompts;
-  double wall_s = 0;
-  std::vector<double> latency_ms;
-  double render_s = 0, physics_s = 0;
-  std::string error;
-  std::string retry_reason;  // the failed attempt's error when a retry followed
-  int attempts = 0;
-  bool aborted = false;  // stopped by the stop flag: not recorded
-  std::string video;     // file name inside the record dir
-  // How far the episode got on the phase it stopped in (sample::TaskProgress::ToJson): the
-  // atomic task, or a composite's first unreached phase; null for an episode that never stepped.
-  Json progress;
-  int attention_step = -1;                // control step of the attention request (-1: none sent)
-  std::string attention_prompt;
-  std::optional<AttentionReply> attention;  // the reply's, when it had one
-};
-
-sample::Layout LayoutFor(const sample::TaskSuite& suite, const EpisodeSpec& s) {
-  std::vector<const sample::AtomicTask*> tasks;
-  for (int p : s.phases) tasks.push_back(&suite.atomic[p]);
-  // `demian sample --seed SEED` lays out its episode i with MakeLayout(SEED, i, needs of its task).
-  if (s.sample_episode >= 0) return sample::MakeLayout(static_cast<uint64_t>(s.seed), s.sample_episode, sample::NeedsOf(tasks));
-  sample::Rng mix(kEvalSalt ^ static_cast<uint64_t>(s.seed));
-  return sample::MakeLayout(mix.Next() ^ Fnv1a(s.name), s.episode, sample::NeedsOf(tasks));
-}
 
 std::vector<float> Privileged(const sample::WorldState& w) {
   std::vector<float> p(kPrivilegedDim, std::nanf(""));
@@ -179,183 +87,13 @@ class Watchdog {
   std::thread thread_;
 };
 
-// Appends outcomes as they finish; rewrites both files sorted at the end.
-class Sink {
- public:
-  // `append`: keep the rows already in `csv` / `jsonl` (written by an earlier run) ahead of this
-  // run's; they must not hold any of `conditions` (a repeated episode would be an error in
-  // `demian rewards`).
-  static Result<std::unique_ptr<Sink>> Open(const std::string& csv, const std::string& jsonl, bool append,
-                                            const std::vector<std::string>& conditions) {
-    auto s = std::unique_ptr<Sink>(new Sink);
-    s->csv_path_ = csv;
-    s->jsonl_path_ = jsonl;
-    if (append && fs::exists(csv)) DEMIAN_RETURN_IF_ERROR(s->ReadPrior(conditions));
-    s->csv_.open(csv, std::ios::trunc);
-    s->jsonl_.open(jsonl, std::ios::trunc);
-    if (!s->csv_ || !s->jsonl_) return Status::Io("cannot create " + csv + " or " + jsonl);
-    s->csv_ << kHeader << s->prior_csv_;
-    s->csv_.flush();
-    s->jsonl_ << s->prior_jsonl_;
-    s->jsonl_.flush();
-    return s;
-  }
-
-  void Add(EpisodeOutcome o) {
-    std::lock_guard lock(mu_);
-    csv_ << CsvRow(o);
-    csv_.flush();
-    jsonl_ << JsonLine(o).dump() << "\n";
-    jsonl_.flush();
-    done_.push_back(std::move(o));
-  }
-
-  Status Finish() {
-    std::lock_guard lock(mu_);
-    csv_.close();
-    jsonl_.close();
-    std::sort(done_.begin(), done_.end(),
-              [](const EpisodeOutcome& a, const EpisodeOutcome& b) { return a.spec.index < b.spec.index; });
-    std::string csv = kHeader + prior_csv_, jsonl = prior_jsonl_;
-    for (const auto& o : done_) {
-      csv += CsvRow(o);
-      jsonl += JsonLine(o).dump() + "\n";
-    }
-    DEMIAN_RETURN_IF_ERROR(WriteAtomically(csv_path_, csv));
-    return WriteAtomically(jsonl_path_, jsonl);
-  }
-
-  const std::vector<EpisodeOutcome>& outcomes() const { return done_; }
-  // The per-episode log objects, earlier runs' (append) first.
-  std::vector<Json> Lines() const {
-    std::vector<Json> out;
-    std::istringstream in(prior_jsonl_);
-    for (std::string line; std::getline(in, line);) {
-      Json j = Json::parse(line, nullptr, false);
-      if (j.is_object()) out.push_back(std::move(j));
-    }
-    for (const auto& o : done_) out.push_back(JsonLine(o));
-    return out;
-  }
-
- private:
-  static constexpr const char* kHeader = "task,condition,seed,episode,success,phases_reached,steps\n";
-
-  // The second field of one of our CSV rows (every field but the numbers is quoted).
-  static std::string ConditionOf(const std::string& row) {
-    size_t i = 0;
-    auto field = [&]() {
-      std::string out;
-      if (i < row.size() && row[i] == '"') {
-        for (++i; i < row.size(); ++i) {
-          if (row[i] == '"' && i + 1 < row.size() && row[i + 1] == '"') {
-            out += '"';
-            ++i;
-          } else if (row[i] == '"') {
-            ++i;
-            break;
-          } else {
-            out += row[i];
-          }
-        }
-      } else {
-        while (i < row.size() && row[i] != ',') out += row[i++];
-      }
-      if (i < row.size() && row[i] == ',') ++i;
-      return out;
-    };
-    field();
-    return field();
-  }
-
-  Status ReadPrior(const std::vector<std::string>& conditions) {
-    std::ifstream in(csv_path_);
-    std::string line;
-    if (!std::getline(in, line) || line + "\n" != kHeader)
-      return Status::InvalidArgument(csv_path_ + ": --append needs a results file written by demian eval (header " +
-                                     std::string(kHeader, std::strlen(kHeader) - 1) + ")");
-    while (std::getline(in, line)) {
-      if (line.empty()) continue;
-      const std::string c = ConditionOf(line);
-      if (std::find(conditions.begin(), conditions.end(), c) != conditions.end())
-        return Status::InvalidArgument(csv_path_ + " already holds condition '" + c +
-                                       "'; --append adds other conditions (write to another --out to rerun it)");
-      prior_csv_ += line + "\n";
-    }
-    std::ifstream log(jsonl_path_);
-    for (std::string l; std::getline(log, l);)
-      if (!l.empty()) prior_jsonl_ += l + "\n";
-    return Status::Ok();
-  }
-
-  static std::string Quote(const std::string& s) {
-    std::string out = "\"";
-    for (char c : s) out += c == '"' ? std::string("\"\"") : std::string(1, c);
-    return out + "\"";
-  }
-  static std::string CsvRow(const EpisodeOutcome& o) {
-    return fmt::format("{},{},{},{},{},{},{}\n", Quote(o.spec.text), Quote(o.condition), o.spec.seed, o.spec.episode,
-                       o.success ? 1 : 0, o.spec.composite ? std::to_string(o.phases_reached) : "", o.steps);
-  }
-  static Json JsonLine(const EpisodeOutcome& o) {
-    Json j;
-    j["task"] = o.spec.text;
-    j["task_name"] = o.spec.name;
-    j["condition"] = o.condition;
-    j["seed"] = o.spec.seed;
-    j["episode"] = o.spec.episode;
-    j["success"] = o.success;
-    j["phases"] = o.spec.phases.size();
-    j["phases_reached"] = o.phases_reached;
-    j["steps"] = o.steps;
-    j["step_limit"] = o.spec.step_limit;
-    j["prompts"] = Json::array();
-    for (const auto& [step, p] : o.prompts) j["prompts"].push_back({{"step", step}, {"prompt", p}});
-    j["wall_s"] = std::round(o.wall_s * 1e4) / 1e4;
-    j["requests"] = o.latency_ms.size();
-    std::vector<double> l = o.latency_ms;
-    std::sort(l.begin(), l.end());
-    double mean = 0;
-    for (double v : l) mean += v;
-    if (!l.empty()) mean /= l.size();
-    auto r3 = [](double v) { return std::round(v * 1000) / 1000; };
-    j["latency_ms"] = {{"mean", r3(mean)}, {"p50", r3(l.empty() ? 0 : l[l.size() / 2])}, {"max", r3(l.empty() ? 0 : l.back())}};
-    j["render_s"] = r3(o.render_s);
-    j["physics_s"] = r3(o.physics_s);
-    j["error"] = o.error.empty() ? Json(nullptr) : Json(o.error);
-    j["attempts"] = o.attempts;
-    j["progress"] = o.progress;
-    if (!o.retry_reason.empty()) j["retry_reason"] = o.retry_reason;
-    if (!o.video.empty()) j["video"] = o.video;
-    return j;
-  }
-  static Status WriteAtomically(const std::string& path, const std::string& text) {
-    const std::string tmp = path + ".tmp";
-    {
-      std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-      f << text;
-      if (!f) return Status::Io(tmp + ": write failed");
-    }
-    std::error_code ec;
-    fs::rename(tmp, path, ec);
-    if (ec) return Status::Io(path + ": cannot replace: " + ec.message());
-    return Status::Ok();
-  }
-
-  std::mutex mu_;
-  std::string csv_path_, jsonl_path_;
-  std::ofstream csv_, jsonl_;
-  std::string prior_csv_, prior_jsonl_;  // --append: rows of earlier runs, kept first
-  std::vector<EpisodeOutcome> done_;
-};
-
 struct Shared {
   const EvalOptions* options = nullptr;
   const sample::TaskSuite* suite = nullptr;
   std::vector<Condition> conditions;
   std::vector<EpisodeSpec> specs;
   std::atomic<size_t> next{0};
-  Sink* sink = nullptr;
+  OutcomeFiles* sink = nullptr;
   std::mutex mu;
   Status worker_error;  // the first worker-level failure (renderer, ...)
   std::atomic<bool> failed{false};
@@ -411,11 +149,7 @@ class Worker {
   Result<std::string> PromptFor(const EpisodeSpec& s, const sample::Layout& layout) {
     const Condition& c = shared_->conditions[s.condition];
     if (c.kind == PromptKind::kTask || c.kind == PromptKind::kComposite) return s.text;
-    std::string aspect = c.aspect;
-    if (c.kind == PromptKind::kRandom) {
-      sample::Rng rng(Fnv1a(s.name) ^ (static_cast<uint64_t>(s.seed) << 32) ^ static_cast<uint64_t>(s.episode));
-      aspect = backend::AllAspects()[rng.Next() % backend::AllAspects().size()];
-    }
+    const std::string& aspect = c.kind == PromptKind::kRandom ? RandomAspect(s) : c.aspect;
     DEMIAN_ASSIGN_OR_RETURN(std::string text, ground_truth_->Annotate(*sim_, suite_.atomic[s.task_index], s.task_index,
                                                                       layout, o_.fps, aspect));
     return s.text + " " + text;
@@ -592,141 +326,6 @@ class Worker {
   EvalTiming timing_;
 };
 
-std::string FileSafe(const std::string& s) {
-  std::string out;
-  for (char c : s) out += std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' ? c : '_';
-  return out;
-}
-
-// The tasks of condition `c`'s kind named by --tasks (a name of the other kind is skipped when
-// another condition of the run takes it), or every task of that kind.
-Result<std::vector<int>> ChosenTasks(const EvalOptions& o, const sample::TaskSuite& suite, const Condition& c,
-                                     const std::vector<Condition>& all) {
-  std::vector<int> chosen;
-  for (const auto& t : o.tasks) {
-    int k = c.composite ? suite.FindComposite(t) : suite.FindAtomic(t);
-    if (k >= 0) {
-      chosen.push_back(k);
-      continue;
-    }
-    const bool other_kind = c.composite ? suite.FindAtomic(t) >= 0 : suite.FindComposite(t) >= 0;
-    const bool taken = other_kind && std::any_of(all.begin(), all.end(), [&](const Condition& x) {
-                         return x.composite != c.composite;
-                       });
-    if (taken) continue;
-    return Status::InvalidArgument("--tasks: '" + t + "' is not " + (c.composite ? "a composite" : "an atomic") +
-                                   " task of " + suite.path +
-                                   (c.composite ? " (atomic tasks need --condition baseline|fixed:ASPECT|random|instructor)"
-                                                : " (composite tasks need --condition fix|dynamic|dynamic-instructor)"));
-  }
-  const size_t count = c.composite ? suite.composite.size() : suite.atomic.size();
-  if (o.tasks.empty())
-    for (size_t k = 0; k < count; ++k) chosen.push_back(static_cast<int>(k));
-  if (chosen.empty())
-    return Status::InvalidArgument(suite.path + ": no " + (c.composite ? "composite" : "atomic") +
-                                   " task selected for --condition " + c.results_name);
-  return chosen;
-}
-
-// Episodes in (condition, task, seed, episode) order.
-Result<std::vector<EpisodeSpec>> MakeSpecs(const EvalOptions& o, const sample::TaskSuite& suite,
-                                           const std::vector<Condition>& conditions) {
-  const int seeds = o.seeds > 0 ? o.seeds : suite.seeds;
-  const int episodes = o.episodes > 0 ? o.episodes : suite.episodes;
-  std::vector<EpisodeSpec> specs;
-  for (size_t ci = 0; ci < conditions.size(); ++ci) {
-    const Condition& c = conditions[ci];
-    DEMIAN_ASSIGN_OR_RETURN(std::vector<int> chosen, ChosenTasks(o, suite, c, conditions));
-    if (o.training_layouts && c.composite)
-      return Status::InvalidArgument("--training-layouts applies to atomic tasks (demian sample records no composite)");
-    for (size_t position = 0; position < chosen.size(); ++position) {
-      const int k = chosen[position];
-      for (int seed = o.first_seed; seed < o.first_seed + seeds; ++seed) {
-        for (int e = 0; e < episodes; ++e) {
-          EpisodeSpec s;
-          s.index = static_cast<int>(specs.size());
-          s.condition = static_cast<int>(ci);
-          s.composite = c.composite;
-          s.task_index = k;
-          if (c.composite) {
-            s.name = suite.composite[k].name;
-            s.text = suite.composite[k].text;
-            s.phases = suite.composite[k].phases;
-            s.step_limit = suite.composite[k].step_limit;
-          } else {
-            s.name = suite.atomic[k].name;
-            s.text = suite.atomic[k].text;
-            s.phases = {k};
-            s.step_limit = suite.atomic[k].step_limit;
-          }
-          if (o.step_limit > 0) s.step_limit = o.step_limit;
-          s.seed = seed;
-          s.episode = e;
-          // demian sample cycles through its --tasks: episode i does the (i mod K)-th of K.
-          if (o.training_layouts) s.sample_episode = e * static_cast<int>(chosen.size()) + static_cast<int>(position);
-          s.id = fmt::format("{}_{}_s{}_e{:03d}", FileSafe(s.name), FileSafe(c.results_name), seed, e);
-          specs.push_back(std::move(s));
-        }
-      }
-    }
-  }
-  return specs;
-}
-
-// "a,b,c" -> conditions, each once.
-Result<std::vector<Condition>> ParseConditions(const std::string& list, const std::string& label) {
-  std::vector<Condition> out;
-  std::stringstream ss(list);
-  for (std::string item; std::getline(ss, item, ',');) {
-    if (item.empty()) continue;
-    DEMIAN_ASSIGN_OR_RETURN(Condition c, ParseCondition(item, label));
-    for (const auto& x : out)
-      if (x.results_name == c.results_name)
-        return Status::InvalidArgument("--condition lists '" + c.results_name + "' twice");
-    out.push_back(std::move(c));
-  }
-  if (out.empty()) return Status::InvalidArgument("--condition is empty");
-  return out;
-}
-
-std::string JsonlPathFor(const std::string& csv) {
-  fs::path p(csv);
-  return (p.parent_path() / (p.stem().string() + ".jsonl")).string();
-}
-
-std::string AttentionPathFor(const std::string& csv) {
-  fs::path p(csv);
-  return (p.parent_path() / (p.stem().string() + ".attention.json")).string();
-}
-
-Json AttentionJson(const EvalOptions& o, const std::vector<EpisodeOutcome>& outcomes) {
-  Json episodes = Json::array();
-  for (const auto& out : outcomes) {
-    Json e = {{"task", out.spec.text}, {"task_name", out.spec.name}, {"condition", out.condition},
-              {"seed", out.spec.seed}, {"episode", out.spec.episode}, {"success", out.success}};
-    e["step"] = out.attention_step >= 0 ? Json(out.attention_step) : Json(nullptr);
-    e["prompt"] = out.attention_step >= 0 ? Json(out.attention_prompt) : Json(nullptr);
-    if (!out.attention) {
-      e["attention"] = nullptr;
-    } else {
-      const AttentionReply& a = *out.attention;
-      const size_t n = a.tokens.size();
-      Json per_head = Json::array();
-      for (int l = 0; l < a.layers; ++l) {
-        Json layer = Json::array();
-        for (int h = 0; h < a.heads; ++h) {
-          const size_t at = (static_cast<size_t>(l) * a.heads + h) * n;
-          layer.push_back(std::vector<float>(a.per_head.begin() + at, a.per_head.begin() + at + n));
-        }
-        per_head.push_back(layer);
-      }
-      e["attention"] = {{"tokens", a.tokens}, {"kinds", a.kinds}, {"layers", a.layers},
-                        {"heads", a.heads},   {"mean", a.mean},   {"per_head", per_head}};
-    }
-    episodes.push_back(e);
-  }
-  return {{"attention_at", o.attention_at}, {"policy", o.policy}, {"episodes", episodes}};
-}
 
 }  // namespace
 
@@ -771,7 +370,7 @@ Result<EvalSummary> RunEvaluation(const EvalOptions& o) {
   summary.jsonl = JsonlPathFor(o.out);
   std::vector<std::string> names;
   for (const auto& c : conditions) names.push_back(c.results_name);
-  DEMIAN_ASSIGN_OR_RETURN(auto sink, Sink::Open(summary.csv, summary.jsonl, o.append, names));
+  DEMIAN_ASSIGN_OR_RETURN(auto sink, OutcomeFiles::Open(summary.csv, summary.jsonl, o.append, names));
 
   Shared shared;
   shared.options = &o;
@@ -800,15 +399,7 @@ Result<EvalSummary> RunEvaluation(const EvalOptions& o) {
   if (!o.record_dir.empty()) DEMIAN_RETURN_IF_ERROR(WriteRecordIndex(o.record_dir, sink->Lines()));
   if (o.attention_at >= 0) {
     summary.attention = AttentionPathFor(o.out);
-    const std::string text = AttentionJson(o, sink->outcomes()).dump() + "\n";
-    const std::string tmp = summary.attention + ".tmp";
-    {
-      std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-      f << text;
-      if (!f) return Status::Io(tmp + ": write failed");
-    }
-    fs::rename(tmp, summary.attention, ec);
-    if (ec) return Status::Io(summary.attention + ": cannot replace: " + ec.message());
+    DEMIAN_RETURN_IF_ERROR(WriteFileAtomically(summary.attention, AttentionJson(o, sink->outcomes()).dump() + "\n"));
   }
   for (const auto& w : workers) {
     summary.timing.steps += w->timing().steps;
