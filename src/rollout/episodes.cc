@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 
 #include "backend/backend.h"
+#include "sample/sample.h"
 
 namespace demian::rollout {
 
@@ -152,6 +153,13 @@ sample::Layout LayoutFor(const sample::TaskSuite& suite, const EpisodeSpec& s) {
   if (s.sample_episode >= 0) return sample::MakeLayout(static_cast<uint64_t>(s.seed), s.sample_episode, sample::NeedsOf(tasks));
   sample::Rng mix(kEvalSalt ^ static_cast<uint64_t>(s.seed));
   return sample::MakeLayout(mix.Next() ^ Fnv1a(s.name), s.episode, sample::NeedsOf(tasks));
+}
+
+nlohmann::ordered_json LayoutJson(const sample::Layout& layout) {
+  // Task fields of ep_meta.json are not the layout's; any task fills them and they are dropped.
+  static const sample::AtomicTask kNone{};
+  const nlohmann::ordered_json meta = sample::EpisodeMetaJson(0, 0, kNone, layout);
+  return {{"objects", meta["objects"]}, {"fixtures", meta["fixture_list"]}};
 }
 
 const std::string& RandomAspect(const EpisodeSpec& s) {

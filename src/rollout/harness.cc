@@ -156,10 +156,16 @@ class Worker {
   }
 
   EpisodeOutcome RunEpisode(const EpisodeSpec& spec) {
+    const sample::Layout layout = LayoutFor(suite_, spec);
+    EpisodeOutcome out = RunAttempts(spec, layout);
+    out.layout = LayoutJson(layout);
+    return out;
+  }
+
+  EpisodeOutcome RunAttempts(const EpisodeSpec& spec, const sample::Layout& layout) {
     EpisodeOutcome best;
     best.spec = spec;
     best.condition = shared_->conditions[spec.condition].results_name;
-    const sample::Layout layout = LayoutFor(suite_, spec);
     auto prompt = PromptFor(spec, layout);
     if (!prompt.ok()) {
       best.error = prompt.status().ToString();

@@ -81,6 +81,7 @@ Json JsonLine(const EpisodeOutcome& o) {
   j["error"] = o.error.empty() ? Json(nullptr) : Json(o.error);
   j["attempts"] = o.attempts;
   j["progress"] = o.progress;
+  j["layout"] = o.layout;
   if (!o.retry_reason.empty()) j["retry_reason"] = o.retry_reason;
   if (!o.video.empty()) j["video"] = o.video;
   return j;

@@ -164,6 +164,17 @@ TEST(Eval, ScriptedExpertSolvesEveryAtomicTask) {
     // A success is the last milestone of its skill's progress.
     const std::string stage = l["progress"]["stage"];
     EXPECT_TRUE(stage == "placed" || stage == "pressed" || stage == "done") << l.dump();
+    // The layout names what the task needs, where it was: a pick's cube and pad.
+    const std::string name = l["task_name"];
+    if (name.starts_with("pick_")) {
+      const std::string cube = name.substr(5, name.find('_', 5) - 5), pad = name.substr(name.rfind('_') + 1);
+      int found = 0;
+      for (const auto& o : l["layout"]["objects"])
+        if (o["category"] == "cube" && o["color"] == cube && o["pos"][0].get<double>() > 0.3) ++found;
+      for (const auto& f : l["layout"]["fixtures"])
+        if (f["category"] == "pad" && f["color"] == pad && f["pos"][0].get<double>() > 0.3) ++found;
+      EXPECT_EQ(found, 2) << l.dump();
+    }
   }
   // The CSV is the per-episode shape `demian report` reads.
   auto report = demian::testing::RunDemian({"report", summary->csv, "--suite", "sample", "--format", "md"});
