@@ -4,7 +4,8 @@
 // The model (learn/nn.h builds it):
 //   prefix  = per camera image_tokens() image tokens (learn/nn.h ImageEncoder, shared by all
 //             cameras, plus a camera embedding): image_grid^2 average-pooled cells (encoder
-//             kGrid) or `keypoints` spatial-softmax keypoints (encoder kKeypoints, robomimic's
+//             kGrid), image_grid^2 tokens each merging a 2x2 block of a 2·image_grid map's cells
+//             (kMergedGrid), or `keypoints` spatial-softmax keypoints (encoder kKeypoints, robomimic's
 //             design: each token is a learned embedding of the keypoint's expected image
 //             coordinates); one proprioceptive state token (with history = 1 it also reads
 //             the state of history_stride frames earlier: the previous request's; with
@@ -39,7 +40,7 @@
 namespace demian::learn {
 
 struct ModelConfig {
-  enum Encoder { kGrid = 0, kKeypoints = 1 };
+  enum Encoder { kGrid = 0, kKeypoints = 1, kMergedGrid = 2 };
   enum Head { kFlow = 0, kRegression = 1 };
   int image_size = 64;     // pixels per side the cameras are shrunk to
   int image_grid = 4;      // image tokens per camera = grid^2

@@ -49,6 +49,33 @@ TEST(CaptionLmLossTest, EqualsTheHandComputedValue) {
   EXPECT_EQ(CaptionLmLoss(ht, Wt, lone).item<double>(), 0.0);
 }
 
+// A merged grid keeps where inside its block a thing is; the pooled grid of the same token count
+// averages it away. One token per image (grid 1): a bright square moved by 32 px (4 cells of the
+// S/8 map, exactly) leaves the global average pool unchanged but not the merged token.
+TEST(ImageEncoderTest, MergedGridKeepsThePositionInsideTheBlock) {
+  torch::manual_seed(0);
+  auto images = torch::full({2, 64, 64, 3}, 60, torch::kUInt8);
+  images.index_put_({0, torch::indexing::Slice(10, 14), torch::indexing::Slice(10, 14)}, 250);
+  images.index_put_({1, torch::indexing::Slice(42, 46), torch::indexing::Slice(42, 46)}, 250);
+  torch::NoGradGuard no_grad;
+  ImageEncoder pooled(ImageEncoderOptions{64, 1, 16, 0, false});
+  ImageEncoder merged(ImageEncoderOptions{64, 1, 16, 0, true});
+  auto p = pooled->forward(images), m = merged->forward(images);
+  ASSERT_EQ(p.sizes(), (std::vector<int64_t>{2, 1, 16}));
+  ASSERT_EQ(m.sizes(), (std::vector<int64_t>{2, 1, 16}));
+  EXPECT_LT((p[0] - p[1]).abs().max().item<double>(), 1e-5);
+  EXPECT_GT((m[0] - m[1]).abs().max().item<double>(), 1e-3);
+  // The merged model's config asks for it, and a grid too fine to merge is refused.
+  ModelConfig c;
+  c.vocab_size = 8;
+  c.encoder = ModelConfig::kMergedGrid;
+  c.image_grid = 4;
+  EXPECT_TRUE(c.Validate().ok());
+  EXPECT_EQ(c.image_tokens(), 16);
+  c.image_grid = 8;
+  EXPECT_FALSE(c.Validate().ok());
+}
+
 TEST(VlaTest, PrefixIgnoresActionsAndTheHeadIsTied) {
   torch::manual_seed(0);
   ModelConfig c;

@@ -28,7 +28,9 @@ ImageEncoderImpl::ImageEncoderImpl(const ImageEncoderOptions& o) : o_(o) {
   c1_ = register_module("c1", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, 32, 5).stride(2).padding(2)));
   c2_ = register_module("c2", torch::nn::Conv2d(torch::nn::Conv2dOptions(32, 64, 3).stride(2).padding(1)));
   c3_ = register_module("c3", torch::nn::Conv2d(torch::nn::Conv2dOptions(64, o.width, 3).stride(2).padding(1)));
-  pool_ = register_module("pool", torch::nn::AdaptiveAvgPool2d(torch::nn::AdaptiveAvgPool2dOptions({o.grid, o.grid})));
+  const int pooled = o.merge ? 2 * o.grid : o.grid;
+  pool_ = register_module("pool", torch::nn::AdaptiveAvgPool2d(torch::nn::AdaptiveAvgPool2dOptions({pooled, pooled})));
+  if (o.merge) merge_ = register_module("merge", torch::nn::Linear(4 * o.width, o.width));
   position_ = register_parameter("position", torch::randn({1, o.grid * o.grid, o.width}) * 0.02);
 }
 
@@ -48,7 +50,12 @@ torch::Tensor ImageEncoderImpl::forward(const torch::Tensor& images_u8) {
   x = torch::relu(c1_(x));
   x = torch::relu(c2_(x));
   x = c3_(x);
-  x = pool_(x);                               // [N, W, g, g]
+  x = pool_(x);                               // [N, W, g, g] (merge: [N, W, 2g, 2g])
+  if (o_.merge) {
+    const int64_t n = x.size(0), w = x.size(1), g = o_.grid;
+    x = x.view({n, w, g, 2, g, 2}).permute({0, 2, 4, 3, 5, 1}).reshape({n, g * g, 4 * w});
+    return merge_(x) + position_;
+  }
   x = x.flatten(2).transpose(1, 2);           // [N, g*g, W]
   return x + position_;
 }
@@ -119,7 +126,8 @@ torch::Tensor LayerForward(LayerImpl& layer, const torch::Tensor& x, const torch
 VlaImpl::VlaImpl(const ModelConfig& c) : config_(c) {
   const int w = c.width;
   encoder = register_module("encoder", ImageEncoder(ImageEncoderOptions{
-                                           c.image_size, c.image_grid, w, c.encoder == ModelConfig::kKeypoints ? c.keypoints : 0}));
+                                           c.image_size, c.image_grid, w, c.encoder == ModelConfig::kKeypoints ? c.keypoints : 0,
+                                           c.encoder == ModelConfig::kMergedGrid}));
   token_embedding_ = register_module("token_embedding", torch::nn::Embedding(c.vocab_size, w));
   torch::nn::init::normal_(token_embedding_->weight, 0.0, 0.02);
   camera_embedding_ = register_parameter("camera_embedding", torch::randn({c.cameras, w}) * 0.02);

@@ -28,11 +28,17 @@ struct ImageEncoderOptions {
   int grid = 4;       // output tokens per image = grid^2 (keypoints = 0)
   int width = 128;    // token width
   int keypoints = 0;  // > 0: spatial-softmax keypoints instead of the pooled grid
+  bool merge = false; // grid: pool to 2*grid, then merge each 2x2 block of cells into one token
 };
 
 // uint8 images [N, S, S, 3] -> tokens [N, T, width].
 // Grid (keypoints = 0; T = grid^2): three stride-2 convolutions (ReLU), adaptive average pooling
 // to grid x grid, a learned per-position embedding.
+// Merged grid (merge; T = grid^2): the same convolutions pooled to 2grid x 2grid (at 64 px and grid
+// 4 the S/8 map itself, no averaging), each 2x2 block of cells concatenated and projected to one
+// token (Swin's patch merging): the tokens of a 4x4 grid, the detail of the 8x8 one — which cell
+// of the block the green pad is in survives in the token's channels. The transformer's cost
+// grows with its token count; this keeps the count.
 // Keypoints (T = keypoints; robomimic's spatial softmax): a stride-2 5x5 and a stride-1 3x3
 // convolution (ReLU) at S/2, a 1x1 convolution to one map per keypoint, a softmax over each map's
 // positions (learned temperature), the expected (x, y) in [-1, 1]; each token is an MLP of those
@@ -47,7 +53,7 @@ class ImageEncoderImpl : public torch::nn::Module {
   ImageEncoderOptions o_;
   torch::nn::Conv2d c1_{nullptr}, c2_{nullptr}, c3_{nullptr};
   torch::nn::AdaptiveAvgPool2d pool_{nullptr};
-  torch::nn::Linear k1_{nullptr}, k2_{nullptr};
+  torch::nn::Linear k1_{nullptr}, k2_{nullptr}, merge_{nullptr};
   torch::Tensor position_, log_temperature_;
 };
 TORCH_MODULE(ImageEncoder);

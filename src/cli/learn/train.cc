@@ -47,7 +47,8 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--head", m.head, "action head: 0 = flow matching (pi0), 1 = regression of the chunk (L1)")
       ->check(CLI::Range(0, 1))
       ->capture_default_str();
-  app.add_option("--encoder", m.encoder, "image encoder: 1 = spatial-softmax keypoints, 0 = pooled grid")
+  app.add_option("--encoder", m.encoder, "image encoder: 1 = spatial-softmax keypoints, 0 = pooled grid, 2 = merged grid (2x2 cells of a "
+                 "2*grid map per token)")
       ->capture_default_str();
   app.add_option("--keypoints", m.keypoints, "keypoints per camera (--encoder 1)")->capture_default_str();
   app.add_option("--history", m.history, "1: the state token also reads the state --history-stride frames earlier")
