@@ -6,7 +6,7 @@ namespace demian::learn {
   X(image_size) X(image_grid) X(cameras) X(state_dim) X(action_dim) X(vocab_size) X(task_tokens) \
   X(caption_tokens) X(width) X(layers) X(heads) X(expert_width) X(horizon) X(euler_steps)
 // Added later: absent from older checkpoints, which then keep the struct's defaults.
-#define DEMIAN_LEARN_OPTIONAL_FIELDS(X) X(encoder) X(keypoints) X(history) X(history_stride) X(action_history) X(relative_dims) X(head) X(blind_state)
+#define DEMIAN_LEARN_OPTIONAL_FIELDS(X) X(encoder) X(keypoints) X(history) X(history_stride) X(action_history) X(relative_dims) X(head)
 
 nlohmann::json ModelConfig::ToJson() const {
   nlohmann::json j;
@@ -64,7 +64,6 @@ Status ModelConfig::Validate() const {
   if (history != 0 && history != 1) return bad("history", history);
   if (action_history != 0 && action_history != 1) return bad("action_history", action_history);
   if (history_stride < 1 || history_stride > 1000) return bad("history_stride", history_stride);
-  if (blind_state < 0 || blind_state > state_dim) return bad("blind_state", blind_state);
   if (relative_dims < 0 || relative_dims > action_dim || relative_dims > state_dim) return bad("relative_dims", relative_dims);
   return Status::Ok();
 }

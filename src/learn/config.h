@@ -25,7 +25,7 @@
 // Actions: the first relative_dims action dimensions are predicted relative to the same state
 // dimensions at the observation (target - current end effector, as openpi's delta actions); the
 // rest (the gripper) stay absolute. Fields added after the first checkpoints (encoder,
-// keypoints, history, history_stride, action_history, relative_dims, head, blind_state) default, when a config.json lacks them, to
+// keypoints, history, history_stride, action_history, relative_dims, head) default, when a config.json lacks them, to
 // what those checkpoints were: grid encoder, no history, absolute actions, flow head.
 //
 // Thread-safety: a value type.
@@ -63,10 +63,6 @@ struct ModelConfig {
   int action_history = 0;  // 1: the state token also reads the previous request's action chunk
   int relative_dims = 0;   // leading action dims predicted relative to the same state dims
   int head = kFlow;        // Head: kFlow (pi0's flow matching) or kRegression (the chunk, L1)
-  // Leading state dims the state token does not read as absolute values (their "now" slot is 0);
-  // with history its history slot reads their change, (earlier - now) / std, instead. In the
-  // sample world 2 hides the end effector's x, y: where the arm is must come from the cameras.
-  int blind_state = 0;
 
   // Width of the state token's input: the state, its history, the previous chunk and its flag.
   int state_input() const { return state_dim * (1 + history) + action_history * (horizon * action_dim + 1); }

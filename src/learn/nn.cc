@@ -301,18 +301,6 @@ void PreviousChunk(const Demos& d, const CheckpointMeta& meta, int64_t f, float*
   out[n] = 1.f;
 }
 
-namespace {
-
-// ModelConfig::blind_state on one row of the state token's input (now, then the history slot).
-void BlindState(const ModelConfig& c, float* st) {
-  for (int k = 0; k < c.blind_state; ++k) {
-    if (c.history) st[c.state_dim + k] -= st[k];
-    st[k] = 0;
-  }
-}
-
-}  // namespace
-
 Batch BatchBuilder::Sample(uint64_t seed, int64_t step, int batch) const {
   std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + static_cast<uint64_t>(step) * 0xBF58476D1CE4E5B9ull + 1);
   std::vector<int64_t> frames(static_cast<size_t>(batch));
@@ -371,7 +359,6 @@ Batch BatchBuilder::Frames(const std::vector<int64_t>& frames, const std::vector
       for (int64_t k = 0; k < sd; ++k)
         st[i * sw + sd + k] = (demos_.state[static_cast<size_t>(p * sd + k)] - norm.state_mean[k]) / norm.state_std[k];
     }
-    BlindState(c, st + i * sw);
     if (c.action_history) PreviousChunk(demos_, meta_, f, st + i * sw + sd * (1 + c.history));
     for (int64_t j = 0; j < h; ++j) {
       TargetRow(demos_, c.relative_dims, f, j, row.data());
@@ -402,7 +389,6 @@ Batch ObservationBatch(const CheckpointMeta& meta, const std::vector<Image>& ima
     st[k] = (state[static_cast<size_t>(k)] - meta.norm.state_mean[k]) / meta.norm.state_std[k];
     if (c.history) st[sd + k] = (prev[static_cast<size_t>(k)] - meta.norm.state_mean[k]) / meta.norm.state_std[k];
   }
-  BlindState(c, st);
   const size_t chunk = static_cast<size_t>(c.horizon) * c.action_dim;
   if (c.action_history && previous_actions.size() == chunk) {
     float* pa = st + sd * (1 + c.history);

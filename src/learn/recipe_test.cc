@@ -106,39 +106,6 @@ TEST(RecipeTest, TargetsAreRelativeAndTheStateCarriesItsHistory) {
   EXPECT_EQ(st[0][8 + 8 * ad], 0.f);
 }
 
-// --blind-state 2: the state token reads neither x nor y of the end effector, only their change
-// since the history frame; z and the gripper as before. Training and serving build the same row.
-TEST(RecipeTest, ABlindStateKeepsOnlyTheChangeOfItsDims) {
-  auto d = LoadDemos(MixedSampleDataset(), DemoOptions{16, 0, 1});
-  ASSERT_TRUE(d.ok()) << d.status().ToString();
-  CheckpointMeta meta = RawMeta(*d, 3, 1);
-  meta.model.blind_state = 2;
-  ASSERT_TRUE(meta.model.Validate().ok());
-  BatchBuilder builder(*d, meta);
-  const int64_t f = d->episode_start[0] + 20, p = f - 8;
-  const int sd = d->state_dim;
-  Batch b = builder.Frames({f});
-  auto st = b.state.accessor<float, 2>();
-  auto at = [&](int64_t frame, int k) { return d->state[static_cast<size_t>(frame * sd + k)]; };
-  for (int k = 0; k < sd; ++k) {
-    EXPECT_FLOAT_EQ(st[0][k], k < 2 ? 0.f : at(f, k)) << k;
-    EXPECT_FLOAT_EQ(st[0][sd + k], k < 2 ? at(p, k) - at(f, k) : at(p, k)) << k;
-  }
-  std::vector<float> now(d->state.begin() + f * sd, d->state.begin() + (f + 1) * sd);
-  std::vector<float> before(d->state.begin() + p * sd, d->state.begin() + (p + 1) * sd);
-  std::vector<Image> images;
-  for (size_t cam = 0; cam < d->cameras.size(); ++cam) {
-    Image im;
-    im.width = im.height = d->image_size;
-    im.rgb.assign(d->Pixels(f, static_cast<int>(cam)), d->Pixels(f, static_cast<int>(cam)) + 3 * d->image_size * d->image_size);
-    images.push_back(std::move(im));
-  }
-  Batch served = ObservationBatch(meta, images, now, before, {}, d->prompts[0]);
-  EXPECT_TRUE(torch::allclose(served.state, b.state)) << served.state << b.state;
-  meta.model.blind_state = sd + 1;
-  EXPECT_FALSE(meta.model.Validate().ok());
-}
-
 TEST(RecipeTest, ShiftAugmentationIsDeterministicUnderTheSeed) {
   auto d = LoadDemos(MixedSampleDataset(), DemoOptions{16, 0, 1});
   ASSERT_TRUE(d.ok()) << d.status().ToString();

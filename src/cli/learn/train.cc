@@ -57,10 +57,6 @@ int RunTrain(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--action-history", m.action_history, "1: the state token also reads the previous request's chunk")
       ->capture_default_str();
-  app.add_option("--blind-state", m.blind_state,
-                 "leading state dims the model does not see absolutely (with --history: only their change since the "
-                 "previous request); 2 = the end effector's x, y")
-      ->capture_default_str();
   app.add_option("--relative-actions", o.relative_actions,
                  "leading action dims predicted relative to the state (-1 = from the feature names)")
       ->capture_default_str();
