@@ -36,7 +36,7 @@ const std::string& TinyCheckpoint() {
     o.threads = 1;
     o.model.image_size = 16;
     o.model.image_grid = 2;
-    o.model.keypoints = 4;  // the default keypoint encoder, 4 image tokens per camera as a 2x2 grid
+    o.model.keypoints = 4;  // the default merged grid gives 4 image tokens per camera (2x2)
     o.model.width = 32;
     o.model.heads = 2;
     o.model.layers = 2;
@@ -72,7 +72,7 @@ TEST(AttentionTest, InferDumpsLabelledRowsThatSumToOnePerHead) {
   ASSERT_EQ(a.kinds.size(), n);
   ASSERT_EQ(a.mean.size(), n);
   ASSERT_EQ(a.per_head.size(), 2u * 2u * n);
-  // 2 cameras x 4 image tokens (keypoints), the state, <bos> + "open the drawer", then annotation words.
+  // 2 cameras x 4 image tokens (the merged 2x2 grid), the state, <bos> + "open the drawer", then annotation words.
   ASSERT_GE(n, 9u + 3u);
   EXPECT_EQ(a.tokens[0], "front#0");
   EXPECT_EQ(a.tokens[7], "wrist#3");

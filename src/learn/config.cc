@@ -58,7 +58,7 @@ Status ModelConfig::Validate() const {
   if (horizon < 1 || horizon > 256) return bad("horizon", horizon);
   if (euler_steps < 1 || euler_steps > 1000) return bad("euler_steps", euler_steps);
   if (encoder != kGrid && encoder != kKeypoints && encoder != kMergedGrid) return bad("encoder", encoder);
-  if (encoder == kMergedGrid && 2 * image_grid > image_size / 8) return bad("image_grid", image_grid);
+  if (encoder == kMergedGrid && 2 * image_grid > image_size / 4) return bad("image_grid", image_grid);
   if (keypoints < 1 || keypoints > 256) return bad("keypoints", keypoints);
   if (head != kFlow && head != kRegression) return bad("head", head);
   if (history != 0 && history != 1) return bad("history", history);

@@ -72,7 +72,7 @@ TEST(ImageEncoderTest, MergedGridKeepsThePositionInsideTheBlock) {
   c.image_grid = 4;
   EXPECT_TRUE(c.Validate().ok());
   EXPECT_EQ(c.image_tokens(), 16);
-  c.image_grid = 8;
+  c.image_grid = 9;  // the pooled map (2 x 9) would be finer than a quarter of the image
   EXPECT_FALSE(c.Validate().ok());
 }
 

@@ -1,5 +1,5 @@
 // The recipe's options (docs/learn.md "The recipe"): relative action targets, the previous
-// request's state, random-shift augmentation, spatial-softmax keypoints. What each one promises
+// request's state, random-shift augmentation, the merged image grid. What each one promises
 // a user: the training targets are what the header says, augmentation is a pure function of
 // (seed, step), the options are in config.json, older checkpoints keep their model, and the
 // policy server hands the previous request's state to a model with history.
@@ -130,7 +130,7 @@ TEST(RecipeTest, ShiftAugmentationIsDeterministicUnderTheSeed) {
 }
 
 TrainOptions Tiny(const std::string& out) {
-  TrainOptions o;  // the recipe's defaults: keypoints, history, relative targets, shift 4
+  TrainOptions o;  // the recipe's defaults: merged grid, history, relative targets, shift 4
   o.dataset = MixedSampleDataset();
   o.out = out;
   o.steps = 6;
@@ -139,6 +139,7 @@ TrainOptions Tiny(const std::string& out) {
   o.threads = 1;
   o.log_every = 3;
   o.model.image_size = 16;
+  o.model.image_grid = 2;
   o.model.keypoints = 4;
   o.model.width = 32;
   o.model.heads = 2;
@@ -156,7 +157,7 @@ TEST(RecipeTest, TheOptionsAreInTheCheckpointAndTheServerHandsOverTheHistory) {
   ASSERT_TRUE(Train(o).ok());
   std::ifstream in(out / "ckpt/config.json");
   auto j = nlohmann::json::parse(in);
-  EXPECT_EQ(j["model"]["encoder"], ModelConfig::kKeypoints);
+  EXPECT_EQ(j["model"]["encoder"], ModelConfig::kMergedGrid);
   EXPECT_EQ(j["model"]["history"], 1);
   EXPECT_EQ(j["model"]["relative_dims"], 3);
   EXPECT_EQ(j["model"]["action_history"], 1);

@@ -108,8 +108,10 @@ Status CheckOptions(const TrainOptions& o) {
 
 ModelConfig RecipeModel() {
   ModelConfig m;
-  m.encoder = ModelConfig::kKeypoints;
-  m.keypoints = 16;
+  m.encoder = ModelConfig::kMergedGrid;
+  m.image_grid = 4;
+  m.width = m.expert_width = 64;
+  m.layers = 2;
   m.history = 1;
   return m;
 }

@@ -40,8 +40,8 @@
 namespace demian::learn {
 
 // The model `demian train` builds unless told otherwise: the one the one-task benchmark
-// (bench/run-recipe) was measured with — spatial-softmax keypoints, the previous request's state
-// beside the current one (docs/learn.md).
+// (bench/run-recipe) was measured with — the merged 4x4 image grid, the previous request's state
+// beside the current one, width 64 and 2 layers (trained for TrainOptions::steps; docs/learn.md).
 ModelConfig RecipeModel();
 
 // How many leading action dimensions are end-effector/joint targets that can be predicted
@@ -62,7 +62,7 @@ struct TrainProgress {
 struct TrainOptions {
   std::string dataset;
   std::string out;
-  int64_t steps = 1500;
+  int64_t steps = 6000;
   int batch = 32;
   double lr = 1e-3;
   double weight_decay = 1e-2;
