@@ -37,7 +37,7 @@ struct ImageEncoderOptions {
 // Merged grid (merge; T = grid^2): the same convolutions pooled to 2grid x 2grid (at 64 px and grid
 // 4 the S/8 map itself, no averaging), each 2x2 block of cells concatenated and projected to one
 // token (Swin's patch merging): the tokens of a 4x4 grid, the detail of the 8x8 one — which cell
-// of the block the green pad is in survives in the token's channels. The transformer's cost
+// of the block a thing is in survives in the token's channels. The transformer's cost
 // grows with its token count; this keeps the count.
 // Keypoints (T = keypoints; robomimic's spatial softmax): a stride-2 5x5 and a stride-1 3x3
 // convolution (ReLU) at S/2, a 1x1 convolution to one map per keypoint, a softmax over each map's

@@ -7,7 +7,7 @@
 #include <fmt/format.h>
 
 #include "backend/backend.h"
-#include "sample/sample.h"
+#include "common/hash.h"
 
 namespace demian::rollout {
 
@@ -17,11 +17,9 @@ namespace {
 // `demian sample --seed S` (training data).
 constexpr uint64_t kEvalSalt = 0x6576616C5EEDULL;
 
-uint64_t Fnv1a(const std::string& s) {
-  uint64_t h = 1469598103934665603ULL;
-  for (unsigned char c : s) h = (h ^ c) * 1099511628211ULL;
-  return h;
-}
+// FNV-1a from this basis (one digit short of the standard 14695981039346656037, kept so that the
+// evaluation layouts stay the ones every earlier result was measured on).
+uint64_t Fnv1a(const std::string& s) { return Fnv1a64(s, 1469598103934665603ULL); }
 
 Result<Condition> ParseCondition(const std::string& c, const std::string& label) {
   Condition out;
@@ -153,13 +151,6 @@ sample::Layout LayoutFor(const sample::TaskSuite& suite, const EpisodeSpec& s) {
   if (s.sample_episode >= 0) return sample::MakeLayout(static_cast<uint64_t>(s.seed), s.sample_episode, sample::NeedsOf(tasks));
   sample::Rng mix(kEvalSalt ^ static_cast<uint64_t>(s.seed));
   return sample::MakeLayout(mix.Next() ^ Fnv1a(s.name), s.episode, sample::NeedsOf(tasks));
-}
-
-nlohmann::ordered_json LayoutJson(const sample::Layout& layout) {
-  // Task fields of ep_meta.json are not the layout's; any task fills them and they are dropped.
-  static const sample::AtomicTask kNone{};
-  const nlohmann::ordered_json meta = sample::EpisodeMetaJson(0, 0, kNone, layout);
-  return {{"objects", meta["objects"]}, {"fixtures", meta["fixture_list"]}};
 }
 
 const std::string& RandomAspect(const EpisodeSpec& s) {

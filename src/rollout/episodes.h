@@ -71,7 +71,7 @@ struct EpisodeOutcome {
   // How far the episode got on the phase it stopped in (sample::TaskProgress::ToJson): the
   // atomic task, or a composite's first unreached phase; null for an episode that never stepped.
   nlohmann::ordered_json progress;
-  // Where things were (LayoutJson): the episode's objects and fixtures with their positions.
+  // Where things were (sample::LayoutJson): the episode's objects and fixtures with their positions.
   nlohmann::ordered_json layout;
   int attention_step = -1;                // control step of the attention request (-1: none sent)
   std::string attention_prompt;
@@ -85,11 +85,6 @@ Result<std::vector<EpisodeSpec>> MakeSpecs(const EvalOptions& o, const sample::T
 
 // The layout of episode `s` (see above).
 sample::Layout LayoutFor(const sample::TaskSuite& suite, const EpisodeSpec& s);
-
-// {"objects": [...], "fixtures": [...]} as `demian sample` writes them to ep_meta.json
-// (objects_list and fixture_list: name, category, colour, pos [x, y, z] in metres): what a
-// failure analysis needs to split outcomes by layout (e.g. which row the goal was in).
-nlohmann::ordered_json LayoutJson(const sample::Layout& layout);
 
 // The aspect a `random` condition shows episode `s`, drawn from (task, seed, episode).
 const std::string& RandomAspect(const EpisodeSpec& s);

@@ -12,6 +12,7 @@
 
 #include <fmt/format.h>
 
+#include "common/file.h"
 #include "common/log.h"
 #include "rollout/episodes.h"
 #include "rollout/ground_truth.h"
@@ -19,6 +20,7 @@
 #include "rollout/protocol.h"
 #include "rollout/record.h"
 #include "sample/render.h"
+#include "sample/sample.h"
 #include "sample/sim.h"
 #include "sample/tasks.h"
 #include "serve/openpi_client.h"
@@ -158,7 +160,7 @@ class Worker {
   EpisodeOutcome RunEpisode(const EpisodeSpec& spec) {
     const sample::Layout layout = LayoutFor(suite_, spec);
     EpisodeOutcome out = RunAttempts(spec, layout);
-    out.layout = LayoutJson(layout);
+    out.layout = sample::LayoutJson(layout);
     return out;
   }
 

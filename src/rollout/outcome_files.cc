@@ -8,6 +8,8 @@
 
 #include <fmt/format.h>
 
+#include "common/file.h"
+
 namespace demian::rollout {
 
 namespace fs = std::filesystem;
@@ -197,19 +199,6 @@ Json AttentionJson(const EvalOptions& o, const std::vector<EpisodeOutcome>& outc
     episodes.push_back(e);
   }
   return {{"attention_at", o.attention_at}, {"policy", o.policy}, {"episodes", episodes}};
-}
-
-Status WriteFileAtomically(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    f << text;
-    if (!f) return Status::Io(tmp + ": write failed");
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) return Status::Io(path + ": cannot replace: " + ec.message());
-  return Status::Ok();
 }
 
 }  // namespace demian::rollout

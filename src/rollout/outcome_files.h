@@ -59,7 +59,4 @@ std::string AttentionPathFor(const std::string& csv);
 // The attention figure's input (harness.h, OUT.attention.json) from a run's outcomes.
 nlohmann::ordered_json AttentionJson(const EvalOptions& o, const std::vector<EpisodeOutcome>& outcomes);
 
-// Writes `text` to `path` through path.tmp and a rename: a reader sees the old file or the new one.
-Status WriteFileAtomically(const std::string& path, const std::string& text);
-
 }  // namespace demian::rollout

@@ -166,23 +166,42 @@ Json Pos(const Vec3& p) {
 
 }  // namespace
 
-nlohmann::ordered_json EpisodeMetaJson(int episode, int task_index, const AtomicTask& task, const Layout& l) {
-  struct Thing {
-    const char* name;
-    const char* category;
-    const char* cls;
-    const char* color;
-    Vec3 pos;
-  };
+namespace {
+
+// What stands in a layout, as ep_meta.json names it: the present cubes (objects) and the table,
+// the present pads, the drawer handle and the button cap (fixtures).
+struct Thing {
+  const char* name;
+  const char* category;
+  const char* cls;
+  const char* color;
+  Vec3 pos;
+};
+
+std::vector<Thing> Objects(const Layout& l) {
   std::vector<Thing> objects;
   if (l.cube_present[kRed]) objects.push_back({"cube", "cube", "Box", "red", l.cube[kRed]});
   if (l.cube_present[kBlue]) objects.push_back({"blue_cube", "cube", "Box", "blue", l.cube[kBlue]});
+  return objects;
+}
+
+std::vector<Thing> Fixtures(const Layout& l) {
   std::vector<Thing> fixtures = {{"table", "table", "Table", "brown", {0.525, 0.0, 0.0}}};
   if (l.pad_present[kGreen]) fixtures.push_back({"pad", "pad", "Pad", "green", {l.pad[kGreen][0], l.pad[kGreen][1], kPadTop}});
   if (l.pad_present[kYellow])
     fixtures.push_back({"yellow_pad", "pad", "Pad", "yellow", {l.pad[kYellow][0], l.pad[kYellow][1], kPadTop}});
   fixtures.push_back({"drawer", "drawer", "Drawer", "blue", l.HandleCentre(l.drawer_open)});
   fixtures.push_back({"button", "button", "Button", "orange", {l.button[0], l.button[1], kButtonTopRest}});
+  return fixtures;
+}
+
+Json ThingJson(const Thing& t) {
+  return {{"name", t.name}, {"category", t.category}, {"color", t.color}, {"pos", Pos(t.pos)}};
+}
+
+}  // namespace
+
+nlohmann::ordered_json EpisodeMetaJson(int episode, int task_index, const AtomicTask& task, const Layout& l) {
   Json j;
   j["lang"] = task.text;
   j["episode_index"] = episode;
@@ -191,18 +210,25 @@ nlohmann::ordered_json EpisodeMetaJson(int episode, int task_index, const Atomic
   j["style_id"] = 0;
   j["objects"] = Json::array();
   j["object_cfgs"] = Json::array();
-  for (const auto& o : objects) {
-    j["objects"].push_back({{"name", o.name}, {"category", o.category}, {"color", o.color}, {"pos", Pos(o.pos)}});
+  for (const auto& o : Objects(l)) {
+    j["objects"].push_back(ThingJson(o));
     j["object_cfgs"].push_back({{"name", o.name},
                                 {"info", {{"cat", o.category}, {"color", o.color}}},
                                 {"placement", {{"pos", Pos(o.pos)}}}});
   }
   j["fixture_list"] = Json::array();
   j["fixtures"] = Json::object();
-  for (const auto& f : fixtures) {
-    j["fixture_list"].push_back({{"name", f.name}, {"category", f.category}, {"color", f.color}, {"pos", Pos(f.pos)}});
+  for (const auto& f : Fixtures(l)) {
+    j["fixture_list"].push_back(ThingJson(f));
     j["fixtures"][f.name] = {{"cls", f.cls}, {"category", f.category}, {"color", f.color}, {"pos", Pos(f.pos)}};
   }
+  return j;
+}
+
+nlohmann::ordered_json LayoutJson(const Layout& l) {
+  Json j = {{"objects", Json::array()}, {"fixtures", Json::array()}};
+  for (const auto& o : Objects(l)) j["objects"].push_back(ThingJson(o));
+  for (const auto& f : Fixtures(l)) j["fixtures"].push_back(ThingJson(f));
   return j;
 }
 

@@ -117,4 +117,9 @@ Result<SampleSummary> WriteSampleDataset(const SampleOptions& options);
 // the kinematic annotator for ground-truth injection).
 nlohmann::ordered_json EpisodeMetaJson(int episode, int task_index, const AtomicTask& task, const Layout& layout);
 
+// Where things are in `layout`: {"objects": [...], "fixtures": [...]}, each {name, category,
+// color, pos [x, y, z] in metres} — ep_meta.json's "objects" and "fixture_list" (`demian eval`
+// writes it with every episode's outcome).
+nlohmann::ordered_json LayoutJson(const Layout& layout);
+
 }  // namespace demian::sample
