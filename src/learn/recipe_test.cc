@@ -263,6 +263,60 @@ TEST(RecipeTest, TheRegressionHeadIsDeterministicAndTheFlowHeadIsNot) {
   }
 }
 
+// Warm start (--init): the run starts from the base's weights and keeps its model, vocabulary and
+// normalisation, whatever model flags it is given; config.json names the base.
+TEST(RecipeTest, WarmStartContinuesFromTheBase) {
+  TempDir out("warm");
+  ASSERT_TRUE(Train(Tiny(out / "base")).ok());
+  TrainOptions warm = Tiny(out / "warm");
+  warm.init = out / "base";
+  warm.model.width = 16;  // ignored: the base's model is kept
+  warm.lr = 1e-9;         // so that the weights stay the base's
+  warm.steps = 2;
+  auto ws = Train(warm);
+  ASSERT_TRUE(ws.ok()) << ws.status().ToString();
+  TrainOptions fresh = Tiny(out / "fresh");
+  fresh.lr = 1e-9;
+  fresh.steps = 2;
+  ASSERT_TRUE(Train(fresh).ok());
+
+  std::ifstream in(out / "warm/config.json");
+  auto j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["model"]["width"], 32);
+  EXPECT_EQ(j["train"]["init"]["step"], 6) << j["train"].dump();
+  EXPECT_NE(j["train"]["init"]["checkpoint"].get<std::string>().find("step-00000006"), std::string::npos);
+  std::ifstream base_in(out / "base/config.json");
+  auto base_json = nlohmann::json::parse(base_in);
+  EXPECT_EQ(j["vocab"], base_json["vocab"]);
+  EXPECT_EQ(j["normalisation"], base_json["normalisation"]);
+  EXPECT_TRUE(nlohmann::json::parse(std::ifstream(out / "fresh/config.json"))["train"]["init"].is_null());
+
+  auto infer = [](const fs::path& dir) {
+    auto p = Policy::Load(dir, PolicyOptions{1, 3});
+    EXPECT_TRUE(p.ok()) << p.status().ToString();
+    Observation obs;
+    obs.images.assign(2, Image{16, 16, std::vector<uint8_t>(16 * 16 * 3, 90)});
+    obs.state = {0.4f, 0.1f, 0.2f, 0.5f};
+    obs.prompt = "open the drawer";
+    auto r = (*p)->Infer(obs);
+    EXPECT_TRUE(r.ok()) << r.status().ToString();
+    return r->actions;
+  };
+  auto b = infer(out / "base"), w = infer(out / "warm"), f = infer(out / "fresh");
+  ASSERT_EQ(b.size(), w.size());
+  double warm_gap = 0, fresh_gap = 0;
+  for (size_t i = 0; i < b.size(); ++i) {
+    warm_gap = std::max(warm_gap, std::abs(static_cast<double>(b[i] - w[i])));
+    fresh_gap = std::max(fresh_gap, std::abs(static_cast<double>(b[i] - f[i])));
+  }
+  EXPECT_LT(warm_gap, 1e-3);
+  EXPECT_GT(fresh_gap, 1e-2);
+
+  TrainOptions nowhere = Tiny(out / "nowhere");
+  nowhere.init = out / "no-such-checkpoint";
+  EXPECT_EQ(Train(nowhere).status().code(), StatusCode::kNotFound);
+}
+
 }  // namespace recipe_test
 }  // namespace
 }  // namespace demian::learn

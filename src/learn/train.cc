@@ -143,22 +143,46 @@ Result<TrainSummary> Train(const TrainOptions& o) {
   ConfigureThreads(threads);
   const auto t0 = std::chrono::steady_clock::now();
 
-  DEMIAN_ASSIGN_OR_RETURN(Demos demos, LoadDemos(o.dataset, DemoOptions{o.model.image_size, o.max_episodes, threads}));
+  CheckpointMeta base;
+  std::string init_weights;
+  if (!o.init.empty()) {
+    DEMIAN_ASSIGN_OR_RETURN(base, ReadCheckpointMeta(o.init));
+    DEMIAN_ASSIGN_OR_RETURN(init_weights, LatestStepDir(o.init));
+  }
+  const int image_size = o.init.empty() ? o.model.image_size : base.model.image_size;
+  DEMIAN_ASSIGN_OR_RETURN(Demos demos, LoadDemos(o.dataset, DemoOptions{image_size, o.max_episodes, threads}));
   CheckpointMeta meta;
-  meta.model = o.model;
-  meta.model.cameras = static_cast<int>(demos.cameras.size());
-  meta.model.state_dim = demos.state_dim;
-  meta.model.action_dim = demos.action_dim;
-  meta.vocab = Vocab::Build(demos.prompts);
-  meta.model.vocab_size = meta.vocab.size();
-  meta.model.expert_width = meta.model.width;
-  meta.model.relative_dims = o.relative_actions >= 0 ? o.relative_actions
-                                                     : RelativeActionDims(demos.state_names, demos.action_names);
+  nlohmann::json init = nullptr;
+  if (!o.init.empty()) {
+    if (base.cameras != demos.cameras || base.model.state_dim != demos.state_dim ||
+        base.model.action_dim != demos.action_dim)
+      return Status::InvalidArgument("--init " + o.init + ": the base was trained on other cameras, state or action sizes than " +
+                                     o.dataset + "'s");
+    meta.model = base.model;
+    meta.vocab = base.vocab;
+    meta.norm = base.norm;
+    meta.tasks = base.tasks;
+    for (const auto& t : demos.tasks)
+      if (std::find(meta.tasks.begin(), meta.tasks.end(), t) == meta.tasks.end()) meta.tasks.push_back(t);
+    DEMIAN_ASSIGN_OR_RETURN(auto base_state, ReadJson(fs::path(init_weights) / "state.json"));
+    init = {{"checkpoint", fs::absolute(init_weights).lexically_normal().string()},
+            {"step", base_state.value("step", int64_t{0})}};
+  } else {
+    meta.model = o.model;
+    meta.model.cameras = static_cast<int>(demos.cameras.size());
+    meta.model.state_dim = demos.state_dim;
+    meta.model.action_dim = demos.action_dim;
+    meta.vocab = Vocab::Build(demos.prompts);
+    meta.model.vocab_size = meta.vocab.size();
+    meta.model.expert_width = meta.model.width;
+    meta.model.relative_dims = o.relative_actions >= 0 ? o.relative_actions
+                                                       : RelativeActionDims(demos.state_names, demos.action_names);
+    meta.tasks = demos.tasks;
+  }
   DEMIAN_RETURN_IF_ERROR(meta.model.Validate());
-  meta.tasks = demos.tasks;
   meta.cameras = demos.cameras;
   meta.observation_keys = CameraObservationKeys(demos.cameras);
-  meta.norm = ComputeNormaliser(demos, meta.model);
+  if (o.init.empty()) meta.norm = ComputeNormaliser(demos, meta.model);
   meta.train = {{"dataset", fs::absolute(o.dataset).lexically_normal().string()},
                 {"frames", demos.frames},
                 {"episodes", demos.episode_start.size()},
@@ -176,7 +200,8 @@ Result<TrainSummary> Train(const TrainOptions& o) {
                 {"fixed_batch", o.fixed_batch},
                 {"max_episodes", o.max_episodes},
                 {"log_every", o.log_every},
-                {"checkpoint_every", o.checkpoint_every}};
+                {"checkpoint_every", o.checkpoint_every},
+                {"init", init}};
   const nlohmann::json meta_json = meta.ToJson();
 
   const fs::path out = o.out;
@@ -202,6 +227,9 @@ Result<TrainSummary> Train(const TrainOptions& o) {
       start = state.value("step", int64_t{0});
       sum.resumed_from = start;
       spdlog::info("resuming from {} (step {})", *latest, start);
+    } else if (!init_weights.empty()) {
+      torch::load(model, (fs::path(init_weights) / "model.pt").string());
+      spdlog::info("starting from {}'s weights", init_weights);
     }
     BatchBuilder builder(demos, meta, o.shift);
     std::ofstream log(out / "train_log.jsonl", std::ios::app);

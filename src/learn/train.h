@@ -20,11 +20,19 @@
 // the same command resumes from `latest` (same losses as an uninterrupted run on one thread:
 // the batch and the noise of step s depend only on (seed, s)).
 //
+// Warm start (`init`): the run starts from another checkpoint's newest weights and keeps its
+// model config, vocabulary and normalisation (a word the base never saw reads as <unk>), so one
+// base trained once can be fine-tuned per annotation condition (the seed's VLA starts from a
+// pretrained backbone). The base must have this dataset's cameras, state and action sizes. The
+// optimizer and the learning-rate schedule start fresh; config.json's train.init names the base's
+// step directory. A run that has its own checkpoint resumes from it instead.
+//
 // Threads: torch's intra-op pool is set to `threads` (0 = the machine's cores); one thread is
 // bit-for-bit deterministic.
 //
-// Errors: those of LoadDemos; InvalidArgument for options out of range or an `out` that holds
-// a checkpoint trained with a different dataset or model configuration; Io when a checkpoint
+// Errors: those of LoadDemos; InvalidArgument for options out of range, an `out` that holds
+// a checkpoint trained with a different dataset or model configuration, or an `init` base whose
+// cameras, state or action sizes differ from the dataset's (NotFound/Corrupt: an unreadable base); Io when a checkpoint
 // cannot be written; Internal for a LibTorch failure (its message included).
 // Thread-safety: one Train per `out` at a time; torch's thread count is process-wide.
 #pragma once
@@ -81,6 +89,9 @@ struct TrainOptions {
   int relative_actions = -1;     // leading action dims predicted relative to the state; -1 = auto
                                  // (RelativeActionDims)
   ModelConfig model = RecipeModel();  // cameras/state/action/vocab sizes are taken from the data
+  std::string init;              // warm start: a checkpoint directory whose newest weights, model
+                                 // config, vocabulary and normalisation this run starts from
+                                 // (`model` is then ignored; the optimizer and schedule are new)
   std::function<void(const TrainProgress&)> on_progress;  // called every log_every steps
 };
 

@@ -34,6 +34,8 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--max-episodes", o.max_episodes, "train on the first N episodes (0 = all)")->capture_default_str();
   app.add_option("--stop-at", o.stop_at, "stop (with a checkpoint) once this many steps are done; rerun to continue")
       ->capture_default_str();
+  app.add_option("--init", o.init, "start from this checkpoint's weights, model, vocabulary and normalisation "
+                 "(warm start; model flags are then ignored)");
   app.add_flag("--fixed-batch", o.fixed_batch, "train every step on the first batch (overfitting check)");
   app.add_option("--image-size", m.image_size, "camera images are shrunk to this many pixels a side")->capture_default_str();
   app.add_option("--image-grid", m.image_grid, "image tokens per camera = grid^2")->capture_default_str();
