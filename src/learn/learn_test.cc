@@ -41,6 +41,11 @@ TEST(VocabTest, BuildsEncodesAndRoundTrips) {
   EXPECT_EQ(back->Word(7), v.Word(7));
   EXPECT_FALSE(Vocab::FromJson(nlohmann::json::array({"a", "b"})).ok());
   EXPECT_FALSE(Vocab::FromJson(nlohmann::json::array({"<pad>", "<unk>", "<bos>", "<eos>", "x", "x"})).ok());
+  // A warm start's vocabulary: the base's ids stay, new words are appended.
+  Vocab grown = v.Extended({"close the lid"});
+  EXPECT_EQ(grown.size(), v.size() + 2);
+  EXPECT_EQ(grown.Encode("open the drawer"), v.Encode("open the drawer"));
+  EXPECT_EQ(grown.Encode("close the lid"), (std::vector<int>{v.size(), 5, v.size() + 1}));
 }
 
 TEST(VocabTest, SplitsPromptByTheLongestKnownTask) {

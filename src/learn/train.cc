@@ -159,7 +159,8 @@ Result<TrainSummary> Train(const TrainOptions& o) {
       return Status::InvalidArgument("--init " + o.init + ": the base was trained on other cameras, state or action sizes than " +
                                      o.dataset + "'s");
     meta.model = base.model;
-    meta.vocab = base.vocab;
+    meta.vocab = base.vocab.Extended(demos.prompts);
+    meta.model.vocab_size = meta.vocab.size();
     meta.norm = base.norm;
     meta.tasks = base.tasks;
     for (const auto& t : demos.tasks)
@@ -228,8 +229,26 @@ Result<TrainSummary> Train(const TrainOptions& o) {
       sum.resumed_from = start;
       spdlog::info("resuming from {} (step {})", *latest, start);
     } else if (!init_weights.empty()) {
-      torch::load(model, (fs::path(init_weights) / "model.pt").string());
-      spdlog::info("starting from {}'s weights", init_weights);
+      // The base's parameters, into a model whose vocabulary may have grown: the embedding's
+      // first rows are the base's, new words keep their random initialisation.
+      Vla from(base.model);
+      torch::load(from, (fs::path(init_weights) / "model.pt").string());
+      torch::NoGradGuard no_grad;
+      auto target = model->named_parameters();
+      for (const auto& p : from->named_parameters()) {
+        torch::Tensor* t = target.find(p.key());
+        if (t == nullptr) return Status::Internal("--init: the model has no parameter " + p.key());
+        if (t->sizes() == p.value().sizes()) {
+          t->copy_(p.value());
+        } else if (t->dim() == 2 && p.value().dim() == 2 && t->size(1) == p.value().size(1) &&
+                   t->size(0) > p.value().size(0)) {
+          t->slice(0, 0, p.value().size(0)).copy_(p.value());
+        } else {
+          return Status::Internal("--init: parameter " + p.key() + " has another shape in the base");
+        }
+      }
+      spdlog::info("starting from {}'s weights ({} words added to its {})", init_weights,
+                   meta.vocab.size() - base.vocab.size(), base.vocab.size());
     }
     BatchBuilder builder(demos, meta, o.shift);
     std::ofstream log(out / "train_log.jsonl", std::ios::app);

@@ -21,9 +21,10 @@
 // the batch and the noise of step s depend only on (seed, s)).
 //
 // Warm start (`init`): the run starts from another checkpoint's newest weights and keeps its
-// model config, vocabulary and normalisation (a word the base never saw reads as <unk>), so one
-// base trained once can be fine-tuned per annotation condition (the seed's VLA starts from a
-// pretrained backbone). The base must have this dataset's cameras, state and action sizes. The
+// model config and normalisation, and its vocabulary extended by the dataset's new words (their
+// embedding rows start random; the base's keep their ids and weights), so one base trained once
+// — on task prompts only, say — can be fine-tuned per annotation condition (the seed's VLA starts
+// from a pretrained backbone). The base must have this dataset's cameras, state and action sizes. The
 // optimizer and the learning-rate schedule start fresh; config.json's train.init names the base's
 // step directory. A run that has its own checkpoint resumes from it instead.
 //
@@ -90,8 +91,8 @@ struct TrainOptions {
                                  // (RelativeActionDims)
   ModelConfig model = RecipeModel();  // cameras/state/action/vocab sizes are taken from the data
   std::string init;              // warm start: a checkpoint directory whose newest weights, model
-                                 // config, vocabulary and normalisation this run starts from
-                                 // (`model` is then ignored; the optimizer and schedule are new)
+                                 // config, normalisation and vocabulary (extended) this run starts
+                                 // from (`model` is then ignored; the optimizer and schedule are new)
   std::function<void(const TrainProgress&)> on_progress;  // called every log_every steps
 };
 

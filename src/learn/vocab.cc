@@ -35,6 +35,14 @@ Vocab Vocab::Build(const std::vector<std::string>& texts) {
   return v;
 }
 
+Vocab Vocab::Extended(const std::vector<std::string>& texts) const {
+  Vocab v = *this;
+  for (const auto& t : texts)
+    for (auto& w : Words(t))
+      if (v.ids_.emplace(w, static_cast<int>(v.words_.size())).second) v.words_.push_back(w);
+  return v;
+}
+
 int Vocab::Id(std::string_view word) const {
   auto it = ids_.find(word);
   return it == ids_.end() ? kUnk : it->second;

@@ -36,6 +36,8 @@ class Vocab {
   Vocab();
   // Every word of `texts`, ids in order of first appearance after the reserved ones.
   static Vocab Build(const std::vector<std::string>& texts);
+  // This vocabulary with the words of `texts` it lacks appended (existing ids unchanged).
+  Vocab Extended(const std::vector<std::string>& texts) const;
 
   int size() const { return static_cast<int>(words_.size()); }
   int Id(std::string_view word) const;                // kUnk when unknown
