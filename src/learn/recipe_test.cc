@@ -130,7 +130,8 @@ TEST(RecipeTest, ShiftAugmentationIsDeterministicUnderTheSeed) {
 }
 
 TrainOptions Tiny(const std::string& out) {
-  TrainOptions o;  // the recipe's defaults: merged grid, history, relative targets, shift 4
+  TrainOptions o;  // the recipe's defaults: merged grid, history, relative targets, no shift
+  o.shift = 4;     // on here, so that config.json is seen to carry it
   o.dataset = MixedSampleDataset();
   o.out = out;
   o.steps = 6;

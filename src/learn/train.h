@@ -85,8 +85,9 @@ struct TrainOptions {
   bool fixed_batch = false;      // every step trains on step 0's batch (tests: the loss must fall)
   int64_t stop_at = 0;           // > 0: stop (checkpointed) once this many steps are done, as a kill
                                  // would, keeping the schedule of `steps`; rerun to continue
-  int shift = 4;                 // random-shift augmentation: images move by up to this many pixels
-                                 // per axis (0 = none; learn/nn.h BatchBuilder)
+  int shift = 0;                 // random-shift augmentation: images move by up to this many pixels
+                                 // per axis (0 = none, the recipe's: at 64 px a shift of 4 hides
+                                 // which row a pad is in; learn/nn.h BatchBuilder)
   int relative_actions = -1;     // leading action dims predicted relative to the state; -1 = auto
                                  // (RelativeActionDims)
   ModelConfig model = RecipeModel();  // cameras/state/action/vocab sizes are taken from the data
