@@ -27,13 +27,7 @@ Vocab::Vocab() {
   }
 }
 
-Vocab Vocab::Build(const std::vector<std::string>& texts) {
-  Vocab v;
-  for (const auto& t : texts)
-    for (auto& w : Words(t))
-      if (v.ids_.emplace(w, static_cast<int>(v.words_.size())).second) v.words_.push_back(w);
-  return v;
-}
+Vocab Vocab::Build(const std::vector<std::string>& texts) { return Vocab().Extended(texts); }
 
 Vocab Vocab::Extended(const std::vector<std::string>& texts) const {
   Vocab v = *this;
