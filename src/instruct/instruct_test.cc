@@ -252,6 +252,30 @@ TEST(EmbeddedInstructor, KnownUnseenAbstainAndImages) {
   EXPECT_FALSE(ins->AskFixed("open the drawer", {}, "nonsense").ok());
 }
 
+// dynamic-instructor asks per phase of a composite task: the phase's atomic task comes from the
+// indexed tasks' descriptions found in the composite text, in their order there.
+TEST(EmbeddedInstructor, PhaseTaskDecomposesACompositeByTheKnownTasks) {
+  auto entries = ToyEntries();
+  entries.push_back({"open the drawer slowly", 3, "s3", {}, {}});
+  auto ins = EmbeddedInstructor::FromEntries(entries, results::RewardTable{}, {});
+  ASSERT_TRUE(ins.ok()) << ins.status().ToString();
+  const std::string c = "Open the Drawer, then press the red button";
+  EXPECT_EQ(ins->PhaseTask(c, 0, 2).value_or("-"), "open the drawer");  // the dataset's spelling
+  EXPECT_EQ(ins->PhaseTask(c, 1, 2).value_or("-"), "press the red button");
+  EXPECT_EQ(ins->PhaseTask("press the red button, then open the drawer", 0, 2).value_or("-"), "press the red button");
+  // The longest of two overlapping descriptions; a description repeated is two phases.
+  EXPECT_EQ(ins->PhaseTask("open the drawer slowly, then press the red button", 0, 2).value_or("-"),
+            "open the drawer slowly");
+  EXPECT_EQ(ins->PhaseTask("open the drawer, press the red button, open the drawer", 2, 3).value_or("-"),
+            "open the drawer");
+  // Not exactly phase_count known tasks, a phase out of range, a match inside a word: nullopt.
+  EXPECT_FALSE(ins->PhaseTask(c, 0, 3));
+  EXPECT_FALSE(ins->PhaseTask(c, 2, 2));
+  EXPECT_FALSE(ins->PhaseTask(c, -1, 2));
+  EXPECT_FALSE(ins->PhaseTask("reopen the drawers, then press the red button", 0, 2));
+  EXPECT_FALSE(ins->PhaseTask("juggle, then juggle again", 0, 2));
+}
+
 // The scan screens rows with int8 copies; the answer must be the one an exact float scan gives,
 // including near-ties (rows that differ from the best by less than the quantisation error).
 TEST(EmbeddedInstructor, NearestIsTheExactArgmaxOverTheTask) {

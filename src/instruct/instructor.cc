@@ -312,6 +312,44 @@ EmbeddedInstructor& EmbeddedInstructor::operator=(EmbeddedInstructor&&) noexcept
 EmbeddedInstructor::~EmbeddedInstructor() = default;
 
 const std::vector<IndexEntry>& EmbeddedInstructor::entries() const { return impl_->entries; }
+
+std::optional<std::string> EmbeddedInstructor::PhaseTask(const std::string& composite, int phase,
+                                                         int phase_count) const {
+  if (phase < 0 || phase >= phase_count) return std::nullopt;
+  const auto lower = [](std::string s) {
+    for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return s;
+  };
+  const auto word = [](char c) { return std::isalnum(static_cast<unsigned char>(c)) != 0; };
+  const std::string text = lower(composite);
+  struct Match {
+    size_t begin, end;
+    const std::string* task;
+  };
+  std::vector<Match> found;
+  std::set<std::string> seen;
+  for (const IndexEntry& e : impl_->entries) {
+    const std::string needle = lower(e.task);
+    if (needle.empty() || !seen.insert(needle).second) continue;
+    for (size_t at = text.find(needle); at != std::string::npos; at = text.find(needle, at + 1)) {
+      const size_t end = at + needle.size();
+      if ((at > 0 && word(text[at - 1])) || (end < text.size() && word(text[end]))) continue;
+      found.push_back({at, end, &e.task});
+    }
+  }
+  // Longest first; a match overlapping one already taken is dropped.
+  std::stable_sort(found.begin(), found.end(),
+                   [](const Match& a, const Match& b) { return a.end - a.begin > b.end - b.begin; });
+  std::vector<Match> taken;
+  for (const Match& m : found) {
+    bool overlaps = false;
+    for (const Match& t : taken) overlaps |= m.begin < t.end && t.begin < m.end;
+    if (!overlaps) taken.push_back(m);
+  }
+  if (static_cast<int>(taken.size()) != phase_count) return std::nullopt;
+  std::sort(taken.begin(), taken.end(), [](const Match& a, const Match& b) { return a.begin < b.begin; });
+  return *taken[static_cast<size_t>(phase)].task;
+}
 const results::RewardTable& EmbeddedInstructor::rewards() const { return impl_->table; }
 const results::TaskRewards* EmbeddedInstructor::MatchedRewards(const std::string& task) const {
   return impl_->matcher.Match(task);

@@ -105,6 +105,14 @@ class EmbeddedInstructor {
   Result<Answer> AskEmbedded(const std::string& task, const std::vector<float>& embedding,
                              const Exclusion& ex = {}) const;
 
+  // The atomic task of phase `phase` (0-based) of a composite task description, decomposed by
+  // the indexed tasks' descriptions: those found in `composite` (case-insensitive, at word
+  // boundaries, the longest first where two overlap), in the order they occur there; returned
+  // in the dataset's spelling, which is what a policy trained on it read. nullopt when the
+  // decomposition does not give exactly `phase_count` tasks or `phase` is out of range.
+  // "open the drawer, then press the button" -> {"open the drawer", "press the button"}.
+  std::optional<std::string> PhaseTask(const std::string& composite, int phase, int phase_count) const;
+
   const std::vector<IndexEntry>& entries() const;
   const results::RewardTable& rewards() const;
   // The reward row a dataset task maps to, or nullptr (no text similarity).

@@ -147,8 +147,13 @@ Result<std::vector<EpisodeSpec>> MakeSpecs(const EvalOptions& o, const sample::T
 sample::Layout LayoutFor(const sample::TaskSuite& suite, const EpisodeSpec& s) {
   std::vector<const sample::AtomicTask*> tasks;
   for (int p : s.phases) tasks.push_back(&suite.atomic[p]);
-  // `demian sample --seed SEED` lays out its episode i with MakeLayout(SEED, i, needs of its task).
-  if (s.sample_episode >= 0) return sample::MakeLayout(static_cast<uint64_t>(s.seed), s.sample_episode, sample::NeedsOf(tasks));
+  // `demian sample --seed SEED` lays out its episode i, the k-th of its task, with
+  // MakeLayout(SEED, i, needs of its task, rows BalancedRows(SEED, task, k)).
+  if (s.sample_episode >= 0) {
+    sample::LayoutNeeds needs = sample::NeedsOf(tasks);
+    needs.rows = sample::BalancedRows(static_cast<uint64_t>(s.seed), s.task_index, s.episode);
+    return sample::MakeLayout(static_cast<uint64_t>(s.seed), s.sample_episode, needs);
+  }
   sample::Rng mix(kEvalSalt ^ static_cast<uint64_t>(s.seed));
   return sample::MakeLayout(mix.Next() ^ Fnv1a(s.name), s.episode, sample::NeedsOf(tasks));
 }

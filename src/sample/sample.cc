@@ -533,7 +533,9 @@ Result<SampleSummary> WriteSampleDataset(const SampleOptions& o) {
     const int t = cycle[static_cast<size_t>(e) % cycle.size()];
     const AtomicTask& task = suite.atomic[t];
     task_used[t] = true;
-    const Layout layout = MakeLayout(o.seed, e, NeedsOf({&task}));
+    LayoutNeeds needs = NeedsOf({&task});
+    needs.rows = BalancedRows(o.seed, t, e / static_cast<int>(cycle.size()));
+    const Layout layout = MakeLayout(o.seed, e, needs);
     const Plan plan = MakePlan(task.goal, layout, layout.home, 1.0, o.fps);
     std::vector<Vec3> perturbation;
     int draws = 0;

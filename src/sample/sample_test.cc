@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <map>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -312,6 +313,40 @@ TEST(Sample, SameSeedSameNumbersOtherSeedOtherLayout) {
   EXPECT_NE(digest("a"), digest("c"));
   EXPECT_EQ(ReadFile(dir / "a/meta/demian_script.jsonl"), ReadFile(dir / "b/meta/demian_script.jsonl"));
   EXPECT_EQ(ReadFile(dir / "a/extras/episode_000001/ep_meta.json"), ReadFile(dir / "b/extras/episode_000001/ep_meta.json"));
+}
+
+// The demonstrations' rows are balanced: every four consecutive demonstrations of a task hold the
+// four colour-to-row assignments once each, in an order that depends on the seed and the task;
+// forcing an assignment moves the colours between the rows and changes nothing else.
+TEST(Sample, DemonstrationRowsAreBalancedInBlocksOfFour) {
+  std::set<std::vector<int>> orders;
+  for (uint64_t seed : {0, 1, 7}) {
+    for (int task = 0; task < 3; ++task) {
+      for (int block = 0; block < 3; ++block) {
+        std::vector<int> order;
+        for (int k = 4 * block; k < 4 * block + 4; ++k) order.push_back(BalancedRows(seed, task, k));
+        EXPECT_EQ(std::set<int>(order.begin(), order.end()), (std::set<int>{0, 1, 2, 3}));
+        orders.insert(order);
+      }
+    }
+  }
+  EXPECT_GT(orders.size(), 6u);  // not one fixed order
+  LayoutNeeds needs;
+  needs.cube[kRed] = needs.pad[kGreen] = true;
+  const Layout drawn = MakeLayout(3, 5, needs);
+  for (int rows = 0; rows < 4; ++rows) {
+    needs.rows = rows;
+    const Layout l = MakeLayout(3, 5, needs);
+    const bool red_near = l.cube[kRed][0] < l.cube[kBlue][0], green_near = l.pad[kGreen][0] < l.pad[kYellow][0];
+    EXPECT_EQ(red_near, (rows & 1) != 0);
+    EXPECT_EQ(green_near, (rows & 2) != 0);
+    EXPECT_EQ(l.home, drawn.home);
+    EXPECT_EQ(l.button, drawn.button);
+    EXPECT_EQ(l.cabinet, drawn.cabinet);
+    // The same two cube slots and two pad slots, whichever colour is in which.
+    EXPECT_EQ((std::set<Vec3>{l.cube[0], l.cube[1]}), (std::set<Vec3>{drawn.cube[0], drawn.cube[1]}));
+    EXPECT_EQ((std::set<Vec3>{l.pad[0], l.pad[1]}), (std::set<Vec3>{drawn.pad[0], drawn.pad[1]}));
+  }
 }
 
 // The milestones of a pick-and-place in order: reached, grasped, lifted, over the pad, placed;

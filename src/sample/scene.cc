@@ -39,8 +39,12 @@ Layout MakeLayout(uint64_t seed, int episode, const LayoutNeeds& needs) {
   // colour. A pad sits within 5 mm of its row's x, so carrying a cube along a row moves only
   // right and carrying it between rows moves clearly forward or backward (10-16 cm): every
   // commanded direction is far from the 2 cm at which meta/demian_script.jsonl names an axis.
-  const bool red_near = rng.Uniform(0, 1) < 0.5;
-  const bool green_near = rng.Uniform(0, 1) < 0.5;
+  bool red_near = rng.Uniform(0, 1) < 0.5;
+  bool green_near = rng.Uniform(0, 1) < 0.5;
+  if (needs.rows >= 0) {
+    red_near = (needs.rows & 1) != 0;
+    green_near = (needs.rows & 2) != 0;
+  }
   const double near_x = rng.Uniform(0.35, 0.38), far_x = rng.Uniform(0.48, 0.51);
   const Vec3 cube_near = {near_x, rng.Uniform(0.12, 0.22), kCubeHalf};
   const Vec3 cube_far = {far_x, rng.Uniform(0.12, 0.22), kCubeHalf};
@@ -63,6 +67,14 @@ Layout MakeLayout(uint64_t seed, int episode, const LayoutNeeds& needs) {
   const double open = rng.Uniform(0.16, kDrawerTravel);
   l.drawer_open = needs.drawer_starts_open ? open : 0.0;
   return l;
+}
+
+int BalancedRows(uint64_t seed, int task_index, int k) {
+  Rng rng(Rng(seed ^ 0x5851F42D4C957F2DULL).Next() ^ (0x9E3779B97F4A7C15ULL * static_cast<uint64_t>(task_index + 1)) ^
+          (0xC2B2AE3D27D4EB4FULL * static_cast<uint64_t>(k / 4 + 1)));
+  int order[4] = {0, 1, 2, 3};
+  for (int i = 3; i > 0; --i) std::swap(order[i], order[rng.Next() % static_cast<uint64_t>(i + 1)]);
+  return order[k % 4];
 }
 
 int Plan::frames() const {

@@ -64,10 +64,21 @@ struct LayoutNeeds {
   bool cube[2] = {false, false};
   bool pad[2] = {false, false};
   bool drawer_starts_open = false;
+  // Which colour takes which row: bit 0 set = the red cube in the near row, bit 1 set = the
+  // green pad in the near row; -1 = drawn from the seed (a fair coin each). Every other number
+  // of the layout is the same whichever value this has.
+  int rows = -1;
 };
 
 // Deterministic layout for (seed, episode): same inputs, same numbers, on every platform.
 Layout MakeLayout(uint64_t seed, int episode, const LayoutNeeds& needs);
+
+// The row assignment (LayoutNeeds::rows) of a task's k-th demonstration in `demian sample
+// --seed SEED`: blocked randomisation, so that each run of four consecutive demonstrations of a
+// task holds each of the four assignments once, in an order drawn from (seed, task, k / 4).
+// Independent coins leave 20 demonstrations with as few as 1 of an assignment (data seed 0:
+// 9, 6, 4, 1), and a policy fails the assignment it has barely seen (docs/experiment.md).
+int BalancedRows(uint64_t seed, int task_index, int k);
 
 struct Phase {
   std::string name;      // approach, descend, close, lift, move, lower, open, retreat, reach, pull, push, press, raise

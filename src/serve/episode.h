@@ -11,8 +11,9 @@
 //   fix                 the composite description throughout (plus the annotation, if any)
 //   dynamic             the atomic instruction of the current phase (plus the annotation the
 //                       instructor gives for that atomic instruction, unless the mode is off)
-//   dynamic-instructor  the instructor's answer for the current phase replaces the prompt; the
-//                       composite description until it arrives or when it abstains
+//   dynamic-instructor  the instructor's answer for the current phase replaces the prompt (so it
+//                       carries the phase's instruction: store_source.h); the composite
+//                       description until it arrives or when it abstains
 // The phase advances when the trigger fires: a done-flag in the previous policy reply at or above
 // a threshold and/or a truthy boolean in the observation (both required by default when both
 // keys are configured, as in the seed: done-flag and a lenient environment condition).

@@ -1,7 +1,10 @@
 #include "serve/instructor.h"
 
 #include "backend/reply.h"
+#include "common/aspects.h"
+#include "instruct/instructor.h"
 #include "serve/instructor_factory.h"
+#include "serve/store_source.h"
 
 #include <gtest/gtest.h>
 #include <sys/socket.h>
@@ -81,6 +84,49 @@ TEST(Instructor, DestroyingASourceDropsPendingAnswers) {
   src->reset();
   EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(2));
   EXPECT_FALSE(called);
+}
+
+// dynamic-instructor: the answer for a phase of a composite task replaces the prompt, so a
+// store-backed source answers that phase's atomic instruction and then its caption of it.
+TEST(Instructor, StoreSourceAnswersAPhaseWithItsInstructionThenItsCaption) {
+  std::vector<instruct::IndexEntry> entries;
+  for (const char* task : {"open the drawer", "press the button"}) {
+    std::map<std::string, std::string> captions;
+    for (const auto& a : kAspects) captions[std::string(a)] = std::string(a) + " while you " + task + ".";
+    entries.push_back({task, static_cast<int64_t>(entries.size()), std::string("s") + task, captions, {}});
+  }
+  auto ins = instruct::EmbeddedInstructor::FromEntries(entries, {}, {});
+  ASSERT_TRUE(ins.ok()) << ins.status().ToString();
+  auto shared = std::make_shared<const instruct::EmbeddedInstructor>(std::move(*ins));
+  auto src = MakeStoreSource("fixed", "arm_pose", 0, "toy", shared);
+  ASSERT_TRUE(src.ok()) << src.status().ToString();
+  InstructorInput in{"open the drawer, then press the button", {}, 1, 2};
+  auto a = AskAndWait(**src, in);
+  ASSERT_TRUE(a.ok() && a->has_value()) << (a.ok() ? "abstained" : a.status().ToString());
+  EXPECT_EQ(**a, "press the button arm_pose while you press the button.");
+  in.phase = 0;
+  a = AskAndWait(**src, in);
+  ASSERT_TRUE(a.ok() && a->has_value());
+  EXPECT_EQ(**a, "open the drawer arm_pose while you open the drawer.");
+  // An atomic question is answered with the caption alone, as before.
+  a = AskAndWait(**src, {"press the button", {}});
+  ASSERT_TRUE(a.ok() && a->has_value());
+  EXPECT_EQ(**a, "arm_pose while you press the button.");
+  // A composite that does not split into phase_count known tasks: abstain (the prompt stays).
+  a = AskAndWait(**src, {"open the drawer, then juggle", {}, 0, 2});
+  ASSERT_TRUE(a.ok());
+  EXPECT_FALSE(a->has_value());
+  // No caption of the aspect for the task: the instruction alone.
+  entries[1].captions.erase("arm_pose");
+  auto bare = instruct::EmbeddedInstructor::FromEntries(entries, {}, {});
+  ASSERT_TRUE(bare.ok());
+  auto src2 = MakeStoreSource("fixed", "arm_pose", 0, "toy",
+                              std::make_shared<const instruct::EmbeddedInstructor>(std::move(*bare)));
+  ASSERT_TRUE(src2.ok());
+  a = AskAndWait(**src2, {"open the drawer, then press the button", {}, 1, 2});
+  ASSERT_TRUE(a.ok() && a->has_value());
+  EXPECT_EQ(**a, "press the button");
+  EXPECT_FALSE(MakeStoreSource("embedded", "", 0, "toy", nullptr).ok());
 }
 
 TEST(Instructor, FactoryErrors) {

@@ -35,11 +35,25 @@ class StoreSource : public InstructionSource {
     auto shared = std::make_shared<InstructorCallback>(std::move(done));
     auto in = std::make_shared<InstructorInput>(std::move(input));
     if (!worker_.Schedule(std::chrono::steady_clock::now(), [this, shared, in, aspect] {
-          auto a = kind_ == Kind::kEmbedded ? instructor_->Ask(in->task, in->images)
-                                            : instructor_->AskFixed(in->task, in->images, aspect);
+          // A composite task asked per phase (dynamic-instructor): the answer replaces the
+          // prompt, so it is the phase's atomic instruction, then that task's caption.
+          std::string task = in->task, instruction;
+          if (in->phase >= 0) {
+            auto atomic = instructor_->PhaseTask(in->task, in->phase, in->phase_count);
+            if (!atomic) {
+              spdlog::warn("{}: '{}' does not split into {} known tasks; phase {} abstains", Describe(), in->task,
+                           in->phase_count, in->phase + 1);
+              return (*shared)(std::optional<std::string>());
+            }
+            task = instruction = *atomic;
+          }
+          auto a = kind_ == Kind::kEmbedded ? instructor_->Ask(task, in->images)
+                                            : instructor_->AskFixed(task, in->images, aspect);
           if (!a.ok()) return (*shared)(a.status());
-          if (!a->text) return (*shared)(std::optional<std::string>());
-          (*shared)(ValidateAnnotation(*a->text));
+          if (!a->text) return (*shared)(instruction.empty() ? std::optional<std::string>() : std::optional(instruction));
+          auto caption = ValidateAnnotation(*a->text);
+          if (instruction.empty() || !caption.ok() || !caption->has_value()) return (*shared)(std::move(caption));
+          (*shared)(std::optional(instruction + " " + **caption));
         })) {
       (*shared)(Status::Unavailable(Describe() + ": too many pending questions"));
     }
@@ -63,6 +77,19 @@ class StoreSource : public InstructionSource {
 
 }  // namespace
 
+Result<std::unique_ptr<InstructionSource>> MakeStoreSource(
+    const std::string& kind, const std::string& aspect, uint64_t seed, std::string describe,
+    std::shared_ptr<const instruct::EmbeddedInstructor> instructor) {
+  if (!instructor) return Status::InvalidArgument("no instructor");
+  if (kind != "embedded" && kind != "fixed" && kind != "random")
+    return Status::InvalidArgument("'" + kind + "' is not a store-backed instructor (embedded, fixed:ASPECT, random)");
+  auto k = kind == "embedded" ? StoreSource::Kind::kEmbedded
+           : kind == "fixed"  ? StoreSource::Kind::kFixed
+                              : StoreSource::Kind::kRandom;
+  return std::unique_ptr<InstructionSource>(
+      std::make_unique<StoreSource>(k, aspect, seed, std::move(describe), std::move(instructor)));
+}
+
 Result<std::unique_ptr<InstructionSource>> MakeStoreSource(const std::string& kind, const std::string& aspect,
                                                            const InstructionSourceOptions& options) {
   if (kind != "embedded" && kind != "fixed" && kind != "random")
@@ -80,12 +107,8 @@ Result<std::unique_ptr<InstructionSource>> MakeStoreSource(const std::string& ki
     DEMIAN_ASSIGN_OR_RETURN(table, results::LoadRewards(options.rewards_path));
   }
   DEMIAN_ASSIGN_OR_RETURN(auto ins, instruct::EmbeddedInstructor::Build(options.store_path, "", std::move(table), {}));
-  auto shared = std::make_shared<const instruct::EmbeddedInstructor>(std::move(ins));
-  auto k = kind == "embedded" ? StoreSource::Kind::kEmbedded
-           : kind == "fixed"  ? StoreSource::Kind::kFixed
-                              : StoreSource::Kind::kRandom;
-  return std::unique_ptr<InstructionSource>(
-      std::make_unique<StoreSource>(k, aspect, options.seed, options.store_path, std::move(shared)));
+  return MakeStoreSource(kind, aspect, options.seed, options.store_path,
+                         std::make_shared<const instruct::EmbeddedInstructor>(std::move(ins)));
 }
 
 }  // namespace demian::serve
