@@ -17,6 +17,7 @@
 #include <thread>
 #include <tuple>
 
+#include "annotate/job.h"
 #include "sql/duck.h"
 #include "testing/slurm_cluster.h"
 #include "testing/testing.h"
@@ -210,7 +211,21 @@ TEST_F(SlurmShards, CancelledTaskResubmittedAloneCompletesTheMerge) {
   FakeVlm vlm({"--delay-ms", "500"});
   ASSERT_GT(vlm.port, 0);
 
-  const int victim = 1;
+  // The victim is the shard with the most segments (ties: the lowest index): which shard a
+  // segment falls in follows its id, which follows the sample's content.
+  int victim = 0;
+  {
+    int most = -1;
+    for (int i = 0; i < kShards; ++i) {
+      int n = 0;
+      for (const auto& [id, row] : single.segments) n += annotate::InShard(id, i, kShards) ? 1 : 0;
+      if (n > most) {
+        most = n;
+        victim = i;
+      }
+    }
+    ASSERT_GE(most, 1);
+  }
   testing::Background array(cluster_->Env(
       {"sbatch", "--array=0-3", "--wait", "--chdir=" + dir_->path().string(), Sbatch()}, JobEnv(vlm, "1")));
   std::string first_line = array.ReadLine(30000);  // "Submitted batch job N"
