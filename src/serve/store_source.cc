@@ -52,8 +52,8 @@ class StoreSource : public InstructionSource {
           if (!a.ok()) return (*shared)(a.status());
           if (!a->text) return (*shared)(instruction.empty() ? std::optional<std::string>() : std::optional(instruction));
           auto caption = ValidateAnnotation(*a->text);
-          if (instruction.empty() || !caption.ok() || !caption->has_value()) return (*shared)(std::move(caption));
-          (*shared)(std::optional(instruction + " " + **caption));
+          if (instruction.empty() || !caption.ok()) return (*shared)(std::move(caption));
+          (*shared)(std::optional(caption->has_value() ? instruction + " " + **caption : instruction));
         })) {
       (*shared)(Status::Unavailable(Describe() + ": too many pending questions"));
     }
