@@ -316,25 +316,19 @@ const std::vector<IndexEntry>& EmbeddedInstructor::entries() const { return impl
 std::optional<std::string> EmbeddedInstructor::PhaseTask(const std::string& composite, int phase,
                                                          int phase_count) const {
   if (phase < 0 || phase >= phase_count) return std::nullopt;
-  const auto lower = [](std::string s) {
-    for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    return s;
-  };
   const auto word = [](char c) { return std::isalnum(static_cast<unsigned char>(c)) != 0; };
-  const std::string text = lower(composite);
+  const std::string text = FoldTask(composite);
   struct Match {
     size_t begin, end;
-    const std::string* task;
+    const std::string* task;  // the first indexed entry's spelling
   };
   std::vector<Match> found;
-  std::set<std::string> seen;
-  for (const IndexEntry& e : impl_->entries) {
-    const std::string needle = lower(e.task);
-    if (needle.empty() || !seen.insert(needle).second) continue;
+  for (const auto& [needle, at_entries] : impl_->by_text) {  // folded, each task once
+    if (needle.empty()) continue;
     for (size_t at = text.find(needle); at != std::string::npos; at = text.find(needle, at + 1)) {
       const size_t end = at + needle.size();
       if ((at > 0 && word(text[at - 1])) || (end < text.size() && word(text[end]))) continue;
-      found.push_back({at, end, &e.task});
+      found.push_back({at, end, &impl_->entries[at_entries.front()].task});
     }
   }
   // Longest first; a match overlapping one already taken is dropped.

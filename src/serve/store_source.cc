@@ -75,25 +75,27 @@ class StoreSource : public InstructionSource {
   SourceWorker worker_;  // last: joined first
 };
 
+Result<StoreSource::Kind> KindOf(const std::string& kind) {
+  if (kind == "embedded") return StoreSource::Kind::kEmbedded;
+  if (kind == "fixed") return StoreSource::Kind::kFixed;
+  if (kind == "random") return StoreSource::Kind::kRandom;
+  return Status::InvalidArgument("'" + kind + "' is not a store-backed instructor (embedded, fixed:ASPECT, random)");
+}
+
 }  // namespace
 
 Result<std::unique_ptr<InstructionSource>> MakeStoreSource(
     const std::string& kind, const std::string& aspect, uint64_t seed, std::string describe,
     std::shared_ptr<const instruct::EmbeddedInstructor> instructor) {
   if (!instructor) return Status::InvalidArgument("no instructor");
-  if (kind != "embedded" && kind != "fixed" && kind != "random")
-    return Status::InvalidArgument("'" + kind + "' is not a store-backed instructor (embedded, fixed:ASPECT, random)");
-  auto k = kind == "embedded" ? StoreSource::Kind::kEmbedded
-           : kind == "fixed"  ? StoreSource::Kind::kFixed
-                              : StoreSource::Kind::kRandom;
+  DEMIAN_ASSIGN_OR_RETURN(StoreSource::Kind k, KindOf(kind));
   return std::unique_ptr<InstructionSource>(
       std::make_unique<StoreSource>(k, aspect, seed, std::move(describe), std::move(instructor)));
 }
 
 Result<std::unique_ptr<InstructionSource>> MakeStoreSource(const std::string& kind, const std::string& aspect,
                                                            const InstructionSourceOptions& options) {
-  if (kind != "embedded" && kind != "fixed" && kind != "random")
-    return Status::InvalidArgument("'" + kind + "' is not a store-backed instructor (embedded, fixed:ASPECT, random)");
+  DEMIAN_RETURN_IF_ERROR(KindOf(kind).status());
   if (kind == "fixed" && !IsAspect(aspect)) {
     return Status::InvalidArgument("--instructor fixed:ASPECT needs one of physical_motion, scene_composition, "
                                    "arm_pose, reasoning (got '" + aspect + "'); for a constant text use text:TEXT");
